@@ -1,0 +1,47 @@
+// Anything that maps a drone's observation to a commanded velocity: the trained MAPPO policy and
+// the reference controllers it is compared against.
+#ifndef TIF_SIM_CONTROLLER_H_
+#define TIF_SIM_CONTROLLER_H_
+
+#include <string>
+
+#include "Eigen/Core"
+
+namespace tif::sim {
+
+// Thread-safety: Act is const and safe to call concurrently.
+class Controller {
+ public:
+  virtual ~Controller() = default;
+  virtual std::string name() const = 0;
+  // Deterministic action of `agent` for its observation (swarm_env.h layout).
+  virtual Eigen::VectorXd Act(int agent, const Eigen::VectorXd& observation) const = 0;
+};
+
+// Commands zero velocity: the floor any controller must beat.
+class ZeroController final : public Controller {
+ public:
+  std::string name() const override { return "zero_action"; }
+  Eigen::VectorXd Act(int, const Eigen::VectorXd&) const override {
+    return Eigen::VectorXd::Zero(2);
+  }
+};
+
+// Flies straight at the slot: cmd = gain * (slot - p), clipped by the environment. Uses no peer
+// information, so it is immune to the channel; its steady-state lag behind a slot moving at
+// cruise speed v is about v / gain.
+class ProportionalController final : public Controller {
+ public:
+  explicit ProportionalController(double gain = 5.0) : gain_(gain) {}
+  std::string name() const override { return "proportional"; }
+  Eigen::VectorXd Act(int, const Eigen::VectorXd& observation) const override {
+    return gain_ * observation.segment<2>(4);
+  }
+
+ private:
+  double gain_;
+};
+
+}  // namespace tif::sim
+
+#endif  // TIF_SIM_CONTROLLER_H_

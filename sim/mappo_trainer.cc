@@ -1,0 +1,349 @@
+#include "sim/mappo_trainer.h"
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "sim/episode_metrics.h"
+
+namespace tif::sim {
+namespace {
+
+uint64_t SplitMix64(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+uint64_t EpisodeSeed(uint64_t run_seed, int64_t episode) {
+  return SplitMix64(SplitMix64(run_seed) ^ static_cast<uint64_t>(episode));
+}
+
+// Runs fn(i) for i in [0, n) on up to `threads` threads, i assigned round-robin.
+template <typename Fn>
+void ParallelFor(int n, int threads, const Fn& fn) {
+  const int workers = std::max(1, std::min(n, threads));
+  if (workers == 1) {
+    for (int i = 0; i < n; ++i) fn(i);
+    return;
+  }
+  std::vector<std::thread> pool;
+  for (int w = 0; w < workers; ++w) {
+    pool.emplace_back([&, w] {
+      for (int i = w; i < n; i += workers) fn(i);
+    });
+  }
+  for (auto& t : pool) t.join();
+}
+
+constexpr double kHalfLog2Pi = 0.91893853320467274178;  // 0.5 * log(2 pi)
+
+}  // namespace
+
+struct MappoTrainer::AgentLearner {
+  Mlp actor;
+  Eigen::VectorXd log_std;
+  Mlp critic;
+  RunningNormalizer observation_normalizer;
+  RunningNormalizer state_normalizer;
+  RunningNormalizer value_normalizer;
+  Adam actor_optimizer;
+  Adam critic_optimizer;
+};
+
+struct MappoTrainer::EpisodeBuffer {
+  std::vector<Eigen::MatrixXd> observations;  // per agent, O x T, raw
+  std::vector<Eigen::MatrixXd> actions;       // per agent, 2 x T, Gaussian samples
+  std::vector<Eigen::VectorXd> log_probs;     // per agent, T
+  std::vector<Eigen::VectorXd> rewards;       // per agent, T
+  Eigen::MatrixXd states;                     // S x (T + 1); the last column bootstraps
+  EpisodeMetrics metrics;
+};
+
+absl::Status ValidateOptions(const MappoOptions& o) {
+  if (o.total_steps <= 0 || o.episodes_per_update <= 0 || o.epochs <= 0 || o.hidden_size <= 0 ||
+      o.threads <= 0) {
+    return absl::InvalidArgumentError(
+        "total_steps, episodes_per_update, epochs, hidden_size and threads must be positive");
+  }
+  if (!(o.learning_rate > 0) || !(o.gamma > 0 && o.gamma <= 1) ||
+      !(o.gae_lambda >= 0 && o.gae_lambda <= 1) || !(o.clip > 0)) {
+    return absl::InvalidArgumentError(
+        "expected learning_rate > 0, gamma in (0, 1], gae_lambda in [0, 1], clip > 0");
+  }
+  return absl::OkStatus();
+}
+
+MappoTrainer::MappoTrainer(const SwarmConfig& config, const MappoOptions& options)
+    : config_(config), options_(options) {}
+
+MappoTrainer::~MappoTrainer() = default;
+
+absl::StatusOr<std::unique_ptr<MappoTrainer>> MappoTrainer::Create(const SwarmConfig& config,
+                                                                   const MappoOptions& options) {
+  if (auto s = ValidateConfig(config); !s.ok()) return s;
+  if (auto s = ValidateOptions(options); !s.ok()) return s;
+  std::unique_ptr<MappoTrainer> trainer(new MappoTrainer(config, options));
+  const int obs = ObservationSize(config.num_agents);
+  const int state = StateSize(config.num_agents);
+  const std::vector<int> hidden = {options.hidden_size, options.hidden_size};
+  AdamOptions adam;
+  adam.learning_rate = options.learning_rate;
+  adam.max_grad_norm = options.max_grad_norm;
+  for (int i = 0; i < config.num_agents; ++i) {
+    const uint64_t seed = SplitMix64(options.seed * 1000003 + i);
+    auto actor = Mlp::Create({obs, hidden, kActionSize, Activation::kTanh, std::sqrt(2.0), 0.01},
+                             seed);
+    if (!actor.ok()) return actor.status();
+    auto critic = Mlp::Create({state, hidden, 1, Activation::kTanh, std::sqrt(2.0), 1.0},
+                              SplitMix64(seed));
+    if (!critic.ok()) return critic.status();
+    const int actor_params = actor->num_parameters() + kActionSize;
+    const int critic_params = critic->num_parameters();
+    trainer->learners_.push_back(std::make_unique<AgentLearner>(AgentLearner{
+        *std::move(actor), Eigen::VectorXd::Constant(kActionSize, options.initial_log_std),
+        *std::move(critic), RunningNormalizer(obs), RunningNormalizer(state),
+        RunningNormalizer(1, 1e12), Adam(actor_params, adam), Adam(critic_params, adam)}));
+  }
+  for (int w = 0; w < std::min(options.threads, options.episodes_per_update); ++w) {
+    auto env = SwarmEnv::Create(config);
+    if (!env.ok()) return env.status();
+    trainer->envs_.push_back(*std::move(env));
+  }
+  return trainer;
+}
+
+int MappoTrainer::total_updates() const {
+  const int64_t per_update = int64_t{options_.episodes_per_update} * config_.max_steps;
+  return static_cast<int>((options_.total_steps + per_update - 1) / per_update);
+}
+
+absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
+                                          EpisodeBuffer& out) const {
+  const int n = config_.num_agents;
+  const int horizon = config_.max_steps;
+  const uint64_t seed = EpisodeSeed(options_.seed, episode_index);
+  auto observations = env.Reset(seed);
+  if (!observations.ok()) return observations.status();
+  std::mt19937_64 rng(SplitMix64(seed));
+  std::normal_distribution<double> normal(0.0, 1.0);
+
+  out.observations.assign(n, Eigen::MatrixXd(env.observation_size(), horizon));
+  out.actions.assign(n, Eigen::MatrixXd(kActionSize, horizon));
+  out.log_probs.assign(n, Eigen::VectorXd(horizon));
+  out.rewards.assign(n, Eigen::VectorXd(horizon));
+  out.states.resize(env.state_size(), horizon + 1);
+  EpisodeMetricsAccumulator metrics(config_);
+  std::vector<Eigen::VectorXd> commands(n);
+  for (int t = 0; t < horizon; ++t) {
+    out.states.col(t) = env.State();
+    for (int i = 0; i < n; ++i) {
+      const AgentLearner& l = *learners_[i];
+      const Eigen::VectorXd& o = (*observations)[i];
+      out.observations[i].col(t) = o;
+      const Eigen::VectorXd mean = l.actor.Predict(l.observation_normalizer.Normalize(o));
+      Eigen::VectorXd a(kActionSize);
+      double log_prob = 0;
+      for (int d = 0; d < kActionSize; ++d) {
+        const double eps = normal(rng);
+        a(d) = mean(d) + std::exp(l.log_std(d)) * eps;
+        log_prob += -0.5 * eps * eps - l.log_std(d) - kHalfLog2Pi;
+      }
+      out.actions[i].col(t) = a;
+      out.log_probs[i](t) = log_prob;
+      commands[i] = config_.max_speed * a;
+    }
+    auto step = env.Step(commands);
+    if (!step.ok()) return step.status();
+    for (int i = 0; i < n; ++i) out.rewards[i](t) = step->rewards[i];
+    metrics.Observe(env, *step);
+    *observations = std::move(step->observations);
+  }
+  out.states.col(horizon) = env.State();
+  out.metrics = metrics.Finish();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
+  const auto started = std::chrono::steady_clock::now();
+  const int n = config_.num_agents;
+  const int horizon = config_.max_steps;
+  const int episodes = options_.episodes_per_update;
+  const int batch = episodes * horizon;
+
+  // Rollouts: worker w owns envs_[w] and plays episodes w, w + W, ...
+  std::vector<EpisodeBuffer> buffers(episodes);
+  std::vector<absl::Status> statuses(episodes);
+  const int workers = static_cast<int>(envs_.size());
+  ParallelFor(workers, workers, [&](int w) {
+    for (int e = w; e < episodes; e += workers) {
+      statuses[e] = CollectEpisode(*envs_[w], episodes_ + e, buffers[e]);
+    }
+  });
+  for (const auto& s : statuses) {
+    if (!s.ok()) return s;
+  }
+
+  const double progress = static_cast<double>(update_) / std::max(1, total_updates());
+  const double lr = options_.learning_rate *
+                    (1.0 - (1.0 - options_.final_learning_rate_fraction) * progress);
+
+  ParallelFor(n, options_.threads, [&](int i) {
+    AgentLearner& l = *learners_[i];
+    l.actor_optimizer.set_learning_rate(lr);
+    l.critic_optimizer.set_learning_rate(lr);
+    Eigen::MatrixXd raw_obs(ObservationSize(n), batch);
+    Eigen::MatrixXd actions(kActionSize, batch);
+    Eigen::VectorXd old_log_probs(batch);
+    Eigen::MatrixXd raw_states(StateSize(n), batch);
+    Eigen::VectorXd advantages(batch);
+    Eigen::VectorXd returns(batch);
+    Eigen::VectorXd values(batch);
+    for (int e = 0; e < episodes; ++e) {
+      const EpisodeBuffer& b = buffers[e];
+      const int offset = e * horizon;
+      raw_obs.middleCols(offset, horizon) = b.observations[i];
+      actions.middleCols(offset, horizon) = b.actions[i];
+      old_log_probs.segment(offset, horizon) = b.log_probs[i];
+      raw_states.middleCols(offset, horizon) = b.states.leftCols(horizon);
+      // Values of every state of the episode plus the bootstrap state after truncation.
+      const Eigen::MatrixXd v_norm = l.critic.Forward(l.state_normalizer.Normalize(b.states));
+      const Eigen::MatrixXd v = l.value_normalizer.Denormalize(v_norm);
+      double gae = 0;
+      for (int t = horizon - 1; t >= 0; --t) {
+        // Truncation is not termination: the value of the final state is bootstrapped.
+        const double delta = b.rewards[i](t) + options_.gamma * v(0, t + 1) - v(0, t);
+        gae = delta + options_.gamma * options_.gae_lambda * gae;
+        advantages(offset + t) = gae;
+        values(offset + t) = v(0, t);
+      }
+    }
+    returns = advantages + values;
+    l.value_normalizer.Update(returns.transpose());
+    const Eigen::RowVectorXd targets = l.value_normalizer.Normalize(returns.transpose());
+    const Eigen::RowVectorXd old_values = l.value_normalizer.Normalize(values.transpose());
+    const double adv_mean = advantages.mean();
+    const double adv_std =
+        std::sqrt((advantages.array() - adv_mean).square().mean()) + 1e-8;
+    const Eigen::VectorXd adv = (advantages.array() - adv_mean) / adv_std;
+
+    const Eigen::MatrixXd obs = l.observation_normalizer.Normalize(raw_obs);
+    const Eigen::MatrixXd states = l.state_normalizer.Normalize(raw_states);
+    const int actor_params = l.actor.num_parameters();
+    Eigen::VectorXd actor_theta(actor_params + kActionSize);
+    Eigen::VectorXd critic_theta;
+    MlpCache cache;
+    for (int epoch = 0; epoch < options_.epochs; ++epoch) {
+      // Actor: clipped surrogate plus entropy bonus.
+      const Eigen::MatrixXd mean = l.actor.Forward(obs, &cache);
+      const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
+      Eigen::MatrixXd grad_mean(kActionSize, batch);
+      Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(kActionSize);
+      for (int b = 0; b < batch; ++b) {
+        double log_prob = 0;
+        for (int d = 0; d < kActionSize; ++d) {
+          const double diff = actions(d, b) - mean(d, b);
+          log_prob += -0.5 * diff * diff * inv_var(d) - l.log_std(d) - kHalfLog2Pi;
+        }
+        const double ratio = std::exp(log_prob - old_log_probs(b));
+        const bool clipped = (adv(b) > 0 && ratio > 1 + options_.clip) ||
+                             (adv(b) < 0 && ratio < 1 - options_.clip);
+        const double w = clipped ? 0.0 : -ratio * adv(b) / batch;  // d loss / d log_prob
+        for (int d = 0; d < kActionSize; ++d) {
+          const double diff = actions(d, b) - mean(d, b);
+          grad_mean(d, b) = w * diff * inv_var(d);
+          grad_log_std(d) += w * (diff * diff * inv_var(d) - 1.0);
+        }
+      }
+      grad_log_std.array() -= options_.entropy_coef;
+      Eigen::VectorXd actor_grad(actor_params + kActionSize);
+      actor_grad << l.actor.Backward(cache, grad_mean), grad_log_std;
+      actor_theta << l.actor.GetParameters(), l.log_std;
+      l.actor_optimizer.Step(actor_grad, actor_theta);
+      l.actor.SetParameters(actor_theta.head(actor_params));
+      l.log_std = actor_theta.tail(kActionSize);
+
+      // Critic: clipped value loss on normalised returns.
+      const Eigen::MatrixXd v = l.critic.Forward(states, &cache);
+      Eigen::MatrixXd grad_v(1, batch);
+      for (int b = 0; b < batch; ++b) {
+        const double change = v(0, b) - old_values(b);
+        const double clipped_v =
+            old_values(b) + std::clamp(change, -options_.value_clip, options_.value_clip);
+        const double err = v(0, b) - targets(b);
+        const double err_clipped = clipped_v - targets(b);
+        double g;
+        if (err * err >= err_clipped * err_clipped) {
+          g = err;
+        } else {
+          g = std::abs(change) < options_.value_clip ? err_clipped : 0.0;
+        }
+        grad_v(0, b) = g / batch;
+      }
+      critic_theta = l.critic.GetParameters();
+      l.critic_optimizer.Step(l.critic.Backward(cache, grad_v), critic_theta);
+      l.critic.SetParameters(critic_theta);
+    }
+    // Normalisers follow the data only after the update, so that the update saw the same inputs
+    // the actions were sampled from.
+    l.observation_normalizer.Update(raw_obs);
+    l.state_normalizer.Update(raw_states);
+  });
+
+  TrainingProgress p;
+  for (const EpisodeBuffer& b : buffers) {
+    p.mean_episode_return += b.metrics.total_reward / n;
+    p.mean_formation_error += b.metrics.mean_formation_error;
+    p.steady_formation_error += b.metrics.steady_formation_error;
+    p.collision_free_fraction += b.metrics.collisions == 0 ? 1.0 : 0.0;
+  }
+  p.mean_episode_return /= episodes;
+  p.mean_formation_error /= episodes;
+  p.steady_formation_error /= episodes;
+  p.collision_free_fraction /= episodes;
+  for (const auto& l : learners_) p.policy_std += l->log_std.array().exp().mean() / n;
+  ++update_;
+  episodes_ += episodes;
+  steps_ += batch;
+  elapsed_seconds_ +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  p.update = update_;
+  p.total_updates = total_updates();
+  p.steps = steps_;
+  p.elapsed_seconds = elapsed_seconds_;
+  p.steps_per_second = steps_ / std::max(elapsed_seconds_, 1e-9);
+  return p;
+}
+
+absl::Status MappoTrainer::Train(const std::function<void(const TrainingProgress&)>& on_update) {
+  while (update_ < total_updates()) {
+    auto p = Update();
+    if (!p.ok()) return p.status();
+    if (on_update) on_update(*p);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TrainingProgress> MappoTrainer::RunUpdates(int count) {
+  TrainingProgress last;
+  for (int k = 0; k < count; ++k) {
+    auto p = Update();
+    if (!p.ok()) return p.status();
+    last = *p;
+  }
+  return last;
+}
+
+MappoPolicy MappoTrainer::Policy() const {
+  std::vector<Actor> actors;
+  for (const auto& l : learners_) {
+    actors.push_back(Actor{l->observation_normalizer, l->actor, l->log_std});
+  }
+  return MappoPolicy(std::move(actors), config_.max_speed);
+}
+
+}  // namespace tif::sim

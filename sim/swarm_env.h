@@ -1,0 +1,190 @@
+// A 2D swarm of N drones flying a V formation toward a mission endpoint, in the style of
+// PettingZoo's ParallelEnv: Reset(seed) -> observations; Step(actions) -> observations, rewards,
+// terminations, truncations, infos, all per agent.
+//
+// Dynamics. Each step drone i applies its commanded velocity (vx, vy), scaled down to at most
+// max_speed in norm, for dt seconds: v <- clip(cmd), p <- p + v * dt.
+//
+// Mission. On reset a mission start S is drawn uniformly in [-world_extent, world_extent]^2, a
+// heading uniformly on the circle and an endpoint E at a distance uniform in
+// [endpoint_min_distance, endpoint_max_distance] along it. A virtual formation reference moves
+// from S toward E at cruise_speed and stops at E. Drone i's slot is reference + R(heading) * o_i,
+// with o_i the V-formation offsets (formation.h). Drones start at rest, uniformly in a square
+// around the slots' centroid (half-width start_spread * sqrt(N / 3)), at least
+// min_start_separation apart, so normal operation has a convergence phase and real variance.
+//
+// Messages (what each drone broadcasts every step, layout fixed): [x, y, vx, vy].
+//
+// Observation of drone i, size 8 + 2 (N - 1) (the paper's section 4.1):
+//   [0, 2)  own absolute position (x, y)
+//   [2, 4)  own velocity (vx, vy)
+//   [4, 6)  slot_i - p_i: relative position of the formation slot
+//   [6, 8)  E - p_i: relative position of the mission endpoint
+//   [8 + 2m, 10 + 2m)  received position of the m-th peer minus p_i, peers in increasing id
+//           order skipping i. Only this block comes from messages (through the channel).
+//
+// Global state for the centralised critics, size 6 N + 3 (positions relative to the formation
+// reference so the critics never see absolute coordinates):
+//   [6j, 6j + 6)  for every drone j: p_j - ref, v_j, slot_j - p_j
+//   [6N, 6N + 2)  E - ref;   [6N + 2]  step / max_steps
+//
+// Reward of drone i after a step (the paper's section 4.2.4), each term recorded in the infos:
+//   target      (e_prev - e) / (max_speed * dt),  e = |slot_i - p_i|: potential-based shaping,
+//               in about [-1.5, 1.5]
+//   alignment   (v_i . u / max_speed) * min(1, e / alignment_radius), u the unit vector to the
+//               slot: fly toward the slot while far from it, and no jitter once on it
+//   cohesion    -min(2, mean_j |(p_i - p_j) - (slot_i - slot_j)| / spacing): relative-position
+//               error to the other drones
+//   collision   -1 when any other drone is within safety_distance, else 0 (sparse, bounded)
+//   control     -(|cmd_i| / max_speed)^2 on the applied command
+//   r = w_target * target + w_alignment * alignment + w_cohesion * cohesion
+//       + w_collision * collision + w_control * control,   with w_collision = 5.0.
+// Episodes never terminate early; they are truncated at max_steps.
+#ifndef TIF_SIM_SWARM_ENV_H_
+#define TIF_SIM_SWARM_ENV_H_
+
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "sim/channel.h"
+#include "sim/formation.h"
+
+namespace tif::sim {
+
+struct RewardWeights {
+  double target = 1.0;
+  double alignment = 0.2;
+  double cohesion = 0.5;
+  double collision = 5.0;
+  double control = 0.05;
+};
+
+struct SwarmConfig {
+  int num_agents = 3;
+  double dt = 0.1;              // s
+  double max_speed = 2.0;       // m/s
+  int max_steps = 200;
+  double spacing = 2.0;         // m between adjacent slots on a wing
+  double wing_half_angle_deg = 35.0;
+  double cruise_speed = 1.0;    // m/s of the formation reference
+  double endpoint_min_distance = 12.0;  // m from S
+  double endpoint_max_distance = 30.0;
+  double world_extent = 50.0;   // S is drawn in [-extent, extent]^2
+  double start_spread = 3.0;    // m, half-width of the start square for 3 drones
+  double min_start_separation = 1.0;
+  double safety_distance = 0.8;     // collision penalty inside this distance
+  double collision_distance = 0.3;  // counted as a collision in the metrics
+  double alignment_radius = 0.5;
+  RewardWeights weights;
+};
+
+absl::Status ValidateConfig(const SwarmConfig& config);
+
+constexpr int kMessageSize = 4;  // [x, y, vx, vy]
+constexpr int kActionSize = 2;   // commanded (vx, vy)
+
+inline int ObservationSize(int num_agents) { return 8 + 2 * (num_agents - 1); }
+inline int StateSize(int num_agents) { return 6 * num_agents + 3; }
+
+struct RewardTerms {
+  double target = 0, alignment = 0, cohesion = 0, collision = 0, control = 0;
+};
+
+struct AgentInfo {
+  RewardTerms terms;
+  double formation_error = 0;  // |slot_i - p_i| after the step
+  Inbox inbox;                 // what the drone received this step (after any filter)
+};
+
+struct StepResult {
+  std::vector<Eigen::VectorXd> observations;
+  std::vector<double> rewards;
+  std::vector<bool> terminations;
+  std::vector<bool> truncations;
+  std::vector<AgentInfo> infos;
+};
+
+// Placed between the channel and the observation: may rewrite a receiver's inbox (the trust
+// filter). Called once per receiver per step, step 0 (reset) included.
+class InboxFilter {
+ public:
+  virtual ~InboxFilter() = default;
+  virtual absl::Status Filter(int step, int receiver, Inbox& inbox) = 0;
+};
+
+// Not thread-safe; one instance per rollout worker.
+class SwarmEnv {
+ public:
+  // INVALID_ARGUMENT when the config is out of range. A null channel means CleanChannel.
+  static absl::StatusOr<std::unique_ptr<SwarmEnv>> Create(const SwarmConfig& config,
+                                                          std::unique_ptr<Channel> channel = {});
+
+  const SwarmConfig& config() const { return config_; }
+  int num_agents() const { return config_.num_agents; }
+  std::vector<std::string> agents() const;
+  int observation_size() const { return ObservationSize(config_.num_agents); }
+  int state_size() const { return StateSize(config_.num_agents); }
+  int action_size() const { return kActionSize; }
+
+  // Not owned; must outlive the env or be reset to null. Null removes the filter.
+  void set_inbox_filter(InboxFilter* filter) { filter_ = filter; }
+  Channel& channel() { return *channel_; }
+
+  // Same seed, same episode, bit for bit. Returns per-agent observations (infos of step 0 are
+  // available from last_infos()).
+  absl::StatusOr<std::vector<Eigen::VectorXd>> Reset(uint64_t seed);
+  // REQUIRES: Reset was called. INVALID_ARGUMENT for a wrong number or size of actions or
+  // non-finite values; FAILED_PRECONDITION after truncation.
+  absl::StatusOr<StepResult> Step(const std::vector<Eigen::VectorXd>& actions);
+
+  Eigen::VectorXd State() const;
+  const std::vector<AgentInfo>& last_infos() const { return infos_; }
+
+  // Ground truth, for metrics and tests.
+  int step() const { return step_; }
+  const std::vector<Eigen::Vector2d>& positions() const { return positions_; }
+  const std::vector<Eigen::Vector2d>& velocities() const { return velocities_; }
+  std::vector<Eigen::Vector2d> Slots() const;
+  const Eigen::Vector2d& endpoint() const { return endpoint_; }
+  const Eigen::Vector2d& heading() const { return heading_; }
+  Eigen::Vector2d Reference() const;
+
+  // Test hook: places the drones (at rest) and the mission, then rebuilds observations.
+  absl::StatusOr<std::vector<Eigen::VectorXd>> SetStateForTest(
+      const std::vector<Eigen::Vector2d>& positions, const std::vector<Eigen::Vector2d>& velocities,
+      const Eigen::Vector2d& start, const Eigen::Vector2d& endpoint, int step);
+
+ private:
+  SwarmEnv(const SwarmConfig& config, std::unique_ptr<Channel> channel);
+
+  absl::Status Communicate(std::vector<Eigen::VectorXd>& observations);
+  Eigen::VectorXd Observe(int i, const Inbox& inbox) const;
+  // The potential of the target term: |slot_i - p_i| at the current step.
+  void RecordFormationErrors();
+  RewardTerms ComputeReward(int i, double previous_error, const Eigen::Vector2d& command,
+                            const std::vector<Eigen::Vector2d>& slots) const;
+
+  SwarmConfig config_;
+  std::unique_ptr<Channel> channel_;
+  InboxFilter* filter_ = nullptr;
+  std::vector<Eigen::Vector2d> offsets_;  // formation frame
+
+  int step_ = -1;
+  Eigen::Vector2d start_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d endpoint_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d heading_ = Eigen::Vector2d::UnitX();
+  double mission_length_ = 0;
+  std::vector<Eigen::Vector2d> positions_;
+  std::vector<Eigen::Vector2d> velocities_;
+  std::vector<AgentInfo> infos_;
+};
+
+}  // namespace tif::sim
+
+#endif  // TIF_SIM_SWARM_ENV_H_

@@ -1,0 +1,18 @@
+include(GoogleTest)
+
+# One test binary per layer keeps link times down on 2 cores.
+function(tif_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gmock GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+tif_test(models_test
+  SOURCES models/mlp_test.cc
+  LIBS tif_models)
+
+tif_test(sim_test
+  SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc
+  LIBS tif_sim tif_models tif_common)

@@ -1,0 +1,147 @@
+#include <cstring>
+#include <filesystem>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "models/byte_io.h"
+#include "sim/evaluation.h"
+#include "sim/mappo_policy.h"
+#include "sim/mappo_trainer.h"
+#include "tests/testing/status_matchers.h"
+
+namespace tif::sim {
+namespace {
+
+using ::testing::HasSubstr;
+using ::tif::testing::StatusIs;
+
+MappoOptions SmallRun() {
+  MappoOptions o;
+  o.total_steps = 1'000'000;
+  o.episodes_per_update = 2;
+  o.epochs = 10;
+  o.seed = 3;
+  return o;
+}
+
+double MeanReturn(const MappoPolicy& policy, const SwarmConfig& config) {
+  auto metrics = RunEpisodes(config, policy, {}, 8, 500);
+  EXPECT_TRUE(metrics.ok());
+  return Summarize("p", "clean", *metrics, config.num_agents).episode_return.mean;
+}
+
+TEST(MappoTrainerTest, ShortTrainingRunImprovesTheReturn) {
+  SwarmConfig config;
+  auto trainer = MappoTrainer::Create(config, SmallRun());
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  const double before = MeanReturn((*trainer)->Policy(), config);
+  auto progress = (*trainer)->RunUpdates(40);
+  ASSERT_TRUE(progress.ok()) << progress.status();
+  const double after = MeanReturn((*trainer)->Policy(), config);
+  EXPECT_GT(after, before + 50.0) << "before " << before << " after " << after;
+  EXPECT_EQ(progress->steps, 40 * 2 * 200);
+}
+
+TEST(MappoTrainerTest, ResultDoesNotDependOnThreadCount) {
+  SwarmConfig config;
+  MappoOptions one = SmallRun();
+  one.threads = 1;
+  MappoOptions two = SmallRun();
+  two.threads = 2;
+  auto a = MappoTrainer::Create(config, one);
+  auto b = MappoTrainer::Create(config, two);
+  ASSERT_TRUE((*a)->RunUpdates(3).ok());
+  ASSERT_TRUE((*b)->RunUpdates(3).ok());
+  EXPECT_EQ((*a)->Policy().ToBytes(), (*b)->Policy().ToBytes());
+}
+
+TEST(MappoTrainerTest, RejectsBadOptions) {
+  MappoOptions o;
+  o.epochs = 0;
+  EXPECT_THAT(MappoTrainer::Create(SwarmConfig{}, o), StatusIs(absl::StatusCode::kInvalidArgument));
+  o = MappoOptions{};
+  o.gamma = 1.5;
+  EXPECT_THAT(MappoTrainer::Create(SwarmConfig{}, o), StatusIs(absl::StatusCode::kInvalidArgument));
+}
+
+class PolicyFileTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto trainer = MappoTrainer::Create(config_, SmallRun());
+    ASSERT_TRUE(trainer.ok());
+    ASSERT_TRUE((*trainer)->RunUpdates(2).ok());
+    policy_ = std::make_unique<MappoPolicy>((*trainer)->Policy());
+    bytes_ = policy_->ToBytes();
+  }
+  SwarmConfig config_;
+  std::unique_ptr<MappoPolicy> policy_;
+  std::string bytes_;
+};
+
+TEST_F(PolicyFileTest, SaveLoadRoundTripGivesIdenticalActions) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "tif_policy_roundtrip.tifp").string();
+  TIF_ASSERT_OK(policy_->SaveFile(path));
+  auto loaded = MappoPolicy::LoadFile(path);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  std::filesystem::remove(path);
+  TIF_EXPECT_OK(loaded->CheckCompatible(config_));
+  auto env = SwarmEnv::Create(config_);
+  auto obs = (*env)->Reset(9);
+  for (int t = 0; t < 20; ++t) {
+    std::vector<Eigen::VectorXd> actions;
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::VectorXd a = policy_->Act(i, (*obs)[i]);
+      EXPECT_EQ(a, loaded->Act(i, (*obs)[i]));  // bit-identical
+      actions.push_back(a);
+    }
+    auto step = (*env)->Step(actions);
+    *obs = step->observations;
+  }
+}
+
+TEST_F(PolicyFileTest, TruncatedFileIsDataLoss) {
+  for (size_t cut : {size_t{0}, size_t{5}, bytes_.size() / 2, bytes_.size() - 1}) {
+    EXPECT_THAT(MappoPolicy::FromBytes(bytes_.substr(0, cut)),
+                StatusIs(absl::StatusCode::kDataLoss))
+        << "cut at " << cut;
+  }
+}
+
+TEST_F(PolicyFileTest, FlippedByteIsDataLoss) {
+  std::string corrupt = bytes_;
+  corrupt[corrupt.size() / 3] ^= 0x40;
+  EXPECT_THAT(MappoPolicy::FromBytes(corrupt),
+              StatusIs(absl::StatusCode::kDataLoss, HasSubstr("checksum")));
+}
+
+TEST_F(PolicyFileTest, WrongVersionIsFailedPrecondition) {
+  ASSERT_TRUE(OpenSealed(bytes_, "policy").ok());
+  std::string body = bytes_.substr(0, bytes_.size() - 8);
+  const uint32_t version = 99;
+  std::memcpy(body.data() + 6, &version, 4);  // right after the 6-byte magic
+  EXPECT_THAT(MappoPolicy::FromBytes(SealWithChecksum(body)),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("version 99")));
+}
+
+TEST_F(PolicyFileTest, WrongMagicIsInvalidArgument) {
+  std::string body = bytes_.substr(0, bytes_.size() - 8);
+  body[0] = 'X';
+  EXPECT_THAT(MappoPolicy::FromBytes(SealWithChecksum(body)),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("magic")));
+}
+
+TEST_F(PolicyFileTest, WrongSwarmSizeIsInvalidArgument) {
+  SwarmConfig four;
+  four.num_agents = 4;
+  EXPECT_THAT(policy_->CheckCompatible(four),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("3 drones")));
+}
+
+TEST_F(PolicyFileTest, MissingFileIsNotFound) {
+  EXPECT_THAT(MappoPolicy::LoadFile("/nonexistent/dir/policy.tifp"),
+              StatusIs(absl::StatusCode::kNotFound));
+}
+
+}  // namespace
+}  // namespace tif::sim
