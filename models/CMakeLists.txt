@@ -1,8 +1,17 @@
 # The numeric core: Eigen and Abseil only (DESIGN.md).
 add_library(tif_models
+  autoencoder.cc
   byte_io.cc
+  detector.cc
+  features.cc
+  isolation_forest.cc
+  knn_index.cc
+  lof.cc
+  message_schema.cc
   mlp.cc
   running_normalizer.cc
 )
 target_include_directories(tif_models PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tif_models PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)
+find_package(Threads REQUIRED)
+target_link_libraries(tif_models PRIVATE Threads::Threads)

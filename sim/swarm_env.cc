@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "absl/strings/str_cat.h"
@@ -195,15 +196,15 @@ RewardTerms SwarmEnv::ComputeReward(int i, double previous_error, const Eigen::V
                   std::min(1.0, error / config_.alignment_radius);
   }
   double cohesion = 0;
-  bool too_close = false;
+  double closest = std::numeric_limits<double>::infinity();
   for (int j = 0; j < n; ++j) {
     if (j == i) continue;
     const Eigen::Vector2d actual = positions_[i] - positions_[j];
     cohesion += (actual - (slots[i] - slots[j])).norm();
-    if (actual.norm() < config_.safety_distance) too_close = true;
+    closest = std::min(closest, actual.norm());
   }
   t.cohesion = -std::min(2.0, cohesion / (n - 1) / config_.spacing);
-  t.collision = too_close ? -1.0 : 0.0;
+  t.collision = closest < config_.safety_distance ? -(1.0 - closest / config_.safety_distance) : 0.0;
   t.control = -command.squaredNorm() / (config_.max_speed * config_.max_speed);
   return t;
 }

@@ -35,7 +35,9 @@
 //               slot: fly toward the slot while far from it, and no jitter once on it
 //   cohesion    -min(2, mean_j |(p_i - p_j) - (slot_i - slot_j)| / spacing): relative-position
 //               error to the other drones
-//   collision   -1 when any other drone is within safety_distance, else 0 (sparse, bounded)
+//   collision   -(1 - d / safety_distance) when the closest other drone is at d < safety_distance,
+//               else 0: zero in normal flight, bounded in [-1, 0], and graded so that the
+//               policy learns which way is away
 //   control     -(|cmd_i| / max_speed)^2 on the applied command
 //   r = w_target * target + w_alignment * alignment + w_cohesion * cohesion
 //       + w_collision * collision + w_control * control,   with w_collision = 5.0.
@@ -78,7 +80,7 @@ struct SwarmConfig {
   double world_extent = 50.0;   // S is drawn in [-extent, extent]^2
   double start_spread = 3.0;    // m, half-width of the start square for 3 drones
   double min_start_separation = 1.0;
-  double safety_distance = 0.8;     // collision penalty inside this distance
+  double safety_distance = 1.0;     // collision penalty inside this distance
   double collision_distance = 0.3;  // counted as a collision in the metrics
   double alignment_radius = 0.5;
   RewardWeights weights;

@@ -6,12 +6,13 @@ function(tif_test name)
   add_executable(${name} ${T_SOURCES})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE TIF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 tif_test(models_test
-  SOURCES models/mlp_test.cc
-  LIBS tif_models)
+  SOURCES models/mlp_test.cc models/lof_test.cc
+  LIBS tif_models tif_common)
 
 tif_test(sim_test
   SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc

@@ -149,9 +149,10 @@ TEST_F(HandMadeStateTest, AlignmentFadesNearTheSlotAndCollisionInsideSafetyDista
   ASSERT_TRUE(step.ok());
   EXPECT_NEAR(step->infos[0].formation_error, 0.25, 1e-12);
   EXPECT_NEAR(step->infos[0].terms.alignment, 0.5 * 0.25 / 0.5, 1e-12);
-  // The drones are 0.51 m apart, inside the 0.8 m safety distance: both are penalised.
-  EXPECT_EQ(step->infos[0].terms.collision, -1.0);
-  EXPECT_EQ(step->infos[1].terms.collision, -1.0);
+  // The drones are 0.5154 m apart, inside the 1.0 m safety distance: both are penalised.
+  const double d = (Eigen::Vector2d(-0.15, 0) - Eigen::Vector2d(-0.25, 0.5)).norm();
+  EXPECT_NEAR(step->infos[0].terms.collision, -(1.0 - d / 1.0), 1e-12);
+  EXPECT_NEAR(step->infos[1].terms.collision, -(1.0 - d / 1.0), 1e-12);
 }
 
 TEST_F(HandMadeStateTest, CommandsAreClippedToMaxSpeed) {

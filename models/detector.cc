@@ -1,0 +1,64 @@
+#include "models/detector.h"
+
+#include "absl/strings/str_cat.h"
+#include "models/autoencoder.h"
+#include "models/isolation_forest.h"
+#include "models/lof.h"
+
+namespace tif {
+
+std::string DetectorKindName(DetectorKind kind) {
+  switch (kind) {
+    case DetectorKind::kLof:
+      return "lof";
+    case DetectorKind::kIsolationForest:
+      return "iforest";
+    case DetectorKind::kAutoencoder:
+      return "autoencoder";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name) {
+  for (DetectorKind k :
+       {DetectorKind::kLof, DetectorKind::kIsolationForest, DetectorKind::kAutoencoder}) {
+    if (DetectorKindName(k) == name) return k;
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown detector kind '", name, "', expected lof, iforest or autoencoder"));
+}
+
+Eigen::VectorXd Detector::ScoreSamples(const Eigen::MatrixXd& x) const {
+  Eigen::VectorXd scores(x.rows());
+  Eigen::VectorXd row(x.cols());
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    row = x.row(i).transpose();
+    scores(i) = ScoreSample(row);
+  }
+  return scores;
+}
+
+absl::StatusOr<std::unique_ptr<Detector>> DeserializeDetector(ByteReader& reader) {
+  auto kind = reader.U32();
+  if (!kind.ok()) return kind.status();
+  switch (static_cast<DetectorKind>(*kind)) {
+    case DetectorKind::kLof: {
+      auto d = Lof::Deserialize(reader);
+      if (!d.ok()) return d.status();
+      return std::unique_ptr<Detector>(*std::move(d));
+    }
+    case DetectorKind::kIsolationForest: {
+      auto d = IsolationForest::Deserialize(reader);
+      if (!d.ok()) return d.status();
+      return std::unique_ptr<Detector>(*std::move(d));
+    }
+    case DetectorKind::kAutoencoder: {
+      auto d = Autoencoder::Deserialize(reader);
+      if (!d.ok()) return d.status();
+      return std::unique_ptr<Detector>(*std::move(d));
+    }
+  }
+  return reader.Error(absl::StrCat("unknown detector kind code ", *kind));
+}
+
+}  // namespace tif

@@ -1,0 +1,49 @@
+// The one interface of the three unsupervised detectors (LOF, Isolation Forest, autoencoder).
+//
+// Convention, as scikit-learn's score_samples: higher scores are more normal. A detector's
+// `offset` is the score at its contamination percentile on its training data (scikit-learn's
+// offset_); the trust decision made by the filter uses a threshold that is this offset or one
+// calibrated on held-out baseline data (detector_pipeline.h): trusted iff score >= threshold.
+#ifndef TIF_MODELS_DETECTOR_H_
+#define TIF_MODELS_DETECTOR_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "models/byte_io.h"
+
+namespace tif {
+
+enum class DetectorKind : uint32_t { kLof = 0, kIsolationForest = 1, kAutoencoder = 2 };
+
+std::string DetectorKindName(DetectorKind kind);  // "lof", "iforest", "autoencoder"
+// INVALID_ARGUMENT listing the valid names.
+absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name);
+
+// Fitted detectors are immutable and shared as std::shared_ptr<const Detector>; every method is
+// safe to call concurrently.
+class Detector {
+ public:
+  virtual ~Detector() = default;
+  virtual DetectorKind kind() const = 0;
+  virtual int dimension() const = 0;
+  // REQUIRES: x.size() == dimension(), finite.
+  virtual double ScoreSample(const Eigen::VectorXd& x) const = 0;
+  // Training-data score at the contamination percentile (scikit-learn's offset_).
+  virtual double offset() const = 0;
+  virtual size_t MemoryBytes() const = 0;
+  virtual void Serialize(ByteWriter& writer) const = 0;
+
+  // Scores of every row of x (n x dimension()).
+  Eigen::VectorXd ScoreSamples(const Eigen::MatrixXd& x) const;
+};
+
+// Reads a detector written by Serialize (the kind tag comes first).
+absl::StatusOr<std::unique_ptr<Detector>> DeserializeDetector(ByteReader& reader);
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_DETECTOR_H_

@@ -1,0 +1,188 @@
+#include "models/lof.h"
+
+#include <algorithm>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "models/percentile.h"
+
+namespace tif {
+namespace {
+
+constexpr double kLrdEpsilon = 1e-10;  // scikit-learn's term in lrd's denominator
+
+absl::Status ValidateFitInput(const Eigen::MatrixXd& x, const LofOptions& o) {
+  if (o.n_neighbors < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("n_neighbors is ", o.n_neighbors, ", expected >= 1"));
+  }
+  if (!(o.contamination > 0 && o.contamination <= 0.5)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("contamination is ", o.contamination, ", expected (0, 0.5]"));
+  }
+  if (x.rows() < o.n_neighbors + 1) {
+    return absl::InvalidArgumentError(absl::StrCat("baseline has ", x.rows(),
+                                                   " vectors, LOF with n_neighbors ",
+                                                   o.n_neighbors, " needs at least ",
+                                                   o.n_neighbors + 1));
+  }
+  if (x.cols() < 1) return absl::InvalidArgumentError("baseline vectors have no features");
+  if (!x.allFinite()) return absl::InvalidArgumentError("baseline holds NaN or Inf values");
+  return absl::OkStatus();
+}
+
+template <typename Fn>
+void ParallelRange(int n, int threads, const Fn& fn) {
+  const int workers = std::max(1, std::min(threads, n / 256 + 1));
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) {
+    pool.emplace_back([&, w] { fn(n * w / workers, n * (w + 1) / workers); });
+  }
+  fn(0, n / workers);
+  for (auto& t : pool) t.join();
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Lof>> Lof::Fit(const Eigen::MatrixXd& x, const LofOptions& options) {
+  if (auto s = ValidateFitInput(x, options); !s.ok()) return s;
+  const Eigen::MatrixXd points = x.transpose();
+  auto tree = KdTree::Build(points);
+  if (!tree.ok()) return tree.status();
+  const int n = static_cast<int>(x.rows());
+  const int k = std::max(1, std::min(options.n_neighbors, n - 1));
+  std::unique_ptr<Lof> lof(new Lof(*std::move(tree), k));
+  lof->contamination_ = options.contamination;
+  if (auto s = lof->ComputeTrainingStatistics(points, options); !s.ok()) return s;
+  return lof;
+}
+
+absl::Status Lof::ComputeTrainingStatistics(const Eigen::MatrixXd& points,
+                                            const LofOptions& options) {
+  const int n = static_cast<int>(points.cols());
+  const int k = k_;
+  // Neighbours of every training point among the others (k of them, row-major n x k).
+  std::vector<int> neighbors(static_cast<size_t>(n) * k);
+  std::vector<double> distances(static_cast<size_t>(n) * k);
+  ParallelRange(n, options.threads, [&](int begin, int end) {
+    std::vector<Neighbor> found;
+    for (int i = begin; i < end; ++i) {
+      tree_.Query(points.col(i).data(), k + 1, &found);
+      // Drop the point itself; if it is not among the k + 1 (more than k duplicates), drop the
+      // first neighbour instead, as scikit-learn does.
+      int drop = 0;
+      for (int j = 0; j < static_cast<int>(found.size()); ++j) {
+        if (found[j].index == i) {
+          drop = j;
+          break;
+        }
+      }
+      int out = 0;
+      for (int j = 0; j < static_cast<int>(found.size()) && out < k; ++j) {
+        if (j == drop) continue;
+        neighbors[static_cast<size_t>(i) * k + out] = found[j].index;
+        distances[static_cast<size_t>(i) * k + out] = found[j].distance;
+        ++out;
+      }
+    }
+  });
+  k_distance_.resize(n);
+  for (int i = 0; i < n; ++i) k_distance_(i) = distances[static_cast<size_t>(i) * k + k - 1];
+  if (!options.sklearn_exact) {
+    std::vector<double> positive;
+    for (int i = 0; i < n; ++i) {
+      if (k_distance_(i) > 0) positive.push_back(k_distance_(i));
+    }
+    if (!positive.empty()) {
+      distance_floor_ = Percentile(
+          Eigen::Map<const Eigen::VectorXd>(positive.data(), positive.size()),
+          100.0 * options.distance_floor_quantile);
+      k_distance_ = k_distance_.cwiseMax(distance_floor_);
+    }
+  }
+  lrd_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    double reach = 0;
+    for (int j = 0; j < k; ++j) {
+      const size_t at = static_cast<size_t>(i) * k + j;
+      reach += std::max(distances[at], k_distance_(neighbors[at]));
+    }
+    lrd_(i) = 1.0 / (reach / k + kLrdEpsilon);
+  }
+  training_scores_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    double sum = 0;
+    for (int j = 0; j < k; ++j) sum += lrd_(neighbors[static_cast<size_t>(i) * k + j]);
+    training_scores_(i) = -(sum / k) / lrd_(i);
+  }
+  offset_ = Percentile(training_scores_, 100.0 * options.contamination);
+  return absl::OkStatus();
+}
+
+double Lof::ScoreSample(const Eigen::VectorXd& x) const {
+  thread_local std::vector<Neighbor> found;
+  tree_.Query(x.data(), k_, &found);
+  double reach = 0;
+  double lrd_sum = 0;
+  for (const Neighbor& nb : found) {
+    reach += std::max(nb.distance, k_distance_(nb.index));
+    lrd_sum += lrd_(nb.index);
+  }
+  const double k = static_cast<double>(found.size());
+  const double lrd_x = 1.0 / (reach / k + kLrdEpsilon);
+  return -(lrd_sum / k) / lrd_x;
+}
+
+size_t Lof::MemoryBytes() const {
+  return sizeof(*this) + tree_.MemoryBytes() +
+         sizeof(double) * (k_distance_.size() + lrd_.size() + training_scores_.size());
+}
+
+void Lof::Serialize(ByteWriter& w) const {
+  w.U32(static_cast<uint32_t>(kind()));
+  w.U32(static_cast<uint32_t>(k_));
+  w.F64(distance_floor_);
+  w.F64(contamination_);
+  w.F64(offset_);
+  w.Matrix(tree_.OriginalPoints());
+  w.Vector(k_distance_);
+  w.Vector(lrd_);
+  w.Vector(training_scores_);
+}
+
+absl::StatusOr<std::unique_ptr<Lof>> Lof::Deserialize(ByteReader& r) {
+  auto k = r.U32();
+  if (!k.ok()) return k.status();
+  auto floor = r.F64();
+  if (!floor.ok()) return floor.status();
+  auto contamination = r.F64();
+  if (!contamination.ok()) return contamination.status();
+  auto offset = r.F64();
+  if (!offset.ok()) return offset.status();
+  auto points = r.Matrix();
+  if (!points.ok()) return points.status();
+  auto k_distance = r.Vector();
+  if (!k_distance.ok()) return k_distance.status();
+  auto lrd = r.Vector();
+  if (!lrd.ok()) return lrd.status();
+  auto scores = r.Vector();
+  if (!scores.ok()) return scores.status();
+  const Eigen::Index n = points->cols();
+  if (n < 2 || *k < 1 || *k >= n || k_distance->size() != n || lrd->size() != n ||
+      scores->size() != n || !points->allFinite() || !k_distance->allFinite() ||
+      !lrd->allFinite() || !std::isfinite(*offset)) {
+    return r.Error(absl::StrCat("LOF state is inconsistent (", n, " points, k ", *k, ")"));
+  }
+  auto tree = KdTree::Build(*points);
+  if (!tree.ok()) return r.Error(tree.status().message());
+  std::unique_ptr<Lof> lof(new Lof(*std::move(tree), static_cast<int>(*k)));
+  lof->distance_floor_ = *floor;
+  lof->contamination_ = *contamination;
+  lof->offset_ = *offset;
+  lof->k_distance_ = *std::move(k_distance);
+  lof->lrd_ = *std::move(lrd);
+  lof->training_scores_ = *std::move(scores);
+  return lof;
+}
+
+}  // namespace tif

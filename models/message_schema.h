@@ -1,0 +1,53 @@
+// What a message is: a vector of doubles from a sender at a step. The schema says which indices
+// hold position and velocity (2D or 3D) and the time step, so that domain-specific features can
+// use them; generic features need only the message size.
+#ifndef TIF_MODELS_MESSAGE_SCHEMA_H_
+#define TIF_MODELS_MESSAGE_SCHEMA_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "models/byte_io.h"
+
+namespace tif {
+
+struct MessageSchema {
+  int message_size = 0;
+  int spatial_dims = 2;        // 2 or 3
+  int position_offset = -1;    // first position component, -1 when the message has none
+  int velocity_offset = -1;    // first velocity component, -1 when the message has none
+  double dt = 0.1;             // seconds between steps
+
+  bool has_position() const { return position_offset >= 0; }
+  bool has_velocity() const { return velocity_offset >= 0; }
+  bool has_kinematics() const { return has_position() && has_velocity(); }
+
+  Eigen::VectorXd Position(const Eigen::VectorXd& m) const {
+    return m.segment(position_offset, spatial_dims);
+  }
+  Eigen::VectorXd Velocity(const Eigen::VectorXd& m) const {
+    return m.segment(velocity_offset, spatial_dims);
+  }
+
+  void Serialize(ByteWriter& w) const;
+  static absl::StatusOr<MessageSchema> Deserialize(ByteReader& r);
+};
+
+// The layout of the 2D swarm simulator's messages: [x, y, vx, vy], dt 0.1 s.
+inline MessageSchema SwarmMessageSchema() { return MessageSchema{4, 2, 0, 2, 0.1}; }
+
+// INVALID_ARGUMENT naming the field: size < 1, dims not 2 or 3, blocks out of range or
+// overlapping, dt not positive.
+absl::Status ValidateSchema(const MessageSchema& schema);
+
+// INVALID_ARGUMENT when `message` does not have schema.message_size values or holds NaN/Inf.
+// `what` names it in the error ("message from sender 2").
+absl::Status ValidateMessage(const MessageSchema& schema, const Eigen::VectorXd& message,
+                             const std::string& what);
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_MESSAGE_SCHEMA_H_
