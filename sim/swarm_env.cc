@@ -82,26 +82,26 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
   endpoint_ = start_ + heading_ * mission_length_;
   step_ = 0;
 
-  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
-  for (const auto& o : offsets_) centroid += FormationToWorld(o, heading_);
-  centroid = start_ + centroid / n;
-  const double half_width = config_.start_spread * std::sqrt(n / 3.0);
+  // Each drone starts at rest near its own slot (uniform in a square of half-width start_spread
+  // around it), at least min_start_separation from the others: formation recovery from perturbed
+  // positions, without forcing paths to cross.
+  const double half_width = config_.start_spread;
   positions_.clear();
-  while (static_cast<int>(positions_.size()) < n) {
-    // Rejection sampling; the square holds N points at this separation with a wide margin, and a
-    // bounded number of tries keeps a pathological config from spinning forever.
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d slot = start_ + FormationToWorld(offsets_[i], heading_);
     Eigen::Vector2d candidate;
     bool placed = false;
+    // Rejection sampling with a bounded number of tries, so a pathological config fails loudly.
     for (int attempt = 0; attempt < 10000 && !placed; ++attempt) {
-      candidate = centroid + half_width * Eigen::Vector2d(2 * unit(rng) - 1, 2 * unit(rng) - 1);
+      candidate = slot + half_width * Eigen::Vector2d(2 * unit(rng) - 1, 2 * unit(rng) - 1);
       placed = std::all_of(positions_.begin(), positions_.end(), [&](const Eigen::Vector2d& p) {
         return (p - candidate).norm() >= config_.min_start_separation;
       });
     }
     if (!placed) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "cannot place ", n, " drones ", config_.min_start_separation,
-          " m apart in a square of half-width ", half_width, " m: raise start_spread"));
+          "cannot place drone ", i, " ", config_.min_start_separation,
+          " m from the others within ", half_width, " m of its slot: lower min_start_separation"));
     }
     positions_.push_back(candidate);
   }

@@ -9,9 +9,9 @@
 // heading uniformly on the circle and an endpoint E at a distance uniform in
 // [endpoint_min_distance, endpoint_max_distance] along it. A virtual formation reference moves
 // from S toward E at cruise_speed and stops at E. Drone i's slot is reference + R(heading) * o_i,
-// with o_i the V-formation offsets (formation.h). Drones start at rest, uniformly in a square
-// around the slots' centroid (half-width start_spread * sqrt(N / 3)), at least
-// min_start_separation apart, so normal operation has a convergence phase and real variance.
+// with o_i the V-formation offsets (formation.h). Drones start at rest, each uniformly in a square
+// of half-width start_spread around its own slot, at least min_start_separation apart, so normal
+// operation has a convergence phase and real variance.
 //
 // Messages (what each drone broadcasts every step, layout fixed): [x, y, vx, vy].
 //
@@ -78,7 +78,7 @@ struct SwarmConfig {
   double endpoint_min_distance = 12.0;  // m from S
   double endpoint_max_distance = 30.0;
   double world_extent = 50.0;   // S is drawn in [-extent, extent]^2
-  double start_spread = 3.0;    // m, half-width of the start square for 3 drones
+  double start_spread = 1.2;    // m, half-width of each drone's start square around its slot
   double min_start_separation = 1.0;
   double safety_distance = 1.0;     // collision penalty inside this distance
   double collision_distance = 0.3;  // counted as a collision in the metrics

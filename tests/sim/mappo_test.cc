@@ -18,7 +18,7 @@ using ::tif::testing::StatusIs;
 MappoOptions SmallRun() {
   MappoOptions o;
   o.total_steps = 1'000'000;
-  o.episodes_per_update = 2;
+  o.episodes_per_update = 5;
   o.epochs = 10;
   o.seed = 3;
   return o;
@@ -35,11 +35,11 @@ TEST(MappoTrainerTest, ShortTrainingRunImprovesTheReturn) {
   auto trainer = MappoTrainer::Create(config, SmallRun());
   ASSERT_TRUE(trainer.ok()) << trainer.status();
   const double before = MeanReturn((*trainer)->Policy(), config);
-  auto progress = (*trainer)->RunUpdates(40);
+  auto progress = (*trainer)->RunUpdates(30);
   ASSERT_TRUE(progress.ok()) << progress.status();
   const double after = MeanReturn((*trainer)->Policy(), config);
   EXPECT_GT(after, before + 50.0) << "before " << before << " after " << after;
-  EXPECT_EQ(progress->steps, 40 * 2 * 200);
+  EXPECT_EQ(progress->steps, 30 * 5 * 200);
 }
 
 TEST(MappoTrainerTest, ResultDoesNotDependOnThreadCount) {

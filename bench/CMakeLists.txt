@@ -1,0 +1,4 @@
+find_package(benchmark REQUIRED)
+
+add_executable(mappo_training_bench mappo_training_bench.cc)
+target_link_libraries(mappo_training_bench PRIVATE tif_sim benchmark::benchmark)
