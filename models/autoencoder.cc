@@ -14,10 +14,7 @@ absl::StatusOr<std::unique_ptr<Autoencoder>> Autoencoder::Fit(const Eigen::Matri
   if (o.epochs < 1 || o.batch_size < 1 || !(o.learning_rate > 0)) {
     return absl::InvalidArgumentError("autoencoder needs epochs >= 1, batch_size >= 1, lr > 0");
   }
-  if (!(o.contamination > 0 && o.contamination <= 0.5)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("contamination is ", o.contamination, ", expected (0, 0.5]"));
-  }
+  if (auto s = ValidateContamination(o.contamination); !s.ok()) return s;
   if (x.rows() < 2 || x.cols() < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("baseline has ", x.rows(), " vectors, the autoencoder needs at least 2"));

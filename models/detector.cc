@@ -28,6 +28,14 @@ absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name) {
       absl::StrCat("unknown detector kind '", name, "', expected lof, iforest or autoencoder"));
 }
 
+absl::Status ValidateContamination(double contamination) {
+  if (!(contamination > 0 && contamination <= 0.5)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("contamination is ", contamination, ", expected (0, 0.5]"));
+  }
+  return absl::OkStatus();
+}
+
 Eigen::VectorXd Detector::ScoreSamples(const Eigen::MatrixXd& x) const {
   Eigen::VectorXd scores(x.rows());
   Eigen::VectorXd row(x.cols());

@@ -41,6 +41,9 @@ class Detector {
   Eigen::VectorXd ScoreSamples(const Eigen::MatrixXd& x) const;
 };
 
+// INVALID_ARGUMENT unless 0 < contamination <= 0.5 (scikit-learn's range).
+absl::Status ValidateContamination(double contamination);
+
 // Reads a detector written by Serialize (the kind tag comes first).
 absl::StatusOr<std::unique_ptr<Detector>> DeserializeDetector(ByteReader& reader);
 

@@ -69,10 +69,7 @@ absl::StatusOr<std::unique_ptr<IsolationForest>> IsolationForest::Fit(
         absl::StrCat("isolation forest needs 1..10000 trees and max_samples >= 2, got ",
                      o.n_estimators, " and ", o.max_samples));
   }
-  if (!(o.contamination > 0 && o.contamination <= 0.5)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("contamination is ", o.contamination, ", expected (0, 0.5]"));
-  }
+  if (auto s = ValidateContamination(o.contamination); !s.ok()) return s;
   if (x.rows() < 2 || x.cols() < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("baseline has ", x.rows(), " vectors, isolation forest needs at least 2"));

@@ -16,10 +16,7 @@ absl::Status ValidateFitInput(const Eigen::MatrixXd& x, const LofOptions& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("n_neighbors is ", o.n_neighbors, ", expected >= 1"));
   }
-  if (!(o.contamination > 0 && o.contamination <= 0.5)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("contamination is ", o.contamination, ", expected (0, 0.5]"));
-  }
+  if (auto s = ValidateContamination(o.contamination); !s.ok()) return s;
   if (x.rows() < o.n_neighbors + 1) {
     return absl::InvalidArgumentError(absl::StrCat("baseline has ", x.rows(),
                                                    " vectors, LOF with n_neighbors ",

@@ -3,23 +3,19 @@
 #include <numeric>
 #include <random>
 
-#include "common/csv.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "models/autoencoder.h"
 #include "models/isolation_forest.h"
+#include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
 
 namespace tif {
 namespace {
 
+using ::tif::testing::Fixture;
 using ::tif::testing::StatusIs;
 
-Eigen::MatrixXd Fixture(const std::string& name) {
-  auto m = ReadCsvMatrix(std::string(TIF_SOURCE_DIR) + "/tests/models/fixtures/" + name);
-  EXPECT_TRUE(m.ok()) << m.status();
-  return m.ok() ? *m : Eigen::MatrixXd();
-}
 
 Eigen::VectorXd Ranks(const Eigen::VectorXd& v) {
   std::vector<int> order(v.size());
