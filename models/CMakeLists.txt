@@ -9,6 +9,7 @@ add_library(tif_models
   lof.cc
   message_schema.cc
   mlp.cc
+  recovery.cc
   running_normalizer.cc
 )
 target_include_directories(tif_models PUBLIC ${PROJECT_SOURCE_DIR})

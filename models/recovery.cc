@@ -1,0 +1,66 @@
+#include "models/recovery.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace tif {
+
+std::string RecoveryMethodName(RecoveryMethod m) {
+  switch (m) {
+    case RecoveryMethod::kHistoricalAverage:
+      return "historical_average";
+    case RecoveryMethod::kTrendExtrapolation:
+      return "trend_extrapolation";
+    case RecoveryMethod::kHoldLast:
+      return "hold_last";
+    case RecoveryMethod::kMotionModel:
+      return "motion_model";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<RecoveryMethod> RecoveryMethodByName(const std::string& name) {
+  for (RecoveryMethod m : {RecoveryMethod::kHistoricalAverage, RecoveryMethod::kTrendExtrapolation,
+                           RecoveryMethod::kHoldLast, RecoveryMethod::kMotionModel}) {
+    if (RecoveryMethodName(m) == name) return m;
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown recovery method '", name,
+      "', expected historical_average, trend_extrapolation, hold_last or motion_model"));
+}
+
+void SenderHistory::AddTrusted(int64_t step, const Eigen::VectorXd& message) {
+  trusted_.push_back({step, message});
+  while (static_cast<int>(trusted_.size()) > window_) trusted_.pop_front();
+}
+
+std::optional<Eigen::VectorXd> SenderHistory::Recover(RecoveryMethod method, int64_t step,
+                                                      const MessageSchema& schema) const {
+  if (trusted_.empty()) return std::nullopt;
+  const Entry& last = trusted_.back();
+  switch (method) {
+    case RecoveryMethod::kHistoricalAverage: {
+      Eigen::VectorXd sum = Eigen::VectorXd::Zero(last.message.size());
+      for (const Entry& e : trusted_) sum += e.message;
+      return Eigen::VectorXd(sum / static_cast<double>(trusted_.size()));
+    }
+    case RecoveryMethod::kTrendExtrapolation: {
+      if (trusted_.size() < 2) return last.message;
+      const Entry& previous = trusted_[trusted_.size() - 2];
+      const double gap = static_cast<double>(std::max<int64_t>(1, last.step - previous.step));
+      const double ahead = static_cast<double>(std::max<int64_t>(1, step - last.step));
+      return Eigen::VectorXd(last.message + (last.message - previous.message) * (ahead / gap));
+    }
+    case RecoveryMethod::kHoldLast:
+      return last.message;
+    case RecoveryMethod::kMotionModel: {
+      Eigen::VectorXd m = last.message;
+      const double elapsed = static_cast<double>(std::max<int64_t>(0, step - last.step)) * schema.dt;
+      m.segment(schema.position_offset, schema.spatial_dims) +=
+          elapsed * last.message.segment(schema.velocity_offset, schema.spatial_dims);
+      return m;
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace tif
