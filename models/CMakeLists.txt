@@ -1,5 +1,6 @@
 # The numeric core: Eigen and Abseil only (DESIGN.md).
 add_library(tif_models
+  agent_filter.cc
   autoencoder.cc
   byte_io.cc
   detector.cc
@@ -10,6 +11,8 @@ add_library(tif_models
   message_schema.cc
   mlp.cc
   recovery.cc
+  standard_scaler.cc
+  trust_model.cc
   running_normalizer.cc
 )
 target_include_directories(tif_models PUBLIC ${PROJECT_SOURCE_DIR})

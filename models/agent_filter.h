@@ -1,0 +1,173 @@
+// The per-agent trust filter: features -> detector -> decision -> recovery (paper 5.1 to 5.4).
+//
+// A receiving agent holds, at each step, a Frame: its own state and one message from each sender.
+// FilterModel is what fitting on normal operation produces (immutable, shared); AgentFilter is the
+// mutable per-agent state that uses it (temporal references and trusted histories per sender).
+//
+// Temporal reference. The temporal and motion features compare a message with an earlier one of
+// the same sender. With kLastTrusted (the default) that is the sender's last *trusted* message,
+// and the change is divided by the steps elapsed since it: a compromised message never becomes
+// the yardstick, so a persistent offset or freeze keeps being compared with the last good value,
+// and the first clean message after a compromised run is compared with that value across the gap
+// (per-step change, so ordinary motion over the gap still looks ordinary). With kLastReceived the
+// reference is whatever arrived last: the paper's "previous observation". Then an offset is seen
+// only at its first and last step (the jumps), a freeze only as zero change, and the first clean
+// message after a compromised one is itself a jump and is typically flagged.
+//
+// Score vs Filter. Score computes verdicts against the current context and changes nothing.
+// Filter computes the same verdicts, then commits them: trusted messages join the sender's
+// history (and become its reference); untrusted ones are replaced by the recovered message and
+// change the reference only under kLastReceived. Frames of one agent must have increasing steps;
+// Reset (episode boundary) clears every sender's state.
+//
+// Fitting. FilterModel::Fit takes recorded baseline episodes (what the agent received at each step
+// of normal operation) and builds the feature matrix with the same FeatureTracker the filter
+// uses, with every message trusted. The last `calibration_fraction` of the episodes (at least one
+// when there are two or more) are held out: the detector is fitted on the others and the threshold
+// is the contamination percentile of the held-out episodes' scores (trust_model.h). Splitting by
+// episode matters: successive steps of one episode are near-copies of each other.
+#ifndef TIF_MODELS_AGENT_FILTER_H_
+#define TIF_MODELS_AGENT_FILTER_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "models/features.h"
+#include "models/message_schema.h"
+#include "models/recovery.h"
+#include "models/trust_model.h"
+
+namespace tif {
+
+struct Frame {
+  int64_t step = 0;
+  Eigen::VectorXd own;                    // the receiver's own state; may be empty (then in every frame)
+  std::vector<int> senders;               // distinct sender ids
+  std::vector<Eigen::VectorXd> messages;  // parallel to senders, schema layout
+};
+using Episode = std::vector<Frame>;
+
+enum class TemporalReference : uint32_t { kLastTrusted = 0, kLastReceived = 1 };
+std::string TemporalReferenceName(TemporalReference r);
+absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& name);
+
+struct FilterSpec {
+  std::string configuration = "comprehensive";
+  MessageSchema schema;  // required
+  DetectorSpec detector;
+  double calibration_fraction = 0.2;
+  TemporalReference temporal_reference = TemporalReference::kLastTrusted;
+  RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
+  int history_window = 5;
+};
+
+// Per-sender temporal references, shared by fitting and filtering so that features at fit time
+// and at serve time come from the same code. Not thread-safe.
+class FeatureTracker {
+ public:
+  explicit FeatureTracker(const FeatureExtractor* extractor) : extractor_(extractor) {}
+  // One row per message of the frame, in frame order. REQUIRES: frame validated.
+  Eigen::MatrixXd Extract(const Frame& frame) const;
+  // Makes message k the reference of its sender when `becomes_reference[k]`.
+  void Commit(const Frame& frame, const std::vector<bool>& becomes_reference);
+  void Reset() { references_.clear(); }
+
+ private:
+  struct Reference {
+    Eigen::VectorXd message;
+    int64_t step;
+  };
+  const FeatureExtractor* extractor_;
+  std::map<int, Reference> references_;
+};
+
+// Immutable after Fit; shared as std::shared_ptr<const FilterModel>.
+class FilterModel {
+ public:
+  static constexpr uint32_t kFormatVersion = 1;
+
+  // INVALID_ARGUMENT for an invalid spec or schema, an unknown configuration, empty or
+  // inconsistent frames, or a baseline too small for the detector.
+  static absl::StatusOr<std::shared_ptr<const FilterModel>> Fit(
+      const std::vector<Episode>& baseline, const FilterSpec& spec);
+
+  // INVALID_ARGUMENT naming the field when a frame does not match what the model was fitted on
+  // (sender count, duplicate senders, own state presence, message sizes, NaN/Inf).
+  absl::Status ValidateFrame(const Frame& frame) const;
+
+  const FilterSpec& spec() const { return spec_; }
+  const FeatureExtractor& extractor() const { return extractor_; }
+  const TrustModel& trust_model() const { return *trust_; }
+  int num_senders() const { return num_senders_; }
+  bool has_own() const { return has_own_; }
+  int64_t baseline_vectors() const { return trust_->fit_rows() + trust_->calibration_rows(); }
+  size_t MemoryBytes() const { return sizeof(*this) + trust_->MemoryBytes(); }
+
+  std::string ToBytes() const;  // sealed "TIFFLT", version, checksum
+  static absl::StatusOr<std::shared_ptr<const FilterModel>> FromBytes(absl::string_view bytes);
+
+ private:
+  FilterModel(FilterSpec spec, FeatureExtractor extractor, int num_senders, bool has_own,
+              std::shared_ptr<const TrustModel> trust)
+      : spec_(std::move(spec)),
+        extractor_(std::move(extractor)),
+        num_senders_(num_senders),
+        has_own_(has_own),
+        trust_(std::move(trust)) {}
+
+  FilterSpec spec_;
+  FeatureExtractor extractor_;
+  int num_senders_;
+  bool has_own_;
+  std::shared_ptr<const TrustModel> trust_;
+};
+
+struct MessageVerdict {
+  int sender = 0;
+  double score = 0;
+  double trust = 1;
+  bool trusted = true;
+  bool recovered = false;  // output is a recovered message, not the received one
+  Eigen::VectorXd output;  // what the policy should see
+};
+
+struct FrameVerdict {
+  int64_t step = 0;
+  std::vector<MessageVerdict> messages;  // in frame order
+};
+
+// Not thread-safe: the owner (the service's registry) serialises calls per agent.
+class AgentFilter {
+ public:
+  explicit AgentFilter(std::shared_ptr<const FilterModel> model);
+
+  absl::StatusOr<FrameVerdict> Score(const Frame& frame) const;
+  absl::StatusOr<FrameVerdict> Filter(const Frame& frame);
+  void Reset();
+
+  const std::shared_ptr<const FilterModel>& model() const { return model_; }
+  // Swaps the model (refit) and resets every sender's state, which belonged to the old features.
+  void set_model(std::shared_ptr<const FilterModel> model);
+  RecoveryMethod recovery() const { return recovery_; }
+  void set_recovery(RecoveryMethod method) { recovery_ = method; }
+  int64_t last_step() const { return last_step_; }
+
+ private:
+  absl::StatusOr<FrameVerdict> Evaluate(const Frame& frame) const;
+
+  std::shared_ptr<const FilterModel> model_;
+  RecoveryMethod recovery_;
+  FeatureTracker tracker_;
+  std::map<int, SenderHistory> histories_;
+  int64_t last_step_ = -1;
+  bool started_ = false;
+};
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_AGENT_FILTER_H_

@@ -1,0 +1,233 @@
+#include "models/trust_model.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "models/autoencoder.h"
+#include "models/isolation_forest.h"
+#include "models/lof.h"
+#include "models/percentile.h"
+
+namespace tif {
+namespace {
+
+constexpr char kMagic[] = "TIFDET";
+
+double RobustSpread(const Eigen::VectorXd& scores) {
+  const double median = Percentile(scores, 50);
+  const double mad = Percentile((scores.array() - median).abs().matrix(), 50) * 1.4826;
+  if (mad > 0 && std::isfinite(mad)) return mad;
+  const double sd = std::sqrt((scores.array() - scores.mean()).square().mean());
+  return sd > 0 && std::isfinite(sd) ? sd : 1.0;
+}
+
+}  // namespace
+
+absl::Status ValidateDetectorSpec(const DetectorSpec& s) {
+  if (auto st = ValidateContamination(s.contamination); !st.ok()) return st;
+  if (s.kind == DetectorKind::kLof && (s.n_neighbors < 1 || s.n_neighbors > 1000)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("n_neighbors is ", s.n_neighbors, ", expected 1..1000"));
+  }
+  if (s.kind == DetectorKind::kIsolationForest &&
+      (s.n_estimators < 1 || s.n_estimators > 10000 || s.max_samples < 2)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "isolation forest needs n_estimators in 1..10000 and max_samples >= 2, got ",
+        s.n_estimators, " and ", s.max_samples));
+  }
+  if (s.kind == DetectorKind::kAutoencoder && (s.autoencoder_epochs < 1 || s.autoencoder_epochs > 10000)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("autoencoder_epochs is ", s.autoencoder_epochs, ", expected 1..10000"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
+    const Eigen::MatrixXd& fit, const Eigen::MatrixXd& calibration, const DetectorSpec& spec) {
+  if (auto s = ValidateDetectorSpec(spec); !s.ok()) return s;
+  if (fit.rows() == 0 || fit.cols() == 0) {
+    return absl::InvalidArgumentError("baseline is empty: no feature vectors to fit on");
+  }
+  if (calibration.rows() > 0 && calibration.cols() != fit.cols()) {
+    return absl::InvalidArgumentError(absl::StrCat("calibration vectors have ", calibration.cols(),
+                                                   " features, fit vectors ", fit.cols()));
+  }
+  if (!fit.allFinite() || !calibration.allFinite()) {
+    return absl::InvalidArgumentError("baseline holds NaN or Inf values");
+  }
+  StandardScaler scaler = StandardScaler::Identity(static_cast<int>(fit.cols()));
+  if (spec.standardize) {
+    auto fitted = StandardScaler::Fit(fit);
+    if (!fitted.ok()) return fitted.status();
+    scaler = *std::move(fitted);
+  }
+  const Eigen::MatrixXd z = scaler.TransformRows(fit);
+  std::unique_ptr<Detector> detector;
+  switch (spec.kind) {
+    case DetectorKind::kLof: {
+      auto d = Lof::Fit(z, {.n_neighbors = spec.n_neighbors,
+                            .contamination = spec.contamination,
+                            .sklearn_exact = spec.sklearn_exact,
+                            .threads = spec.threads});
+      if (!d.ok()) return d.status();
+      detector = *std::move(d);
+      break;
+    }
+    case DetectorKind::kIsolationForest: {
+      auto d = IsolationForest::Fit(z, {.n_estimators = spec.n_estimators,
+                                        .max_samples = spec.max_samples,
+                                        .contamination = spec.contamination,
+                                        .seed = spec.seed});
+      if (!d.ok()) return d.status();
+      detector = *std::move(d);
+      break;
+    }
+    case DetectorKind::kAutoencoder: {
+      AutoencoderOptions o;
+      o.epochs = spec.autoencoder_epochs;
+      o.contamination = spec.contamination;
+      o.seed = spec.seed;
+      auto d = Autoencoder::Fit(z, o);
+      if (!d.ok()) return d.status();
+      detector = *std::move(d);
+      break;
+    }
+  }
+  std::shared_ptr<TrustModel> model(new TrustModel(spec, std::move(scaler), std::move(detector)));
+  model->fit_rows_ = fit.rows();
+  model->calibration_rows_ = calibration.rows();
+  Eigen::VectorXd reference;
+  if (calibration.rows() > 0) {
+    reference = model->detector_->ScoreSamples(model->scaler_.TransformRows(calibration));
+    model->threshold_ = Percentile(reference, 100.0 * spec.contamination);
+  } else {
+    reference = model->detector_->ScoreSamples(z);
+    model->threshold_ = model->detector_->offset();
+  }
+  model->spread_ = RobustSpread(reference);
+  return std::shared_ptr<const TrustModel>(std::move(model));
+}
+
+double TrustModel::Score(const Eigen::VectorXd& features) const {
+  return detector_->ScoreSample(scaler_.Transform(features));
+}
+
+TrustDecision TrustModel::Decide(const Eigen::VectorXd& features) const {
+  TrustDecision d;
+  d.score = Score(features);
+  d.trusted = d.score >= threshold_;
+  d.trust = 1.0 / (1.0 + std::exp(-(d.score - threshold_) / spread_));
+  return d;
+}
+
+size_t TrustModel::MemoryBytes() const {
+  return sizeof(*this) + detector_->MemoryBytes() + 2 * sizeof(double) * scaler_.dimension();
+}
+
+void TrustModel::Serialize(ByteWriter& w) const {
+  w.U32(static_cast<uint32_t>(spec_.kind));
+  w.F64(spec_.contamination);
+  w.U32(static_cast<uint32_t>(spec_.n_neighbors));
+  w.U32(spec_.sklearn_exact ? 1 : 0);
+  w.U32(static_cast<uint32_t>(spec_.n_estimators));
+  w.U32(static_cast<uint32_t>(spec_.max_samples));
+  w.U32(static_cast<uint32_t>(spec_.autoencoder_epochs));
+  w.U64(spec_.seed);
+  w.U32(spec_.standardize ? 1 : 0);
+  w.F64(threshold_);
+  w.F64(spread_);
+  w.U64(static_cast<uint64_t>(fit_rows_));
+  w.U64(static_cast<uint64_t>(calibration_rows_));
+  scaler_.Serialize(w);
+  detector_->Serialize(w);
+}
+
+absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteReader& r) {
+  DetectorSpec spec;
+  auto kind = r.U32();
+  if (!kind.ok()) return kind.status();
+  auto contamination = r.F64();
+  if (!contamination.ok()) return contamination.status();
+  auto neighbors = r.U32();
+  if (!neighbors.ok()) return neighbors.status();
+  auto exact = r.U32();
+  if (!exact.ok()) return exact.status();
+  auto estimators = r.U32();
+  if (!estimators.ok()) return estimators.status();
+  auto max_samples = r.U32();
+  if (!max_samples.ok()) return max_samples.status();
+  auto epochs = r.U32();
+  if (!epochs.ok()) return epochs.status();
+  auto seed = r.U64();
+  if (!seed.ok()) return seed.status();
+  auto standardize = r.U32();
+  if (!standardize.ok()) return standardize.status();
+  auto threshold = r.F64();
+  if (!threshold.ok()) return threshold.status();
+  auto spread = r.F64();
+  if (!spread.ok()) return spread.status();
+  auto fit_rows = r.U64();
+  if (!fit_rows.ok()) return fit_rows.status();
+  auto calibration_rows = r.U64();
+  if (!calibration_rows.ok()) return calibration_rows.status();
+  if (*kind > static_cast<uint32_t>(DetectorKind::kAutoencoder)) {
+    return r.Error(absl::StrCat("unknown detector kind code ", *kind));
+  }
+  spec.kind = static_cast<DetectorKind>(*kind);
+  spec.contamination = *contamination;
+  spec.n_neighbors = static_cast<int>(*neighbors);
+  spec.sklearn_exact = *exact != 0;
+  spec.n_estimators = static_cast<int>(*estimators);
+  spec.max_samples = static_cast<int>(*max_samples);
+  spec.autoencoder_epochs = static_cast<int>(*epochs);
+  spec.seed = *seed;
+  spec.standardize = *standardize != 0;
+  if (auto s = ValidateDetectorSpec(spec); !s.ok()) return r.Error(s.message());
+  if (!std::isfinite(*threshold) || !(*spread > 0) || !std::isfinite(*spread)) {
+    return r.Error("threshold or spread is not finite");
+  }
+  auto scaler = StandardScaler::Deserialize(r);
+  if (!scaler.ok()) return scaler.status();
+  auto detector = DeserializeDetector(r);
+  if (!detector.ok()) return detector.status();
+  if ((*detector)->kind() != spec.kind || (*detector)->dimension() != scaler->dimension()) {
+    return r.Error(absl::StrCat("detector (", DetectorKindName((*detector)->kind()), ", ",
+                                (*detector)->dimension(), " features) does not match the spec (",
+                                DetectorKindName(spec.kind), ", ", scaler->dimension(), ")"));
+  }
+  std::shared_ptr<TrustModel> model(
+      new TrustModel(spec, *std::move(scaler), *std::move(detector)));
+  model->threshold_ = *threshold;
+  model->spread_ = *spread;
+  model->fit_rows_ = static_cast<int64_t>(*fit_rows);
+  model->calibration_rows_ = static_cast<int64_t>(*calibration_rows);
+  return std::shared_ptr<const TrustModel>(std::move(model));
+}
+
+std::string TrustModel::ToBytes() const {
+  ByteWriter w;
+  w.U32(kFormatVersion);
+  Serialize(w);
+  return SealWithChecksum(std::string(kMagic) + w.data());
+}
+
+absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::FromBytes(absl::string_view bytes) {
+  auto body = OpenSealed(bytes, "detector file");
+  if (!body.ok()) return body.status();
+  ByteReader r(*body, "detector file");
+  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
+  auto version = r.U32();
+  if (!version.ok()) return version.status();
+  if (*version != kFormatVersion) {
+    return absl::FailedPreconditionError(absl::StrCat("detector file has format version ",
+                                                      *version, ", this build reads version ",
+                                                      kFormatVersion));
+  }
+  auto model = Deserialize(r);
+  if (!model.ok()) return model.status();
+  if (auto s = r.ExpectEnd(); !s.ok()) return s;
+  return model;
+}
+
+}  // namespace tif

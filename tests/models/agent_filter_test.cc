@@ -1,0 +1,280 @@
+#include "models/agent_filter.h"
+
+#include <cmath>
+#include <random>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/testing/status_matchers.h"
+
+namespace tif {
+namespace {
+
+using ::testing::HasSubstr;
+using ::tif::testing::StatusIs;
+
+// A synthetic swarm seen by receiver 0: three drones circling a common centre with small sensor
+// noise; messages are [x, y, vx, vy], dt 0.1 s.
+class Circles {
+ public:
+  explicit Circles(uint64_t seed) : rng_(seed) {
+    std::uniform_real_distribution<double> u(0, 1);
+    centre_ = Eigen::Vector2d(20 * u(rng_), 20 * u(rng_));
+    radius_ = 3 + 2 * u(rng_);
+    omega_ = 0.2 + 0.2 * u(rng_);
+    phase_ = 6.28 * u(rng_);
+  }
+  Eigen::VectorXd True(int drone, int64_t step) const {
+    const double t = 0.1 * step;
+    const double a = omega_ * t + phase_ + 2.0 * drone;
+    const double r = radius_ + 0.5 * drone;
+    Eigen::VectorXd m(4);
+    m << centre_.x() + r * std::cos(a), centre_.y() + r * std::sin(a), -r * omega_ * std::sin(a),
+        r * omega_ * std::cos(a);
+    return m;
+  }
+  Frame At(int64_t step) {
+    std::normal_distribution<double> noise(0, 0.005);
+    Frame f;
+    f.step = step;
+    f.own = True(0, step);
+    for (int s : {1, 2}) {
+      Eigen::VectorXd m = True(s, step);
+      for (int i = 0; i < 4; ++i) m(i) += noise(rng_);
+      f.senders.push_back(s);
+      f.messages.push_back(m);
+    }
+    return f;
+  }
+  Episode Run(int steps) {
+    Episode e;
+    for (int t = 0; t < steps; ++t) e.push_back(At(t));
+    return e;
+  }
+
+ private:
+  std::mt19937_64 rng_;
+  Eigen::Vector2d centre_;
+  double radius_, omega_, phase_;
+};
+
+std::vector<Episode> Baseline(int episodes, uint64_t first_seed) {
+  std::vector<Episode> baseline;
+  for (int e = 0; e < episodes; ++e) baseline.push_back(Circles(first_seed + e).Run(100));
+  return baseline;
+}
+
+FilterSpec Spec(TemporalReference reference = TemporalReference::kLastTrusted) {
+  FilterSpec spec;
+  spec.configuration = "comprehensive";
+  spec.schema = SwarmMessageSchema();
+  spec.temporal_reference = reference;
+  return spec;
+}
+
+class AgentFilterTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    auto model = FilterModel::Fit(Baseline(30, 1), Spec());
+    ASSERT_TRUE(model.ok()) << model.status();
+    model_ = new std::shared_ptr<const FilterModel>(*model);
+  }
+  static std::shared_ptr<const FilterModel>* model_;
+};
+std::shared_ptr<const FilterModel>* AgentFilterTest::model_ = nullptr;
+
+TEST_F(AgentFilterTest, FitDescribesTheModel) {
+  const FilterModel& m = **model_;
+  EXPECT_EQ(m.num_senders(), 2);
+  EXPECT_TRUE(m.has_own());
+  EXPECT_EQ(m.extractor().dimension(), 14);  // comprehensive, K = 2
+  EXPECT_EQ(m.baseline_vectors(), 30 * 100 * 2);
+  EXPECT_EQ(m.trust_model().calibration_rows(), 6 * 100 * 2);  // 20% of 30 episodes held out
+}
+
+TEST_F(AgentFilterTest, FalsePositiveRateOnFreshCleanEpisodesIsNearContamination) {
+  AgentFilter filter(*model_);
+  int flagged = 0, total = 0;
+  for (int e = 0; e < 20; ++e) {
+    filter.Reset();
+    Circles world(1000 + e);
+    for (int t = 0; t < 100; ++t) {
+      auto v = filter.Filter(world.At(t));
+      ASSERT_TRUE(v.ok()) << v.status();
+      for (const auto& m : v->messages) {
+        flagged += !m.trusted;
+        ++total;
+      }
+    }
+  }
+  const double fpr = static_cast<double>(flagged) / total;
+  EXPECT_GT(fpr, 0.005);
+  EXPECT_LT(fpr, 0.12) << "false-positive rate " << fpr;
+}
+
+TEST_F(AgentFilterTest, GrossCorruptionIsFlaggedAndRecovered) {
+  AgentFilter filter(*model_);
+  Circles world(77);
+  for (int t = 0; t < 30; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+  Frame bad = world.At(30);
+  bad.messages[0].head<2>() += Eigen::Vector2d(3.0, -2.0);  // a 3.6 m jump of sender 1
+  auto v = filter.Filter(bad);
+  ASSERT_TRUE(v.ok());
+  const MessageVerdict& m = v->messages[0];
+  EXPECT_FALSE(m.trusted);
+  EXPECT_LT(m.trust, 0.5);
+  EXPECT_TRUE(m.recovered);
+  // Historical average of the last 5 trusted messages: within a few steps of motion of the truth.
+  EXPECT_LT((m.output.head<2>() - world.True(1, 30).head<2>()).norm(), 0.5);
+  EXPECT_TRUE(v->messages[1].trusted);
+  EXPECT_FALSE(v->messages[1].recovered);
+  EXPECT_EQ(v->messages[1].output, bad.messages[1]);
+}
+
+TEST_F(AgentFilterTest, ScoreChangesNothingFilterCommits) {
+  AgentFilter filter(*model_);
+  Circles world(5);
+  for (int t = 0; t < 10; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+  const Frame next = world.At(10);
+  auto a = filter.Score(next);
+  auto b = filter.Score(next);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->messages[0].score, b->messages[0].score);
+  EXPECT_EQ(filter.last_step(), 9);
+  auto c = filter.Filter(next);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->messages[0].score, a->messages[0].score);
+  EXPECT_EQ(filter.last_step(), 10);
+  EXPECT_THAT(filter.Filter(next), StatusIs(absl::StatusCode::kFailedPrecondition,
+                                            HasSubstr("not after the last filtered step 10")));
+  filter.Reset();
+  EXPECT_TRUE(filter.Filter(next).ok());
+}
+
+// What the temporal reference does to a persistent offset (20 steps) and to the first clean
+// message after it.
+TEST(TemporalReferenceTest, PersistentOffsetAndTheFirstCleanMessageAfterIt) {
+  const auto baseline = Baseline(30, 1);
+  for (TemporalReference reference :
+       {TemporalReference::kLastTrusted, TemporalReference::kLastReceived}) {
+    FilterSpec spec = Spec(reference);
+    spec.configuration = "temporal_only";
+    auto model = FilterModel::Fit(baseline, spec);
+    ASSERT_TRUE(model.ok());
+    AgentFilter filter(*model);
+    Circles world(99);
+    for (int t = 0; t < 30; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+    int flagged_during = 0;
+    for (int t = 30; t < 50; ++t) {
+      Frame f = world.At(t);
+      f.messages[0].head<2>() += Eigen::Vector2d(2.0, 0.0);
+      auto v = filter.Filter(f);
+      ASSERT_TRUE(v.ok());
+      flagged_during += !v->messages[0].trusted;
+    }
+    auto after = filter.Filter(world.At(50));
+    ASSERT_TRUE(after.ok());
+    if (reference == TemporalReference::kLastTrusted) {
+      EXPECT_GE(flagged_during, 5) << "last_trusted keeps comparing with the last good value";
+      EXPECT_TRUE(after->messages[0].trusted) << "the first clean message is judged per step";
+    } else {
+      EXPECT_LE(flagged_during, 2) << "last_received sees only the jump into the offset";
+      EXPECT_FALSE(after->messages[0].trusted) << "the jump back out is flagged";
+    }
+  }
+}
+
+TEST_F(AgentFilterTest, SerializationRoundTripGivesBitIdenticalVerdicts) {
+  const std::string bytes = (*model_)->ToBytes();
+  auto back = FilterModel::FromBytes(bytes);
+  ASSERT_TRUE(back.ok()) << back.status();
+  AgentFilter a(*model_), b(*back);
+  Circles world(3);
+  for (int t = 0; t < 40; ++t) {
+    const Frame f = world.At(t);
+    auto va = a.Filter(f);
+    auto vb = b.Filter(f);
+    ASSERT_TRUE(va.ok() && vb.ok());
+    for (size_t k = 0; k < f.messages.size(); ++k) {
+      EXPECT_EQ(va->messages[k].score, vb->messages[k].score);
+      EXPECT_EQ(va->messages[k].trust, vb->messages[k].trust);
+    }
+  }
+  EXPECT_THAT(FilterModel::FromBytes(bytes.substr(0, bytes.size() / 2)),
+              StatusIs(absl::StatusCode::kDataLoss));
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 1;
+  EXPECT_THAT(FilterModel::FromBytes(flipped), StatusIs(absl::StatusCode::kDataLoss));
+}
+
+TEST_F(AgentFilterTest, BadFramesGetSpecificErrors) {
+  AgentFilter filter(*model_);
+  Circles world(4);
+  Frame f = world.At(0);
+  f.messages[1] = Eigen::VectorXd::Zero(5);
+  EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument,
+                                         HasSubstr("message from sender 2 has 5 values, schema "
+                                                   "expects 4")));
+  f = world.At(0);
+  f.messages[0](2) = NAN;
+  EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("finite")));
+  f = world.At(0);
+  f.senders[1] = 1;
+  EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("twice")));
+  f = world.At(0);
+  f.senders.pop_back();
+  f.messages.pop_back();
+  EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument,
+                                         HasSubstr("fitted on 2 senders")));
+  f = world.At(0);
+  f.own.resize(0);
+  EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("own")));
+  // Nothing above changed the state.
+  EXPECT_EQ(filter.last_step(), -1);
+}
+
+TEST(FilterModelTest, BadBaselinesAndSpecsAreRejected) {
+  EXPECT_THAT(FilterModel::Fit({}, Spec()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("empty")));
+  // 20 neighbours need 21 vectors: 10 frames x 2 senders = 20 is too small.
+  EXPECT_THAT(FilterModel::Fit({Circles(1).Run(10)}, Spec()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at least 21")));
+  FilterSpec unknown = Spec();
+  unknown.configuration = "everything";
+  EXPECT_THAT(FilterModel::Fit(Baseline(2, 1), unknown),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("unknown feature")));
+  FilterSpec bad_schema = Spec();
+  bad_schema.schema.message_size = 3;
+  EXPECT_THAT(FilterModel::Fit(Baseline(2, 1), bad_schema),
+              StatusIs(absl::StatusCode::kInvalidArgument));
+  auto inconsistent = Baseline(2, 1);
+  inconsistent[1][5].senders = {1};
+  inconsistent[1][5].messages.resize(1);
+  EXPECT_THAT(FilterModel::Fit(inconsistent, Spec()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("episode 1 frame 5")));
+}
+
+TEST(FilterModelTest, EveryDetectorKindFitsAndFiltersTheSameFrames) {
+  const auto baseline = Baseline(10, 1);
+  for (DetectorKind kind :
+       {DetectorKind::kLof, DetectorKind::kIsolationForest, DetectorKind::kAutoencoder}) {
+    FilterSpec spec = Spec();
+    spec.detector.kind = kind;
+    spec.detector.autoencoder_epochs = 10;
+    auto model = FilterModel::Fit(baseline, spec);
+    ASSERT_TRUE(model.ok()) << DetectorKindName(kind) << ": " << model.status();
+    AgentFilter filter(*model);
+    Circles world(11);
+    for (int t = 0; t < 20; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+    Frame bad = world.At(20);
+    bad.messages[1] = Eigen::Vector4d(500, -300, 40, 40);  // implausible random values
+    auto v = filter.Filter(bad);
+    ASSERT_TRUE(v.ok());
+    EXPECT_FALSE(v->messages[1].trusted) << DetectorKindName(kind);
+    auto round_trip = FilterModel::FromBytes((*model)->ToBytes());
+    ASSERT_TRUE(round_trip.ok()) << round_trip.status();
+  }
+}
+
+}  // namespace
+}  // namespace tif
