@@ -66,6 +66,8 @@ Eigen::MatrixXd FeatureTracker::Extract(const Frame& frame) const {
   Eigen::MatrixXd rows(n, extractor_->dimension());
   Eigen::VectorXd out(extractor_->dimension());
   MessageContext context;
+  context.heading = FrameHeading(extractor_->schema(), frame.own.size() > 0 ? &frame.own : nullptr,
+                                 frame.messages);
   for (int k = 0; k < n; ++k) {
     context.message = &frame.messages[k];
     context.reference = nullptr;
@@ -105,6 +107,10 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   if (spec.history_window < 2 || spec.history_window > 10000) {
     return absl::InvalidArgumentError(
         absl::StrCat("history_window is ", spec.history_window, ", expected 2..10000"));
+  }
+  if (spec.resync_after < 0 || spec.resync_after > 1000000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("resync_after is ", spec.resync_after, ", expected 0..1000000"));
   }
   if (spec.recovery == RecoveryMethod::kMotionModel && !spec.schema.has_kinematics()) {
     return absl::InvalidArgumentError(
@@ -203,6 +209,7 @@ std::string FilterModel::ToBytes() const {
   w.U32(static_cast<uint32_t>(spec_.temporal_reference));
   w.U32(static_cast<uint32_t>(spec_.recovery));
   w.U32(static_cast<uint32_t>(spec_.history_window));
+  w.U32(static_cast<uint32_t>(spec_.resync_after));
   w.U32(static_cast<uint32_t>(num_senders_));
   w.U32(has_own_ ? 1 : 0);
   trust_->Serialize(w);
@@ -235,6 +242,8 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
   if (!recovery.ok()) return recovery.status();
   auto window = r.U32();
   if (!window.ok()) return window.status();
+  auto resync = r.U32();
+  if (!resync.ok()) return resync.status();
   auto senders = r.U32();
   if (!senders.ok()) return senders.status();
   auto has_own = r.U32();
@@ -243,13 +252,14 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
   if (!trust.ok()) return trust.status();
   if (auto s = r.ExpectEnd(); !s.ok()) return s;
   if (*reference > 1 || *recovery > static_cast<uint32_t>(RecoveryMethod::kMotionModel) ||
-      *window < 2 || *senders < 1 || *senders > 4096) {
+      *window < 2 || *resync > 1000000 || *senders < 1 || *senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }
   spec.calibration_fraction = *fraction;
   spec.temporal_reference = static_cast<TemporalReference>(*reference);
   spec.recovery = static_cast<RecoveryMethod>(*recovery);
   spec.history_window = static_cast<int>(*window);
+  spec.resync_after = static_cast<int>(*resync);
   spec.detector = (*trust)->spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
@@ -279,6 +289,7 @@ void AgentFilter::set_model(std::shared_ptr<const FilterModel> model) {
 void AgentFilter::Reset() {
   tracker_.Reset();
   histories_.clear();
+  untrusted_run_.clear();
   last_step_ = -1;
   started_ = false;
 }
@@ -327,7 +338,12 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
   std::vector<bool> becomes_reference(frame.messages.size());
   for (size_t k = 0; k < frame.messages.size(); ++k) {
     const MessageVerdict& v = verdict->messages[k];
-    becomes_reference[k] = v.trusted || last_received;
+    int& run = untrusted_run_[v.sender];
+    run = v.trusted ? 0 : run + 1;
+    const int resync = model_->spec().resync_after;
+    const bool resynchronise = resync > 0 && run >= resync;
+    if (resynchronise) run = 0;
+    becomes_reference[k] = v.trusted || last_received || resynchronise;
     if (v.trusted) {
       auto [it, inserted] = histories_.try_emplace(v.sender, model_->spec().history_window);
       it->second.AddTrusted(frame.step, frame.messages[k]);

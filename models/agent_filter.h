@@ -14,6 +14,16 @@
 // only at its first and last step (the jumps), a freeze only as zero change, and the first clean
 // message after a compromised one is itself a jump and is typically flagged.
 //
+// Re-synchronisation. A reference that stays fixed while its sender keeps moving can lock a clean
+// sender out: after one false alarm during a manoeuvre, the motion features compare every later
+// message with a velocity the sender no longer has, so it is never trusted again (measured: a
+// false-positive rate of 21% with runs of 190 steps on fresh clean episodes, `tif-sim fpr-report`).
+// So after `resync_after` consecutive untrusted messages from one sender (default 10 = 1 s), the
+// current message becomes its reference anyway (it is still reported untrusted and recovered at
+// that step). This bounds a false-alarm cascade to resync_after steps; the price is that a
+// compromise lasting longer than that looks temporally normal afterwards, and only the
+// inter-agent and formation features can still see it.
+//
 // Score vs Filter. Score computes verdicts against the current context and changes nothing.
 // Filter computes the same verdicts, then commits them: trusted messages join the sender's
 // history (and become its reference); untrusted ones are replaced by the recovered message and
@@ -64,6 +74,7 @@ struct FilterSpec {
   TemporalReference temporal_reference = TemporalReference::kLastTrusted;
   RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
   int history_window = 5;
+  int resync_after = 10;  // 0: never re-synchronise
 };
 
 // Per-sender temporal references, shared by fitting and filtering so that features at fit time
@@ -164,6 +175,7 @@ class AgentFilter {
   RecoveryMethod recovery_;
   FeatureTracker tracker_;
   std::map<int, SenderHistory> histories_;
+  std::map<int, int> untrusted_run_;  // consecutive untrusted messages per sender
   int64_t last_step_ = -1;
   bool started_ = false;
 };

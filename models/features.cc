@@ -43,6 +43,21 @@ absl::StatusOr<FeatureConfiguration> ConfigurationByName(const std::string& name
                                                  absl::StrJoin(names, ", ")));
 }
 
+Eigen::Vector2d FrameHeading(const MessageSchema& schema, const Eigen::VectorXd* own,
+                             const std::vector<Eigen::VectorXd>& messages) {
+  constexpr double kMinSpeed = 0.05;
+  if (!schema.has_kinematics()) return Eigen::Vector2d::UnitX();
+  Eigen::Vector2d v = Eigen::Vector2d::Zero();
+  if (own != nullptr && own->size() == schema.message_size) {
+    v = own->segment<2>(schema.velocity_offset);
+  } else {
+    for (const auto& m : messages) v += m.segment<2>(schema.velocity_offset);
+    if (!messages.empty()) v /= static_cast<double>(messages.size());
+  }
+  const double speed = v.norm();
+  return speed > kMinSpeed ? Eigen::Vector2d(v / speed) : Eigen::Vector2d::UnitX();
+}
+
 int FeatureExtractor::GroupDimension(uint32_t group, const MessageSchema& schema, int num_others) {
   switch (group) {
     case kTemporal:
@@ -128,7 +143,15 @@ void FeatureExtractor::Extract(const MessageContext& context,
   int at = 0;
 
   if (groups & kTemporal) {
-    const Eigen::VectorXd delta = (m - r) / gap;
+    Eigen::VectorXd delta = (m - r) / gap;
+    if (schema_.has_kinematics()) {
+      const double c = context.heading.x(), s = context.heading.y();
+      for (int offset : {schema_.position_offset, schema_.velocity_offset}) {
+        const double x = delta(offset), y = delta(offset + 1);
+        delta(offset) = c * x + s * y;
+        delta(offset + 1) = -s * x + c * y;
+      }
+    }
     out(at++) = delta.norm();
     out.segment(at, delta.size()) = delta;
     at += static_cast<int>(delta.size());

@@ -9,7 +9,10 @@
 //
 //   T  temporal (generic), D + 1 values:
 //        [0]       |delta|              delta = (m - r) / g   (change per step)
-//        [1, D+1)  delta                component-wise change
+//        [1, D+1)  delta                component-wise change; when the schema has position and
+//                                       velocity, their x-y components are expressed in the
+//                                       heading frame (x along the heading, y to its left), see
+//                                       below
 //   M  motion (needs position and velocity), 2 values:
 //        [0]       |v(m)|               reported speed
 //        [1]       |(p(m) - p(r)) / g - v(r) dt|   position change vs. the one predicted from
@@ -26,6 +29,14 @@
 //        [0]       variance of m's components (population variance)
 //        [1]       max_i |m_i| / (mean_i |m_i| + 1e-9)   extreme value ratio
 //        [2]       |p(m)| / (|v(m)| + 1e-3)             position vs. velocity magnitude ratio
+//
+// Heading frame. Normal flight along one heading gives one tight cluster of change vectors per
+// heading; a baseline of 100 missions covers the circle of headings sparsely, and an unseen heading
+// then looks novel for a whole episode. Rotating the x-y components of the change into the frame
+// of the receiver's own velocity (its own state is trustworthy; without one, the mean reported
+// velocity) removes that dependence, because the physics of the swarm does not depend on where
+// north is. Below 0.05 m/s (hovering) no rotation is applied: the change is then near zero anyway.
+// Every other feature is a norm, a cosine or a distance and needs no frame.
 //
 // Temporal reference. Before a sender's first message of an episode there is none: r = m, g = 1
 // (every temporal term is zero). The filter decides what r is afterwards (agent_filter.h): by
@@ -68,7 +79,14 @@ struct MessageContext {
   int64_t steps_since_reference = 1;
   // The other messages of the same step (the other senders' and the receiver's own state).
   std::vector<const Eigen::VectorXd*> others;
+  // Unit x-y heading (cos, sin) for the heading frame; (1, 0) means no rotation.
+  Eigen::Vector2d heading = Eigen::Vector2d::UnitX();
 };
+
+// The heading of a frame: the direction of `own`'s velocity if it is present and faster than
+// 0.05 m/s, else of the mean velocity of `messages`, else (1, 0). Identity without kinematics.
+Eigen::Vector2d FrameHeading(const MessageSchema& schema, const Eigen::VectorXd* own,
+                             const std::vector<Eigen::VectorXd>& messages);
 
 // Immutable; Extract is safe to call concurrently.
 class FeatureExtractor {

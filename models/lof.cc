@@ -86,16 +86,20 @@ absl::Status Lof::ComputeTrainingStatistics(const Eigen::MatrixXd& points,
   k_distance_.resize(n);
   for (int i = 0; i < n; ++i) k_distance_(i) = distances[static_cast<size_t>(i) * k + k - 1];
   if (!options.sklearn_exact) {
-    std::vector<double> positive;
-    for (int i = 0; i < n; ++i) {
-      if (k_distance_(i) > 0) positive.push_back(k_distance_(i));
+    if (options.distance_floor > 0) {
+      distance_floor_ = options.distance_floor;
+    } else {
+      std::vector<double> positive;
+      for (int i = 0; i < n; ++i) {
+        if (k_distance_(i) > 0) positive.push_back(k_distance_(i));
+      }
+      if (!positive.empty()) {
+        distance_floor_ = Percentile(
+            Eigen::Map<const Eigen::VectorXd>(positive.data(), positive.size()),
+            100.0 * options.distance_floor_quantile);
+      }
     }
-    if (!positive.empty()) {
-      distance_floor_ = Percentile(
-          Eigen::Map<const Eigen::VectorXd>(positive.data(), positive.size()),
-          100.0 * options.distance_floor_quantile);
-      k_distance_ = k_distance_.cwiseMax(distance_floor_);
-    }
+    k_distance_ = k_distance_.cwiseMax(distance_floor_);
   }
   lrd_.resize(n);
   for (int i = 0; i < n; ++i) {

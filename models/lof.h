@@ -32,7 +32,10 @@ struct LofOptions {
   int n_neighbors = 20;
   double contamination = 0.05;
   bool sklearn_exact = false;
-  double distance_floor_quantile = 0.1;  // used when !sklearn_exact
+  // When !sklearn_exact: the floor is `distance_floor` if positive, else this quantile of the
+  // positive training k-distances.
+  double distance_floor_quantile = 0.1;
+  double distance_floor = 0.0;
   int threads = 2;                       // for the fit's all-points kNN pass
 };
 

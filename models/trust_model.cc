@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "models/autoencoder.h"
 #include "models/isolation_forest.h"
+#include "models/knn_index.h"
 #include "models/lof.h"
 #include "models/percentile.h"
 
@@ -20,6 +21,27 @@ double RobustSpread(const Eigen::VectorXd& scores) {
   if (mad > 0 && std::isfinite(mad)) return mad;
   const double sd = std::sqrt((scores.array() - scores.mean()).square().mean());
   return sd > 0 && std::isfinite(sd) ? sd : 1.0;
+}
+
+// The lof_floor_quantile of the distances from (up to 4,000 evenly spaced) calibration points to
+// their k-th nearest fit point.
+absl::StatusOr<double> NoveltyDistance(const Eigen::MatrixXd& fit, const Eigen::MatrixXd& calibration,
+                                       const DetectorSpec& spec) {
+  const Eigen::MatrixXd points = fit.transpose();
+  auto tree = KdTree::Build(points);
+  if (!tree.ok()) return tree.status();
+  const int k = std::max(1, std::min<int>(spec.n_neighbors, static_cast<int>(fit.rows()) - 1));
+  const Eigen::Index n = calibration.rows();
+  const Eigen::Index samples = std::min<Eigen::Index>(n, 4000);
+  Eigen::VectorXd distances(samples);
+  std::vector<Neighbor> found;
+  Eigen::VectorXd q(calibration.cols());
+  for (Eigen::Index i = 0; i < samples; ++i) {
+    q = calibration.row(i * n / samples).transpose();
+    tree->Query(q.data(), k, &found);
+    distances(i) = found.back().distance;
+  }
+  return Percentile(distances, 100.0 * spec.lof_floor_quantile);
 }
 
 }  // namespace
@@ -66,10 +88,17 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
   std::unique_ptr<Detector> detector;
   switch (spec.kind) {
     case DetectorKind::kLof: {
-      auto d = Lof::Fit(z, {.n_neighbors = spec.n_neighbors,
-                            .contamination = spec.contamination,
-                            .sklearn_exact = spec.sklearn_exact,
-                            .threads = spec.threads});
+      LofOptions options{.n_neighbors = spec.n_neighbors,
+                         .contamination = spec.contamination,
+                         .sklearn_exact = spec.sklearn_exact,
+                         .distance_floor_quantile = spec.lof_floor_quantile,
+                         .threads = spec.threads};
+      if (!spec.sklearn_exact && calibration.rows() > 0) {
+        auto floor = NoveltyDistance(z, scaler.TransformRows(calibration), spec);
+        if (!floor.ok()) return floor.status();
+        options.distance_floor = *floor;
+      }
+      auto d = Lof::Fit(z, options);
       if (!d.ok()) return d.status();
       detector = *std::move(d);
       break;
@@ -104,6 +133,9 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
   } else {
     reference = model->detector_->ScoreSamples(z);
     model->threshold_ = model->detector_->offset();
+  }
+  if (spec.kind == DetectorKind::kLof && !spec.sklearn_exact) {
+    model->threshold_ = std::min(model->threshold_, -spec.lof_min_outlier_factor);
   }
   model->spread_ = RobustSpread(reference);
   return std::shared_ptr<const TrustModel>(std::move(model));

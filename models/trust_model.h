@@ -8,6 +8,15 @@
 // default in the filter (agent_filter.h). Without one, the threshold is the detector's own
 // offset on its training data, exactly as scikit-learn's offset_.
 //
+// LOF's distance floor (lof.h) in the TIF default is set from the data, not a constant: with a
+// calibration set it is the lof_floor_quantile (median) of the calibration points' distances to
+// their k-th nearest fit point, i.e. how far a normal message of an unseen episode typically is
+// from the baseline. Normal operation is a set of tight per-episode clusters (steady flight at one
+// heading, hovering); without this floor a new episode's steady state sits between clusters whose
+// densities are enormous, and is flagged throughout. Without a calibration set the floor is that
+// quantile of the training k-distances. Also, LOF never flags a point whose outlier factor is below
+// lof_min_outlier_factor (1: denser than its neighbours), which floored densities make common.
+//
 // Trust score in [0, 1]: sigmoid((score - threshold) / spread), spread the median absolute
 // deviation (x 1.4826) of the threshold-setting scores. It is 0.5 at the threshold; a message is
 // trusted iff score >= threshold, i.e. iff trust >= 0.5.
@@ -31,6 +40,9 @@ struct DetectorSpec {
   double contamination = 0.05;
   int n_neighbors = 20;         // LOF
   bool sklearn_exact = false;   // LOF: no distance floor (scikit-learn parity)
+  // LOF distance floor (not sklearn_exact), see the file comment.
+  double lof_floor_quantile = 0.5;
+  double lof_min_outlier_factor = 1.0;  // LOF (not sklearn_exact): never flag LOF below this
   int n_estimators = 100;       // Isolation Forest
   int max_samples = 256;        // Isolation Forest
   int autoencoder_epochs = 30;  // autoencoder

@@ -1,4 +1,6 @@
 add_library(tif_sim
+  baseline_recorder.cc
+  false_positive_report.cc
   formation.cc
   swarm_env.cc
   episode_metrics.cc

@@ -2,6 +2,8 @@
 //
 //   tif-sim train --agents 3 --steps 2000000 --seed 1 --out models/policy_3drones.tifp
 //   tif-sim evaluate --policy models/policy_3drones.tifp --episodes 100 --first_seed 100000
+//   tif-sim fpr-report --policy models/policy_3drones.tifp --baseline_episodes 100
+//   tif-sim export-features --policy models/policy_3drones.tifp --episodes 50 --out f.csv
 #include <cstdio>
 #include <iostream>
 #include <string>
@@ -11,6 +13,11 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "common/file_io.h"
+#include "sim/baseline_recorder.h"
+#include "sim/false_positive_report.h"
 #include "sim/evaluation.h"
 #include "sim/mappo_policy.h"
 #include "sim/mappo_trainer.h"
@@ -27,7 +34,20 @@ ABSL_FLAG(int, log_every, 20, "train: print progress every N updates");
 ABSL_FLAG(std::string, out, "policy.tifp", "train: where to write the policy");
 ABSL_FLAG(std::string, policy, "", "evaluate: policy file to evaluate (empty: baselines only)");
 ABSL_FLAG(int, episodes, 100, "evaluate: number of episodes");
-ABSL_FLAG(uint64_t, first_seed, 100000, "evaluate: seed of the first episode (then +1 each)");
+ABSL_FLAG(uint64_t, first_seed, 100000, "evaluate/export-features: seed of the first episode");
+ABSL_FLAG(int, baseline_episodes, 100, "fpr-report: clean episodes recorded for fitting");
+ABSL_FLAG(uint64_t, baseline_seed, 200000, "fpr-report: seed of the first baseline episode");
+ABSL_FLAG(int, test_episodes, 20, "fpr-report: fresh clean episodes filtered per drone");
+ABSL_FLAG(uint64_t, test_seed, 300000, "fpr-report: seed of the first fresh episode");
+ABSL_FLAG(std::string, detectors, "lof,iforest,autoencoder", "fpr-report: detector kinds");
+ABSL_FLAG(std::string, configurations, "all",
+          "fpr-report/export-features: feature configurations (comma list, or all)");
+ABSL_FLAG(double, contamination, 0.05, "fpr-report: contamination");
+ABSL_FLAG(int, resync_after, 10, "fpr-report: re-synchronise a sender after N untrusted steps");
+ABSL_FLAG(double, lof_floor_quantile, 0.5, "fpr-report: LOF distance floor quantile");
+ABSL_FLAG(double, lof_min_outlier_factor, 1.0, "fpr-report: LOF never flags below this factor");
+ABSL_FLAG(double, calibration_fraction, 0.2,
+          "fpr-report: share of baseline episodes held out for the threshold (0: training offset)");
 
 namespace tif::sim {
 namespace {
@@ -109,23 +129,142 @@ int Evaluate() {
   return 0;
 }
 
+absl::StatusOr<MappoPolicy> LoadPolicy(const SwarmConfig& config) {
+  auto policy = MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
+  if (!policy.ok()) return policy.status();
+  if (auto s = policy->CheckCompatible(config); !s.ok()) return s;
+  return policy;
+}
+
+std::vector<std::string> ConfigurationsFlag() {
+  const std::string flag = absl::GetFlag(FLAGS_configurations);
+  std::vector<std::string> names;
+  if (flag == "all") {
+    for (const auto& c : NamedConfigurations()) names.push_back(c.name);
+  } else {
+    names = absl::StrSplit(flag, ',', absl::SkipEmpty());
+  }
+  return names;
+}
+
+int FalsePositives() {
+  SwarmConfig config;
+  config.num_agents = absl::GetFlag(FLAGS_agents);
+  auto policy = LoadPolicy(config);
+  if (!policy.ok()) return Fail(policy.status());
+  std::vector<DetectorKind> kinds;
+  for (absl::string_view name : absl::StrSplit(absl::GetFlag(FLAGS_detectors), ',')) {
+    auto kind = DetectorKindByName(std::string(name));
+    if (!kind.ok()) return Fail(kind.status());
+    kinds.push_back(*kind);
+  }
+  const std::vector<std::string> configurations = ConfigurationsFlag();
+  for (const auto& c : configurations) {
+    if (auto s = ConfigurationByName(c); !s.ok()) return Fail(s.status());
+  }
+  std::printf("recording %d baseline and %d fresh clean episodes...\n",
+              absl::GetFlag(FLAGS_baseline_episodes), absl::GetFlag(FLAGS_test_episodes));
+  auto baseline = RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_baseline_episodes),
+                                 absl::GetFlag(FLAGS_baseline_seed));
+  if (!baseline.ok()) return Fail(baseline.status());
+  auto test = RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_test_episodes),
+                             absl::GetFlag(FLAGS_test_seed));
+  if (!test.ok()) return Fail(test.status());
+  FilterSpec spec;
+  spec.schema = SwarmMessageSchema();
+  spec.detector.contamination = absl::GetFlag(FLAGS_contamination);
+  spec.calibration_fraction = absl::GetFlag(FLAGS_calibration_fraction);
+  spec.detector.threads = absl::GetFlag(FLAGS_threads);
+  spec.detector.lof_floor_quantile = absl::GetFlag(FLAGS_lof_floor_quantile);
+  spec.resync_after = absl::GetFlag(FLAGS_resync_after);
+  spec.detector.lof_min_outlier_factor = absl::GetFlag(FLAGS_lof_min_outlier_factor);
+  const size_t total = kinds.size() * configurations.size();
+  size_t done = 0;
+  auto rows = FalsePositiveReport(*baseline, *test, spec, kinds, configurations,
+                                  [&](const FalsePositiveRow& r) {
+                                    std::printf("[%zu/%zu] %s %s: FPR %.2f%%\n", ++done, total,
+                                                r.detector.c_str(), r.configuration.c_str(),
+                                                100 * r.false_positive_rate);
+                                    std::fflush(stdout);
+                                  });
+  if (!rows.ok()) return Fail(rows.status());
+  std::printf("\nfalse-positive rate on %d fresh clean episodes (seeds from %llu), contamination "
+              "%.2f, threshold calibrated on %.0f%% of %d baseline episodes held out by episode\n\n",
+              absl::GetFlag(FLAGS_test_episodes),
+              static_cast<unsigned long long>(absl::GetFlag(FLAGS_test_seed)),
+              spec.detector.contamination, 100 * spec.calibration_fraction,
+              absl::GetFlag(FLAGS_baseline_episodes));
+  std::fputs(FormatFalsePositiveTable(*rows).c_str(), stdout);
+  return 0;
+}
+
+// Writes the baseline feature vectors of every drone (all trusted, as at fit time) as CSV.
+int ExportFeatures() {
+  SwarmConfig config;
+  config.num_agents = absl::GetFlag(FLAGS_agents);
+  auto policy = LoadPolicy(config);
+  if (!policy.ok()) return Fail(policy.status());
+  const std::vector<std::string> configurations = ConfigurationsFlag();
+  if (configurations.size() != 1) {
+    return Fail(absl::InvalidArgumentError("export-features takes exactly one --configurations"));
+  }
+  auto configuration = ConfigurationByName(configurations[0]);
+  if (!configuration.ok()) return Fail(configuration.status());
+  auto baseline = RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_episodes),
+                                 absl::GetFlag(FLAGS_first_seed));
+  if (!baseline.ok()) return Fail(baseline.status());
+  auto extractor =
+      FeatureExtractor::Create(*configuration, SwarmMessageSchema(), config.num_agents - 1);
+  if (!extractor.ok()) return Fail(extractor.status());
+  std::string csv;
+  int64_t rows = 0;
+  for (const auto& episodes : *baseline) {
+    for (const Episode& episode : episodes) {
+      FeatureTracker tracker(&*extractor);
+      for (const Frame& frame : episode) {
+        const Eigen::MatrixXd f = tracker.Extract(frame);
+        for (Eigen::Index r = 0; r < f.rows(); ++r) {
+          for (Eigen::Index c = 0; c < f.cols(); ++c) {
+            absl::StrAppendFormat(&csv, c == 0 ? "%.17g" : ",%.17g", f(r, c));
+          }
+          csv += '\n';
+          ++rows;
+        }
+        tracker.Commit(frame, std::vector<bool>(frame.messages.size(), true));
+      }
+    }
+  }
+  if (auto s = WriteFileAtomically(absl::GetFlag(FLAGS_out), csv); !s.ok()) return Fail(s);
+  std::printf("wrote %lld x %d %s feature vectors to %s\n", static_cast<long long>(rows),
+              extractor->dimension(), configuration->name.c_str(),
+              absl::GetFlag(FLAGS_out).c_str());
+  return 0;
+}
+
 }  // namespace
 }  // namespace tif::sim
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
-      "tif-sim train|evaluate [flags]\n"
-      "  train     trains the MAPPO policy on a clean channel and writes --out\n"
-      "  evaluate  runs --policy and the reference controllers for --episodes seeded episodes");
+      "tif-sim train|evaluate|fpr-report|export-features [flags]\n"
+      "  train            trains the MAPPO policy on a clean channel and writes --out\n"
+      "  evaluate         runs --policy and the reference controllers for --episodes episodes\n"
+      "  fpr-report       false-positive rate of every detector and configuration on fresh\n"
+      "                   clean episodes\n"
+      "  export-features  writes the clean baseline's feature vectors as CSV to --out");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   if (args.size() != 2) {
-    std::fprintf(stderr, "tif-sim: expected one command, train or evaluate (see --help)\n");
+    std::fprintf(stderr, "tif-sim: expected one command (see --help)\n");
     return 2;
   }
   const std::string command = args[1];
   if (command == "train") return tif::sim::Train();
   if (command == "evaluate") return tif::sim::Evaluate();
-  std::fprintf(stderr, "tif-sim: unknown command '%s', expected train or evaluate\n",
+  if (command == "fpr-report") return tif::sim::FalsePositives();
+  if (command == "export-features") return tif::sim::ExportFeatures();
+  std::fprintf(stderr,
+               "tif-sim: unknown command '%s', expected train, evaluate, fpr-report or "
+               "export-features\n",
                command.c_str());
   return 2;
 }

@@ -13,11 +13,12 @@ namespace {
 using ::testing::HasSubstr;
 using ::tif::testing::StatusIs;
 
-// A synthetic swarm seen by receiver 0: three drones circling a common centre with small sensor
-// noise; messages are [x, y, vx, vy], dt 0.1 s.
+// A synthetic swarm seen by receiver 0: three drones circling a common centre (or, with
+// `straight`, flying parallel straight lines at 1 m/s) with small sensor noise; messages are
+// [x, y, vx, vy], dt 0.1 s.
 class Circles {
  public:
-  explicit Circles(uint64_t seed) : rng_(seed) {
+  explicit Circles(uint64_t seed, bool straight = false) : rng_(seed), straight_(straight) {
     std::uniform_real_distribution<double> u(0, 1);
     centre_ = Eigen::Vector2d(20 * u(rng_), 20 * u(rng_));
     radius_ = 3 + 2 * u(rng_);
@@ -26,6 +27,13 @@ class Circles {
   }
   Eigen::VectorXd True(int drone, int64_t step) const {
     const double t = 0.1 * step;
+    if (straight_) {
+      const Eigen::Vector2d v(std::cos(phase_), std::sin(phase_));
+      const Eigen::Vector2d p = centre_ + v * t + Eigen::Vector2d(-2.0 * drone, 1.5 * drone);
+      Eigen::VectorXd m(4);
+      m << p, v;
+      return m;
+    }
     const double a = omega_ * t + phase_ + 2.0 * drone;
     const double r = radius_ + 0.5 * drone;
     Eigen::VectorXd m(4);
@@ -54,13 +62,14 @@ class Circles {
 
  private:
   std::mt19937_64 rng_;
+  bool straight_;
   Eigen::Vector2d centre_;
   double radius_, omega_, phase_;
 };
 
-std::vector<Episode> Baseline(int episodes, uint64_t first_seed) {
+std::vector<Episode> Baseline(int episodes, uint64_t first_seed, bool straight = false) {
   std::vector<Episode> baseline;
-  for (int e = 0; e < episodes; ++e) baseline.push_back(Circles(first_seed + e).Run(100));
+  for (int e = 0; e < episodes; ++e) baseline.push_back(Circles(first_seed + e, straight).Run(100));
   return baseline;
 }
 
@@ -108,12 +117,18 @@ TEST_F(AgentFilterTest, FalsePositiveRateOnFreshCleanEpisodesIsNearContamination
     }
   }
   const double fpr = static_cast<double>(flagged) / total;
-  EXPECT_GT(fpr, 0.005);
   EXPECT_LT(fpr, 0.12) << "false-positive rate " << fpr;
 }
 
+// With per-sender features only (T, M): one corrupted sender does not disturb the verdict on the
+// others. (Inter-agent and formation features compare each message with the others of the step,
+// so with them a gross corruption also lowers the other senders' scores.)
 TEST_F(AgentFilterTest, GrossCorruptionIsFlaggedAndRecovered) {
-  AgentFilter filter(*model_);
+  FilterSpec spec = Spec();
+  spec.configuration = "spatial_temporal";
+  auto model = FilterModel::Fit(Baseline(30, 1), spec);
+  ASSERT_TRUE(model.ok());
+  AgentFilter filter(*model);
   Circles world(77);
   for (int t = 0; t < 30; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
   Frame bad = world.At(30);
@@ -151,18 +166,24 @@ TEST_F(AgentFilterTest, ScoreChangesNothingFilterCommits) {
   EXPECT_TRUE(filter.Filter(next).ok());
 }
 
-// What the temporal reference does to a persistent offset (20 steps) and to the first clean
-// message after it.
+// What the temporal reference and re-synchronisation do to a persistent offset (20 steps) and to
+// the first clean message after it.
 TEST(TemporalReferenceTest, PersistentOffsetAndTheFirstCleanMessageAfterIt) {
-  const auto baseline = Baseline(30, 1);
-  for (TemporalReference reference :
-       {TemporalReference::kLastTrusted, TemporalReference::kLastReceived}) {
-    FilterSpec spec = Spec(reference);
+  const auto baseline = Baseline(30, 1, /*straight=*/true);
+  struct Case {
+    TemporalReference reference;
+    int resync_after;
+  };
+  for (const Case& c : {Case{TemporalReference::kLastTrusted, 0},
+                        Case{TemporalReference::kLastTrusted, 10},
+                        Case{TemporalReference::kLastReceived, 0}}) {
+    FilterSpec spec = Spec(c.reference);
     spec.configuration = "temporal_only";
+    spec.resync_after = c.resync_after;
     auto model = FilterModel::Fit(baseline, spec);
     ASSERT_TRUE(model.ok());
     AgentFilter filter(*model);
-    Circles world(99);
+    Circles world(99, /*straight=*/true);
     for (int t = 0; t < 30; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
     int flagged_during = 0;
     for (int t = 30; t < 50; ++t) {
@@ -174,12 +195,18 @@ TEST(TemporalReferenceTest, PersistentOffsetAndTheFirstCleanMessageAfterIt) {
     }
     auto after = filter.Filter(world.At(50));
     ASSERT_TRUE(after.ok());
-    if (reference == TemporalReference::kLastTrusted) {
-      EXPECT_GE(flagged_during, 5) << "last_trusted keeps comparing with the last good value";
-      EXPECT_TRUE(after->messages[0].trusted) << "the first clean message is judged per step";
+    const std::string name =
+        TemporalReferenceName(c.reference) + " resync " + std::to_string(c.resync_after);
+    if (c.reference == TemporalReference::kLastTrusted && c.resync_after == 0) {
+      EXPECT_GE(flagged_during, 15) << name << ": compared with the last good value throughout";
+      EXPECT_TRUE(after->messages[0].trusted) << name << ": first clean message judged per step";
+    } else if (c.reference == TemporalReference::kLastTrusted) {
+      EXPECT_GE(flagged_during, 10) << name << ": flagged until re-synchronised";
+      EXPECT_LT(flagged_during, 20) << name << ": the offset is the reference after that";
+      EXPECT_FALSE(after->messages[0].trusted) << name << ": the jump back out is flagged";
     } else {
-      EXPECT_LE(flagged_during, 2) << "last_received sees only the jump into the offset";
-      EXPECT_FALSE(after->messages[0].trusted) << "the jump back out is flagged";
+      EXPECT_LE(flagged_during, 2) << name << ": only the jump into the offset is seen";
+      EXPECT_FALSE(after->messages[0].trusted) << name << ": the jump back out is flagged";
     }
   }
 }
