@@ -19,3 +19,8 @@ target_include_directories(tif_models PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tif_models PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)
 find_package(Threads REQUIRED)
 target_link_libraries(tif_models PRIVATE Threads::Threads)
+
+# The engine from the command line (the binary does the file I/O, the library none).
+add_executable(tif-detect cli/tif_detect_main.cc)
+target_link_libraries(tif-detect PRIVATE tif_models tif_common absl::flags absl::flags_parse
+  absl::flags_usage absl::str_format)

@@ -17,3 +17,7 @@ tif_test(models_test
 tif_test(sim_test
   SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc
   LIBS tif_sim tif_models tif_common)
+
+add_test(NAME tif_detect_parity
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/tif_detect_parity.py
+          $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
