@@ -2,3 +2,6 @@ find_package(benchmark REQUIRED)
 
 add_executable(mappo_training_bench mappo_training_bench.cc)
 target_link_libraries(mappo_training_bench PRIVATE tif_sim benchmark::benchmark)
+
+add_executable(detector_bench detector_bench.cc)
+target_link_libraries(detector_bench PRIVATE tif_models tif_common benchmark::benchmark)

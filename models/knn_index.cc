@@ -72,7 +72,7 @@ absl::StatusOr<KdTree> KdTree::Build(const Eigen::MatrixXd& points, int leaf_siz
 int KdTree::BuildNode(int begin, int end, int leaf_size, std::vector<int>& order,
                       const Eigen::MatrixXd& source) {
   const int id = static_cast<int>(nodes_.size());
-  nodes_.push_back({begin, end, -1, -1});
+  nodes_.push_back({begin, end, -1, -1, -1, 0.0});
   if (id >= box_lo_.cols()) {
     box_lo_.conservativeResize(Eigen::NoChange, 2 * box_lo_.cols() + 1);
     box_hi_.conservativeResize(Eigen::NoChange, 2 * box_hi_.cols() + 1);
@@ -94,57 +94,63 @@ int KdTree::BuildNode(int begin, int end, int leaf_size, std::vector<int>& order
   std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
                    [&](int a, int b) { return source(split_dim, a) < source(split_dim, b); });
   (void)d;
+  const double split_value = source(split_dim, order[mid]);
   const int left = BuildNode(begin, mid, leaf_size, order, source);
   const int right = BuildNode(mid, end, leaf_size, order, source);
   nodes_[id].left = left;
   nodes_[id].right = right;
+  nodes_[id].split_dim = split_dim;
+  nodes_[id].split_value = split_value;
   return id;
+}
+
+// Depth-first, near side first, with the incremental lower bound of Arya and Mount: `offsets[i]`
+// is the query's distance to the current cell along dimension i, and `lower_bound` the squared
+// distance to the cell. A cell is skipped only when strictly farther than the current k-th
+// neighbour, so ties are never lost. Leaves are also checked against their points' bounding box,
+// which is tighter than the cell.
+template <typename Heap>
+void KdTree::Search(int id, const double* query, double* offsets, double lower_bound,
+                    Heap& heap) const {
+  const Node& node = nodes_[id];
+  const int d = dimension();
+  if (node.left < 0) {
+    if (heap.full()) {
+      const double* lo = box_lo_.col(id).data();
+      const double* hi = box_hi_.col(id).data();
+      double box = 0;
+      for (int i = 0; i < d; ++i) {
+        const double q = query[i];
+        const double t = q < lo[i] ? lo[i] - q : (q > hi[i] ? q - hi[i] : 0.0);
+        box += t * t;
+      }
+      if (box > heap.worst()) return;
+    }
+    for (int i = node.begin; i < node.end; ++i) {
+      heap.Offer(SquaredDistance(query, points_.col(i).data(), d), index_[i]);
+    }
+    return;
+  }
+  const int s = node.split_dim;
+  const double diff = query[s] - node.split_value;
+  const int near = diff <= 0 ? node.left : node.right;
+  const int far = diff <= 0 ? node.right : node.left;
+  Search(near, query, offsets, lower_bound, heap);
+  const double old = offsets[s];
+  const double far_bound = lower_bound - old * old + diff * diff;
+  if (!heap.full() || far_bound <= heap.worst()) {
+    offsets[s] = diff;
+    Search(far, query, offsets, far_bound, heap);
+    offsets[s] = old;
+  }
 }
 
 void KdTree::Query(const double* query, int k, std::vector<Neighbor>* out) const {
   k = std::min(k, size());
   BoundedHeap heap(k);
-  const int d = dimension();
-  auto box_distance = [&](int node) {
-    const double* lo = box_lo_.col(node).data();
-    const double* hi = box_hi_.col(node).data();
-    double s = 0;
-    for (int i = 0; i < d; ++i) {
-      const double q = query[i];
-      const double t = q < lo[i] ? lo[i] - q : (q > hi[i] ? q - hi[i] : 0.0);
-      s += t * t;
-    }
-    return s;
-  };
-  // Iterative depth-first search with an explicit stack of (node, lower bound).
-  struct Item {
-    int node;
-    double bound;
-  };
-  Item stack[128];
-  int top = 0;
-  stack[top++] = {0, box_distance(0)};
-  while (top > 0) {
-    const Item item = stack[--top];
-    if (heap.full() && item.bound > heap.worst()) continue;
-    const Node& node = nodes_[item.node];
-    if (node.left < 0) {
-      for (int i = node.begin; i < node.end; ++i) {
-        heap.Offer(SquaredDistance(query, points_.col(i).data(), d), index_[i]);
-      }
-      continue;
-    }
-    const double dl = box_distance(node.left);
-    const double dr = box_distance(node.right);
-    // Push the farther child first so the nearer one is searched first.
-    if (dl <= dr) {
-      stack[top++] = {node.right, dr};
-      stack[top++] = {node.left, dl};
-    } else {
-      stack[top++] = {node.left, dl};
-      stack[top++] = {node.right, dr};
-    }
-  }
+  thread_local std::vector<double> offsets;
+  offsets.assign(dimension(), 0.0);
+  Search(0, query, offsets.data(), 0.0, heap);
   heap.Finish(out);
 }
 

@@ -29,7 +29,7 @@ struct Neighbor {
 class KdTree {
  public:
   // `points` is d x n (one point per column). INVALID_ARGUMENT when empty or non-finite.
-  static absl::StatusOr<KdTree> Build(const Eigen::MatrixXd& points, int leaf_size = 16);
+  static absl::StatusOr<KdTree> Build(const Eigen::MatrixXd& points, int leaf_size = 32);
 
   // The min(k, size()) nearest points to `query` (d values), sorted by (distance, index).
   void Query(const double* query, int k, std::vector<Neighbor>* out) const;
@@ -43,9 +43,14 @@ class KdTree {
 
  private:
   struct Node {
-    int begin, end;    // range in tree order
-    int left, right;   // child node ids, -1 for a leaf
+    int begin, end;      // range in tree order
+    int left, right;     // child node ids, -1 for a leaf
+    int split_dim;       // internal nodes: left holds coordinate <= split_value, right >=
+    double split_value;
   };
+  template <typename Heap>
+  void Search(int node, const double* query, double* offsets, double lower_bound,
+              Heap& heap) const;
   KdTree() = default;
   int BuildNode(int begin, int end, int leaf_size, std::vector<int>& order,
                 const Eigen::MatrixXd& source);

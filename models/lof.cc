@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <thread>
 
+#include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
 #include "models/percentile.h"
 
@@ -43,12 +44,20 @@ void ParallelRange(int n, int threads, const Fn& fn) {
 
 absl::StatusOr<std::unique_ptr<Lof>> Lof::Fit(const Eigen::MatrixXd& x, const LofOptions& options) {
   if (auto s = ValidateFitInput(x, options); !s.ok()) return s;
-  const Eigen::MatrixXd points = x.transpose();
+  const int d = static_cast<int>(x.cols());
+  Eigen::MatrixXd rotation = Eigen::MatrixXd::Identity(d, d);
+  if (!options.sklearn_exact) {
+    const Eigen::MatrixXd centred = x.rowwise() - x.colwise().mean();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(centred.transpose() * centred);
+    if (eigen.info() == Eigen::Success) rotation = eigen.eigenvectors().transpose();
+  }
+  const Eigen::MatrixXd points = rotation * x.transpose();
   auto tree = KdTree::Build(points);
   if (!tree.ok()) return tree.status();
   const int n = static_cast<int>(x.rows());
   const int k = std::max(1, std::min(options.n_neighbors, n - 1));
   std::unique_ptr<Lof> lof(new Lof(*std::move(tree), k));
+  lof->rotation_ = std::move(rotation);
   lof->contamination_ = options.contamination;
   if (auto s = lof->ComputeTrainingStatistics(points, options); !s.ok()) return s;
   return lof;
@@ -122,7 +131,9 @@ absl::Status Lof::ComputeTrainingStatistics(const Eigen::MatrixXd& points,
 
 double Lof::ScoreSample(const Eigen::VectorXd& x) const {
   thread_local std::vector<Neighbor> found;
-  tree_.Query(x.data(), k_, &found);
+  thread_local Eigen::VectorXd rotated;
+  rotated.noalias() = rotation_ * x;
+  tree_.Query(rotated.data(), k_, &found);
   double reach = 0;
   double lrd_sum = 0;
   for (const Neighbor& nb : found) {
@@ -135,7 +146,7 @@ double Lof::ScoreSample(const Eigen::VectorXd& x) const {
 }
 
 size_t Lof::MemoryBytes() const {
-  return sizeof(*this) + tree_.MemoryBytes() +
+  return sizeof(*this) + tree_.MemoryBytes() + sizeof(double) * rotation_.size() +
          sizeof(double) * (k_distance_.size() + lrd_.size() + training_scores_.size());
 }
 
@@ -145,6 +156,7 @@ void Lof::Serialize(ByteWriter& w) const {
   w.F64(distance_floor_);
   w.F64(contamination_);
   w.F64(offset_);
+  w.Matrix(rotation_);
   w.Matrix(tree_.OriginalPoints());
   w.Vector(k_distance_);
   w.Vector(lrd_);
@@ -160,8 +172,15 @@ absl::StatusOr<std::unique_ptr<Lof>> Lof::Deserialize(ByteReader& r) {
   if (!contamination.ok()) return contamination.status();
   auto offset = r.F64();
   if (!offset.ok()) return offset.status();
+  auto rotation = r.Matrix();
+  if (!rotation.ok()) return rotation.status();
   auto points = r.Matrix();
   if (!points.ok()) return points.status();
+  if (rotation->rows() != points->rows() || rotation->cols() != points->rows() ||
+      !rotation->allFinite()) {
+    return r.Error(absl::StrCat("LOF rotation is ", rotation->rows(), " x ", rotation->cols(),
+                                " for ", points->rows(), "-dimensional points"));
+  }
   auto k_distance = r.Vector();
   if (!k_distance.ok()) return k_distance.status();
   auto lrd = r.Vector();
@@ -177,6 +196,7 @@ absl::StatusOr<std::unique_ptr<Lof>> Lof::Deserialize(ByteReader& r) {
   auto tree = KdTree::Build(*points);
   if (!tree.ok()) return r.Error(tree.status().message());
   std::unique_ptr<Lof> lof(new Lof(*std::move(tree), static_cast<int>(*k)));
+  lof->rotation_ = *std::move(rotation);
   lof->distance_floor_ = *floor;
   lof->contamination_ = *contamination;
   lof->offset_ = *offset;

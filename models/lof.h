@@ -18,6 +18,13 @@
 // not be. The floor caps every density at that of a typical dense neighbourhood, so LOF measures
 // how far a point is from the data at the data's own scale. With sklearn_exact = true the
 // scores match scikit-learn to ~1e-12 relative.
+//
+// Speed. In the TIF default the points are rotated onto their principal axes before indexing (an
+// orthogonal map: distances are unchanged up to rounding, ~1e-15 relative). Feature groups hold
+// exact linear dependencies (I's mean, max and min of its own distances, T's norm), so the data
+// spans fewer dimensions than it has, and a k-d tree splitting on principal axes prunes far
+// better. The exact mode indexes the raw coordinates, so that neighbour ties break as in
+// scikit-learn.
 #ifndef TIF_MODELS_LOF_H_
 #define TIF_MODELS_LOF_H_
 
@@ -64,7 +71,8 @@ class Lof final : public Detector {
   Lof(KdTree tree, int k) : tree_(std::move(tree)), k_(k) {}
   absl::Status ComputeTrainingStatistics(const Eigen::MatrixXd& points, const LofOptions& options);
 
-  KdTree tree_;
+  KdTree tree_;                // over rotation_ * x
+  Eigen::MatrixXd rotation_;   // d x d orthogonal; identity in sklearn_exact mode
   int k_;
   double distance_floor_ = 0;
   Eigen::VectorXd k_distance_;  // by training index, floored
