@@ -32,7 +32,7 @@ def make_data():
             subprocess.run([os.path.join(BIN, "tif-sim"), "export-features", "--policy", policy,
                             f"--episodes={episodes}", f"--first_seed={seed}",
                             "--configurations=comprehensive", "--out", sim + suffix + ".csv"],
-                           check=True)
+                           check=True, stdout=sys.stderr)
     rng = np.random.default_rng(7)
     for d in (8, 24, 48):
         path = os.path.join(DATA, f"synthetic_d{d}")

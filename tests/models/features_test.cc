@@ -1,5 +1,7 @@
 #include "models/features.h"
 
+#include "models/agent_filter.h"
+
 #include <cmath>
 #include <map>
 
@@ -120,6 +122,41 @@ TEST_F(FeatureFormulaTest, ComprehensiveConcatenatesGroupsInOrder) {
   EXPECT_EQ(f.segment(5, 2), Extract("motion_only", ctx(), 2));
   EXPECT_EQ(f.segment(7, 5), Extract("inter_agent_only", ctx(), 2));
   EXPECT_EQ(f.segment(12, 2), Extract("formation_only", ctx(), 2));
+}
+
+// Rotating the whole world (every position and velocity) leaves every comprehensive feature
+// unchanged once the temporal change is taken in the receiver's heading frame.
+TEST(HeadingFrameTest, FeaturesDoNotDependOnWhereNorthIs) {
+  auto extractor =
+      FeatureExtractor::Create(*ConfigurationByName("comprehensive"), SwarmMessageSchema(), 2);
+  ASSERT_TRUE(extractor.ok());
+  auto features = [&](double angle) {
+    const double c = std::cos(angle), s = std::sin(angle);
+    auto rotate = [&](Eigen::VectorXd m) {
+      const Eigen::Vector2d p = m.head<2>(), v = m.tail<2>();
+      m << c * p.x() - s * p.y(), s * p.x() + c * p.y(), c * v.x() - s * v.y(),
+          s * v.x() + c * v.y();
+      return m;
+    };
+    Frame previous, current;
+    previous.step = 0;
+    previous.own = rotate(Msg(0, 0, 1, 0.2));
+    previous.senders = {1, 2};
+    previous.messages = {rotate(Msg(-1.6, 1.1, 0.9, 0.1)), rotate(Msg(-1.7, -1.2, 1.1, -0.3))};
+    current = previous;
+    current.step = 1;
+    current.own = rotate(Msg(0.1, 0.02, 1, 0.2));
+    current.messages = {rotate(Msg(-1.5, 1.12, 1.0, 0.2)), rotate(Msg(-1.58, -1.23, 1.2, -0.2))};
+    FeatureTracker tracker(&*extractor);
+    tracker.Commit(previous, {true, true});
+    return Eigen::MatrixXd(tracker.Extract(current));
+  };
+  const Eigen::MatrixXd north = features(0.0);
+  for (double angle : {0.3, 1.7, -2.9}) {
+    EXPECT_TRUE(features(angle).isApprox(north, 1e-12)) << "angle " << angle;
+  }
+  // Without the heading frame the change vector would turn with the world.
+  EXPECT_EQ(FrameHeading(SwarmMessageSchema(), nullptr, {}), Eigen::Vector2d(1, 0));
 }
 
 // Dimensions for a 2D swarm with [x, y, vx, vy] messages: K = N - 1 others per message (the
