@@ -21,3 +21,7 @@ tif_test(sim_test
 add_test(NAME tif_detect_parity
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/tif_detect_parity.py
           $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
+
+tif_test(server_test
+  SOURCES server/trust_service_test.cc
+  LIBS tif_server tif_sim tif_models tif_common)

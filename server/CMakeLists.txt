@@ -1,0 +1,12 @@
+add_library(tif_server
+  trust_core.cc
+  grpc_service.cc
+  work_pool.cc
+  detector_store.cc
+)
+target_link_libraries(tif_server PUBLIC tif_models tif_proto tif_common absl::synchronization
+  absl::status absl::statusor absl::strings)
+
+add_executable(tif-server main.cc)
+target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl::flags
+  absl::flags_parse absl::flags_usage absl::synchronization absl::time)

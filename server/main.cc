@@ -1,0 +1,129 @@
+// tif-server: the TIF trust service. The only place that reads flags (DESIGN.md).
+//
+//   tif-server --grpc_port 50051 --data_dir /var/lib/tif
+//
+// Start-up: the health service reports NOT_SERVING until every persisted detector is restored,
+// then SERVING. SIGTERM/SIGINT: health goes NOT_SERVING, in-flight calls get --shutdown_grace_s
+// to finish, the process exits 0.
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "server/detector_store.h"
+#include "server/grpc_service.h"
+#include "server/trust_core.h"
+#include "server/work_pool.h"
+
+ABSL_FLAG(std::string, host, "127.0.0.1", "address to listen on (0.0.0.0 in a container)");
+ABSL_FLAG(int, grpc_port, 50051, "gRPC port (0: pick a free one and print it)");
+ABSL_FLAG(std::string, data_dir, "", "where fitted detectors persist; empty: in memory only");
+ABSL_FLAG(int, fit_threads, 2, "threads of the fit pool");
+ABSL_FLAG(int, max_queued_fits, 64, "fits waiting for the pool before Fit is refused");
+ABSL_FLAG(int, max_agents, 10000, "fitted agents the server hosts at most");
+ABSL_FLAG(int64_t, max_baseline_vectors, 2'000'000, "message vectors in one Fit at most");
+ABSL_FLAG(int, max_message_values, 1024, "values in one message at most");
+ABSL_FLAG(int, max_senders, 256, "messages in one frame at most");
+ABSL_FLAG(int, max_receive_mb, 64, "largest gRPC message accepted, MiB");
+ABSL_FLAG(bool, enable_reflection, false, "serve gRPC server reflection");
+ABSL_FLAG(double, shutdown_grace_s, 5.0, "seconds in-flight calls get on shutdown");
+
+namespace {
+
+absl::Notification* g_stop = nullptr;
+
+void OnSignal(int) {
+  // Notify is async-signal-safe enough here: it only flips an atomic and wakes a futex.
+  if (g_stop != nullptr && !g_stop->HasBeenNotified()) g_stop->Notify();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("tif-server [flags]: the TIF trust service (gRPC)");
+  absl::ParseCommandLine(argc, argv);
+  using namespace tif::server;
+
+  Limits limits;
+  limits.max_agents = absl::GetFlag(FLAGS_max_agents);
+  limits.max_baseline_vectors = absl::GetFlag(FLAGS_max_baseline_vectors);
+  limits.max_message_values = absl::GetFlag(FLAGS_max_message_values);
+  limits.max_senders = absl::GetFlag(FLAGS_max_senders);
+  TrustCore core(limits);
+  WorkPool fit_pool(absl::GetFlag(FLAGS_fit_threads), absl::GetFlag(FLAGS_max_queued_fits));
+
+  std::unique_ptr<DetectorStore> store;
+  const std::string data_dir = absl::GetFlag(FLAGS_data_dir);
+  if (!data_dir.empty()) store = std::make_unique<DetectorStore>(data_dir);
+  FitCommitHook commit;
+  if (store) {
+    commit = [&store](const tif::v1::Detector& d, const std::shared_ptr<const tif::FilterModel>& m) {
+      return store->Save(d, *m);
+    };
+  }
+  TrustGrpcService service(&core, &fit_pool, commit);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  if (absl::GetFlag(FLAGS_enable_reflection)) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  const std::string address =
+      absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_grpc_port));
+  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    std::fprintf(stderr, "tif-server: cannot listen on %s\n", address.c_str());
+    return 1;
+  }
+  auto* health = server->GetHealthCheckService();
+  health->SetServingStatus(false);
+  std::printf("tif-server: listening on %s:%d (gRPC)\n", absl::GetFlag(FLAGS_host).c_str(), port);
+  std::fflush(stdout);
+
+  if (store) {
+    const RestoreReport report = store->LoadAll();
+    for (const auto& skipped : report.skipped) {
+      std::fprintf(stderr, "tif-server: skipped a stored detector: %s\n", skipped.c_str());
+    }
+    for (const auto& d : report.detectors) {
+      auto installed = core.Install(d.swarm, d.agent, d.model, d.fit_seconds);
+      if (!installed.ok()) {
+        std::fprintf(stderr, "tif-server: cannot restore %s/%s: %s\n", d.swarm.c_str(),
+                     d.agent.c_str(), installed.status().ToString().c_str());
+      }
+    }
+    std::printf("tif-server: restored %zu detectors from %s (%zu skipped)\n",
+                report.detectors.size(), data_dir.c_str(), report.skipped.size());
+  }
+  health->SetServingStatus(true);
+  std::printf("tif-server: serving\n");
+  std::fflush(stdout);
+
+  absl::Notification stop;
+  g_stop = &stop;
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  stop.WaitForNotification();
+
+  std::printf("tif-server: shutting down\n");
+  std::fflush(stdout);
+  health->SetServingStatus(false);
+  server->Shutdown(std::chrono::system_clock::now() +
+                   std::chrono::milliseconds(
+                       static_cast<int64_t>(1000 * absl::GetFlag(FLAGS_shutdown_grace_s))));
+  server->Wait();
+  std::printf("tif-server: stopped\n");
+  return 0;
+}

@@ -1,0 +1,392 @@
+#include "server/trust_core.h"
+
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+
+namespace tif::server {
+namespace {
+
+std::string Name(const std::string& swarm, const std::string& agent) {
+  return absl::StrCat("swarms/", swarm, "/agents/", agent);
+}
+
+absl::Status WithContext(const absl::Status& s, const std::string& context) {
+  if (s.ok()) return s;
+  return absl::Status(s.code(), absl::StrCat(context, ": ", s.message()));
+}
+
+void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageVerdict* out) {
+  out->set_sender(v.sender);
+  out->set_score(v.score);
+  out->set_trust(v.trust);
+  out->set_trusted(v.trusted);
+  out->set_recovered(v.recovered);
+  if (with_values) {
+    out->mutable_values()->Reserve(static_cast<int>(v.output.size()));
+    for (Eigen::Index i = 0; i < v.output.size(); ++i) out->add_values(v.output(i));
+  }
+}
+
+}  // namespace
+
+absl::Status ValidateId(const std::string& id, const std::string& field) {
+  if (id.empty() || id.size() > 128) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " has ", id.size(), " characters, expected 1..128"));
+  }
+  for (char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '-' || c == '.';
+    if (!ok) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, " '", id.substr(0, 64), "' has a character outside [A-Za-z0-9_.-]"));
+    }
+  }
+  if (id == "." || id == "..") {
+    return absl::InvalidArgumentError(absl::StrCat(field, " may not be '.' or '..'"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
+  FilterSpec spec;
+  auto kind = DetectorKindByName(p.kind().empty() ? "lof" : p.kind());
+  if (!kind.ok()) return WithContext(kind.status(), "spec.kind");
+  spec.detector.kind = *kind;
+  spec.configuration = p.feature_configuration().empty() ? "comprehensive" : p.feature_configuration();
+  if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
+    return WithContext(c.status(), "spec.feature_configuration");
+  }
+  spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
+  spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
+  spec.detector.seed = p.seed();
+  spec.detector.sklearn_exact = p.sklearn_exact();
+  if (auto s = ValidateDetectorSpec(spec.detector); !s.ok()) return WithContext(s, "spec");
+  if (!p.has_schema()) {
+    return absl::InvalidArgumentError("spec.schema is required: message_size and the offsets");
+  }
+  const auto& ps = p.schema();
+  spec.schema.message_size = ps.message_size();
+  spec.schema.spatial_dims = ps.spatial_dims() == 0 ? 2 : ps.spatial_dims();
+  spec.schema.position_offset = ps.has_position_offset() ? ps.position_offset() : -1;
+  spec.schema.velocity_offset = ps.has_velocity_offset() ? ps.velocity_offset() : -1;
+  spec.schema.dt = ps.dt() == 0 ? 0.1 : ps.dt();
+  if (auto s = ValidateSchema(spec.schema); !s.ok()) return WithContext(s, "spec");
+  spec.calibration_fraction = p.has_calibration_fraction() ? p.calibration_fraction() : 0.2;
+  auto reference = TemporalReferenceByName(
+      p.temporal_reference().empty() ? "last_trusted" : p.temporal_reference());
+  if (!reference.ok()) return WithContext(reference.status(), "spec.temporal_reference");
+  spec.temporal_reference = *reference;
+  auto recovery = RecoveryMethodByName(p.recovery().empty() ? "historical_average" : p.recovery());
+  if (!recovery.ok()) return WithContext(recovery.status(), "spec.recovery");
+  spec.recovery = *recovery;
+  spec.history_window = p.history_window() == 0 ? 5 : p.history_window();
+  spec.resync_after = p.has_resync_after() ? p.resync_after() : 10;
+  return spec;
+}
+
+tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {
+  tif::v1::DetectorSpec p;
+  p.set_kind(DetectorKindName(spec.detector.kind));
+  p.set_feature_configuration(spec.configuration);
+  p.set_contamination(spec.detector.contamination);
+  p.set_n_neighbors(spec.detector.n_neighbors);
+  p.set_seed(spec.detector.seed);
+  p.set_sklearn_exact(spec.detector.sklearn_exact);
+  auto* s = p.mutable_schema();
+  s->set_message_size(spec.schema.message_size);
+  s->set_spatial_dims(spec.schema.spatial_dims);
+  if (spec.schema.has_position()) s->set_position_offset(spec.schema.position_offset);
+  if (spec.schema.has_velocity()) s->set_velocity_offset(spec.schema.velocity_offset);
+  s->set_dt(spec.schema.dt);
+  p.set_calibration_fraction(spec.calibration_fraction);
+  p.set_temporal_reference(TemporalReferenceName(spec.temporal_reference));
+  p.set_recovery(RecoveryMethodName(spec.recovery));
+  p.set_history_window(spec.history_window);
+  p.set_resync_after(spec.resync_after);
+  return p;
+}
+
+Frame FrameFromProto(const tif::v1::Frame& p) {
+  Frame f;
+  f.step = p.step();
+  f.own = Eigen::Map<const Eigen::VectorXd>(p.own().data(), p.own_size());
+  f.senders.reserve(p.messages_size());
+  f.messages.reserve(p.messages_size());
+  for (const auto& m : p.messages()) {
+    f.senders.push_back(m.sender());
+    f.messages.push_back(Eigen::Map<const Eigen::VectorXd>(m.values().data(), m.values_size()));
+  }
+  return f;
+}
+
+absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
+  if (request.has_header()) {
+    if (has_header_) return absl::InvalidArgumentError("Fit stream has a second header");
+    const auto& h = request.header();
+    if (auto s = ValidateId(h.swarm(), "header.swarm"); !s.ok()) return s;
+    if (auto s = ValidateId(h.agent(), "header.agent"); !s.ok()) return s;
+    auto spec = SpecFromProto(h.spec());
+    if (!spec.ok()) return spec.status();
+    if (spec->schema.message_size > limits_.max_message_values) {
+      return absl::InvalidArgumentError(absl::StrCat("spec.schema.message_size is ",
+                                                     spec->schema.message_size, ", the limit is ",
+                                                     limits_.max_message_values));
+    }
+    header_ = h;
+    spec_ = *spec;
+    has_header_ = true;
+    return absl::OkStatus();
+  }
+  if (!request.has_frame()) {
+    return absl::InvalidArgumentError("Fit request carries neither header nor frame");
+  }
+  if (!has_header_) {
+    return absl::InvalidArgumentError("Fit stream must start with a header, got a frame first");
+  }
+  const auto& bf = request.frame();
+  if (bf.frame().messages_size() > limits_.max_senders) {
+    return absl::InvalidArgumentError(absl::StrCat("baseline frame has ",
+                                                   bf.frame().messages_size(),
+                                                   " messages, the limit is ", limits_.max_senders));
+  }
+  vectors_ += bf.frame().messages_size();
+  if (vectors_ > limits_.max_baseline_vectors) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "baseline exceeds ", limits_.max_baseline_vectors, " message vectors (the server's limit)"));
+  }
+  auto [it, inserted] = episode_index_.try_emplace(bf.episode(), baseline_.size());
+  if (inserted) baseline_.emplace_back();
+  Episode& episode = baseline_[it->second];
+  Frame frame = FrameFromProto(bf.frame());
+  if (!episode.empty() && frame.step <= episode.back().step) {
+    return absl::InvalidArgumentError(absl::StrCat("baseline episode ", bf.episode(), ": step ",
+                                                   frame.step, " does not follow step ",
+                                                   episode.back().step));
+  }
+  episode.push_back(std::move(frame));
+  return absl::OkStatus();
+}
+
+absl::Status FitSession::Finish() {
+  if (!has_header_) return absl::InvalidArgumentError("Fit stream ended without a header");
+  if (baseline_.empty()) {
+    return absl::InvalidArgumentError("Fit stream has no baseline frames: nothing to fit on");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
+  if (auto s = session.Finish(); !s.ok()) return s;
+  const auto started = std::chrono::steady_clock::now();
+  auto model = FilterModel::Fit(session.baseline(), session.spec());
+  if (!model.ok()) return model.status();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return Install(session.header().swarm(), session.header().agent(), *std::move(model), seconds);
+}
+
+absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
+                                                     const std::string& agent,
+                                                     std::shared_ptr<const FilterModel> model,
+                                                     double fit_seconds) {
+  if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
+  if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
+  tif::v1::Detector d;
+  d.set_name(Name(swarm, agent));
+  d.set_swarm(swarm);
+  d.set_agent(agent);
+  *d.mutable_spec() = SpecToProto(model->spec());
+  d.set_baseline_vectors(model->trust_model().fit_rows());
+  d.set_calibration_vectors(model->trust_model().calibration_rows());
+  d.set_feature_dimension(model->extractor().dimension());
+  d.set_threshold(model->trust_model().threshold());
+  d.set_fit_seconds(fit_seconds);
+  d.set_senders_per_frame(model->num_senders());
+  std::shared_ptr<Slot> slot;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = slots_.find({swarm, agent});
+    if (it == slots_.end()) {
+      if (static_cast<int>(slots_.size()) >= limits_.max_agents) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            "the server already hosts ", slots_.size(), " agents (its limit); delete one first"));
+      }
+      it = slots_.emplace(Key{swarm, agent}, std::make_shared<Slot>()).first;
+    }
+    slot = it->second;
+    d.set_generation(next_generation_++);
+  }
+  absl::MutexLock lock(&slot->mu);
+  if (slot->filter == nullptr) {
+    slot->filter = std::make_unique<AgentFilter>(std::move(model));
+  } else {
+    slot->filter->set_model(std::move(model));
+  }
+  slot->detector = d;
+  return d;
+}
+
+absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::string& swarm,
+                                                                 const std::string& agent) const {
+  if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
+  if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  auto it = slots_.find({swarm, agent});
+  if (it == slots_.end()) {
+    return absl::NotFoundError(absl::StrCat(Name(swarm, agent), " has no fitted detector"));
+  }
+  return it->second;
+}
+
+absl::Status TrustCore::CheckFrame(const tif::v1::Frame& frame) const {
+  if (frame.messages_size() > limits_.max_senders) {
+    return absl::InvalidArgumentError(absl::StrCat("frame has ", frame.messages_size(),
+                                                   " messages, the limit is ", limits_.max_senders));
+  }
+  for (const auto& m : frame.messages()) {
+    if (m.values_size() > limits_.max_message_values) {
+      return absl::InvalidArgumentError(absl::StrCat("message from sender ", m.sender(), " has ",
+                                                     m.values_size(), " values, the limit is ",
+                                                     limits_.max_message_values));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<tif::v1::ScoreResponse> TrustCore::Score(const tif::v1::ScoreRequest& r) const {
+  if (auto s = CheckFrame(r.frame()); !s.ok()) return s;
+  auto slot = Find(r.swarm(), r.agent());
+  if (!slot.ok()) return slot.status();
+  const Frame frame = FrameFromProto(r.frame());
+  absl::ReaderMutexLock lock(&(*slot)->mu);
+  auto verdict = (*slot)->filter->Score(frame);
+  if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
+  tif::v1::ScoreResponse out;
+  out.set_step(verdict->step);
+  for (const auto& v : verdict->messages) VerdictToProto(v, false, out.add_verdicts());
+  return out;
+}
+
+absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterRequest& r) {
+  if (auto s = CheckFrame(r.frame()); !s.ok()) return s;
+  auto slot = Find(r.swarm(), r.agent());
+  if (!slot.ok()) return slot.status();
+  const Frame frame = FrameFromProto(r.frame());
+  absl::MutexLock lock(&(*slot)->mu);
+  auto verdict = (*slot)->filter->Filter(frame);
+  if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
+  tif::v1::FilterResponse out;
+  out.set_step(verdict->step);
+  for (const auto& v : verdict->messages) VerdictToProto(v, true, out.add_verdicts());
+  return out;
+}
+
+absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
+    const tif::v1::StreamFilterRequest& r) {
+  if (r.frames_size() > limits_.max_frames_per_request) {
+    return absl::InvalidArgumentError(absl::StrCat("stream request has ", r.frames_size(),
+                                                   " agent frames, the limit is ",
+                                                   limits_.max_frames_per_request));
+  }
+  // Validate everything first so that a bad frame changes no agent's state.
+  std::vector<std::shared_ptr<Slot>> slots;
+  std::vector<Frame> frames;
+  for (const auto& af : r.frames()) {
+    if (auto s = CheckFrame(af.frame()); !s.ok()) return WithContext(s, af.agent());
+    auto slot = Find(r.swarm(), af.agent());
+    if (!slot.ok()) return slot.status();
+    frames.push_back(FrameFromProto(af.frame()));
+    slots.push_back(*std::move(slot));
+  }
+  for (size_t i = 0; i < slots.size(); ++i) {
+    absl::ReaderMutexLock lock(&slots[i]->mu);
+    const std::string name = Name(r.swarm(), r.frames(static_cast<int>(i)).agent());
+    if (auto s = slots[i]->filter->model()->ValidateFrame(frames[i]); !s.ok()) {
+      return WithContext(s, name);
+    }
+    if (!r.reset() && !r.score_only() && frames[i].step <= slots[i]->filter->last_step()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          name, ": step ", frames[i].step, " is not after the last filtered step ",
+          slots[i]->filter->last_step(), "; send reset=true at an episode start"));
+    }
+  }
+  tif::v1::StreamFilterResponse out;
+  for (size_t i = 0; i < slots.size(); ++i) {
+    const std::string& agent = r.frames(static_cast<int>(i)).agent();
+    absl::MutexLock lock(&slots[i]->mu);
+    if (r.reset()) slots[i]->filter->Reset();
+    auto verdict = r.score_only() ? slots[i]->filter->Score(frames[i])
+                                  : slots[i]->filter->Filter(frames[i]);
+    if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), agent));
+    auto* result = out.add_results();
+    result->set_agent(agent);
+    result->set_step(verdict->step);
+    for (const auto& v : verdict->messages) {
+      VerdictToProto(v, !r.score_only(), result->add_verdicts());
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<tif::v1::Detector> TrustCore::GetDetector(
+    const tif::v1::GetDetectorRequest& r) const {
+  auto slot = Find(r.swarm(), r.agent());
+  if (!slot.ok()) return slot.status();
+  absl::ReaderMutexLock lock(&(*slot)->mu);
+  return (*slot)->detector;
+}
+
+absl::StatusOr<tif::v1::ListDetectorsResponse> TrustCore::ListDetectors(
+    const tif::v1::ListDetectorsRequest& r) const {
+  if (!r.swarm().empty()) {
+    if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
+  }
+  std::vector<std::shared_ptr<Slot>> slots;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [key, slot] : slots_) {
+      if (r.swarm().empty() || key.first == r.swarm()) slots.push_back(slot);
+    }
+  }
+  tif::v1::ListDetectorsResponse out;
+  for (const auto& slot : slots) {
+    absl::ReaderMutexLock lock(&slot->mu);
+    *out.add_detectors() = slot->detector;
+  }
+  return out;
+}
+
+absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) {
+  if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
+  if (auto s = ValidateId(r.agent(), "agent"); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  if (slots_.erase({r.swarm(), r.agent()}) == 0) {
+    return absl::NotFoundError(absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status TrustCore::ResetAgent(const tif::v1::ResetAgentRequest& r) {
+  auto slot = Find(r.swarm(), r.agent());
+  if (!slot.ok()) return slot.status();
+  absl::MutexLock lock(&(*slot)->mu);
+  (*slot)->filter->Reset();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> TrustCore::Model(
+    const std::string& swarm, const std::string& agent) const {
+  auto slot = Find(swarm, agent);
+  if (!slot.ok()) return slot.status();
+  absl::ReaderMutexLock lock(&(*slot)->mu);
+  return (*slot)->filter->model();
+}
+
+int TrustCore::num_agents() const {
+  absl::MutexLock lock(&mu_);
+  return static_cast<int>(slots_.size());
+}
+
+}  // namespace tif::server

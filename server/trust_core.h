@@ -1,0 +1,120 @@
+// The trust service's core, independent of the transport: the registry of per-agent filters and
+// every operation of tif.v1.TrustService on protobuf messages. The gRPC and REST adapters are thin
+// layers over it, so both give the same answers.
+//
+// Concurrency: the registry map is guarded by one mutex held only to look up, insert or remove
+// an agent's slot; each slot has its own mutex (shared for Score, exclusive for Filter and for
+// swapping the model), so calls on different agents never wait for each other. Fitting happens
+// outside every lock; a refit swaps the slot's model under its lock, so calls already inside
+// finish on the old model.
+#ifndef TIF_SERVER_TRUST_CORE_H_
+#define TIF_SERVER_TRUST_CORE_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "models/agent_filter.h"
+#include "tif/v1/trust_service.pb.h"
+
+namespace tif::server {
+
+struct Limits {
+  int max_agents = 10000;                    // fitted agents over all swarms
+  int64_t max_baseline_vectors = 2'000'000;  // messages in one Fit's baseline
+  int max_message_values = 1024;             // values in one message
+  int max_senders = 256;                     // messages in one frame
+  int max_frames_per_request = 1024;         // agent frames in one stream request
+};
+
+// Collects a Fit stream's requests into a baseline, enforcing the limits as it goes so that an
+// oversized upload is refused early. Not thread-safe (one per Fit call).
+class FitSession {
+ public:
+  explicit FitSession(const Limits& limits) : limits_(limits) {}
+  // INVALID_ARGUMENT for a header that is missing, repeated or invalid, frames out of order,
+  // malformed messages; RESOURCE_EXHAUSTED past max_baseline_vectors.
+  absl::Status Add(const tif::v1::FitRequest& request);
+  // The validated header and spec; FAILED_PRECONDITION... INVALID_ARGUMENT when no header came.
+  absl::Status Finish();
+
+  const tif::v1::FitHeader& header() const { return header_; }
+  const FilterSpec& spec() const { return spec_; }
+  const std::vector<Episode>& baseline() const { return baseline_; }
+  std::vector<Episode> TakeBaseline() { return std::move(baseline_); }
+
+ private:
+  Limits limits_;
+  bool has_header_ = false;
+  tif::v1::FitHeader header_;
+  FilterSpec spec_;
+  std::vector<Episode> baseline_;
+  std::map<uint32_t, size_t> episode_index_;
+  int64_t vectors_ = 0;
+};
+
+class TrustCore {
+ public:
+  explicit TrustCore(const Limits& limits = {}) : limits_(limits) {}
+
+  const Limits& limits() const { return limits_; }
+
+  // Fits a filter from a finished session (CPU-heavy: call it off the RPC threads) and installs
+  // it, replacing the agent's previous model atomically. RESOURCE_EXHAUSTED past max_agents.
+  absl::StatusOr<tif::v1::Detector> Fit(FitSession& session);
+  // Installs an already fitted model (restore from disk). Same checks as Fit.
+  absl::StatusOr<tif::v1::Detector> Install(const std::string& swarm, const std::string& agent,
+                                            std::shared_ptr<const FilterModel> model,
+                                            double fit_seconds);
+
+  absl::StatusOr<tif::v1::ScoreResponse> Score(const tif::v1::ScoreRequest& request) const;
+  absl::StatusOr<tif::v1::FilterResponse> Filter(const tif::v1::FilterRequest& request);
+  absl::StatusOr<tif::v1::StreamFilterResponse> StreamStep(
+      const tif::v1::StreamFilterRequest& request);
+  absl::StatusOr<tif::v1::Detector> GetDetector(const tif::v1::GetDetectorRequest& request) const;
+  absl::StatusOr<tif::v1::ListDetectorsResponse> ListDetectors(
+      const tif::v1::ListDetectorsRequest& request) const;
+  absl::Status DeleteDetector(const tif::v1::DeleteDetectorRequest& request);
+  absl::Status ResetAgent(const tif::v1::ResetAgentRequest& request);
+
+  // The fitted model of an agent (for persistence), or NOT_FOUND.
+  absl::StatusOr<std::shared_ptr<const FilterModel>> Model(const std::string& swarm,
+                                                           const std::string& agent) const;
+  int num_agents() const;
+
+ private:
+  struct Slot {
+    mutable absl::Mutex mu;
+    std::unique_ptr<AgentFilter> filter ABSL_GUARDED_BY(mu);
+    tif::v1::Detector detector ABSL_GUARDED_BY(mu);
+  };
+  using Key = std::pair<std::string, std::string>;
+
+  absl::StatusOr<std::shared_ptr<Slot>> Find(const std::string& swarm,
+                                             const std::string& agent) const;
+  absl::Status CheckFrame(const tif::v1::Frame& frame) const;
+
+  Limits limits_;
+  mutable absl::Mutex mu_;
+  std::map<Key, std::shared_ptr<Slot>> slots_ ABSL_GUARDED_BY(mu_);
+  uint64_t next_generation_ ABSL_GUARDED_BY(mu_) = 1;
+};
+
+// INVALID_ARGUMENT unless `id` is 1..128 characters of [A-Za-z0-9_.-] (no path separators, so
+// ids are safe as file names). `field` names it in the message.
+absl::Status ValidateId(const std::string& id, const std::string& field);
+
+// Conversions between the contract and the engine, with every default filled in.
+absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& spec);
+tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec);
+Frame FrameFromProto(const tif::v1::Frame& frame);
+
+}  // namespace tif::server
+
+#endif  // TIF_SERVER_TRUST_CORE_H_

@@ -1,0 +1,341 @@
+// The trust service over loopback gRPC (in-process server on a free port): Fit, Score, Filter and
+// the stream give the engine's answers; bad input gets its exact code and changes nothing;
+// concurrent clients; persistence round trips.
+#include <filesystem>
+#include <thread>
+
+#include "gmock/gmock.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "absl/strings/str_cat.h"
+#include "common/file_io.h"
+#include "server/detector_store.h"
+#include "server/grpc_service.h"
+#include "server/trust_core.h"
+#include "sim/baseline_recorder.h"
+#include "sim/mappo_policy.h"
+#include "tests/testing/status_matchers.h"
+#include "tif/v1/trust_service.grpc.pb.h"
+
+namespace tif::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+tif::v1::Frame ToProto(const Frame& f) {
+  tif::v1::Frame p;
+  p.set_step(f.step);
+  for (Eigen::Index i = 0; i < f.own.size(); ++i) p.add_own(f.own(i));
+  for (size_t k = 0; k < f.messages.size(); ++k) {
+    auto* m = p.add_messages();
+    m->set_sender(f.senders[k]);
+    for (Eigen::Index i = 0; i < f.messages[k].size(); ++i) m->add_values(f.messages[k](i));
+  }
+  return p;
+}
+
+tif::v1::DetectorSpec SwarmSpec() {
+  tif::v1::DetectorSpec spec;
+  spec.set_kind("lof");
+  spec.set_feature_configuration("comprehensive");
+  auto* s = spec.mutable_schema();
+  s->set_message_size(4);
+  s->set_position_offset(0);
+  s->set_velocity_offset(2);
+  s->set_dt(0.1);
+  return spec;
+}
+
+struct Recorded {
+  sim::SwarmBaseline baseline;  // [agent][episode]
+  sim::SwarmBaseline test;
+};
+
+const Recorded& Data() {
+  static const Recorded* data = [] {
+    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                             "/models/policy_3drones.tifp");
+    EXPECT_TRUE(policy.ok()) << policy.status();
+    sim::SwarmConfig config;
+    auto* r = new Recorded;
+    r->baseline = *sim::RecordBaseline(config, *policy, {}, 10, 7000);
+    r->test = *sim::RecordBaseline(config, *policy, {}, 2, 8000);
+    return r;
+  }();
+  return *data;
+}
+
+class TrustServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    Limits limits;
+    limits.max_agents = 5;
+    limits.max_baseline_vectors = 50'000;
+    core_ = std::make_unique<TrustCore>(limits);
+    pool_ = std::make_unique<WorkPool>(2, 8);
+    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get());
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_NE(port, 0);
+    channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                   grpc::InsecureChannelCredentials());
+    stub_ = tif::v1::TrustService::NewStub(channel_);
+  }
+  void TearDown() override {
+    server_->Shutdown();
+    server_->Wait();
+  }
+
+  grpc::Status Fit(const std::string& agent_id, int agent, const tif::v1::DetectorSpec& spec,
+                   tif::v1::Detector* out, int episodes = 10) {
+    grpc::ClientContext ctx;
+    auto writer = stub_->Fit(&ctx, out);
+    tif::v1::FitRequest header;
+    header.mutable_header()->set_swarm("alpha");
+    header.mutable_header()->set_agent(agent_id);
+    *header.mutable_header()->mutable_spec() = spec;
+    writer->Write(header);
+    for (int e = 0; e < episodes; ++e) {
+      for (const Frame& f : Data().baseline[agent][e]) {
+        tif::v1::FitRequest r;
+        r.mutable_frame()->set_episode(e);
+        *r.mutable_frame()->mutable_frame() = ToProto(f);
+        if (!writer->Write(r)) break;
+      }
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  }
+
+  grpc::Status Filter(const std::string& agent, const Frame& f, tif::v1::FilterResponse* out) {
+    grpc::ClientContext ctx;
+    tif::v1::FilterRequest r;
+    r.set_swarm("alpha");
+    r.set_agent(agent);
+    *r.mutable_frame() = ToProto(f);
+    return stub_->Filter(&ctx, r, out);
+  }
+
+  grpc::Status Score(const std::string& agent, const tif::v1::Frame& f,
+                     tif::v1::ScoreResponse* out) {
+    grpc::ClientContext ctx;
+    tif::v1::ScoreRequest r;
+    r.set_swarm("alpha");
+    r.set_agent(agent);
+    *r.mutable_frame() = f;
+    return stub_->Score(&ctx, r, out);
+  }
+
+  std::unique_ptr<TrustCore> core_;
+  std::unique_ptr<WorkPool> pool_;
+  std::unique_ptr<TrustGrpcService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<tif::v1::TrustService::Stub> stub_;
+};
+
+TEST_F(TrustServiceTest, FitThenFilterGivesTheEnginesDecisions) {
+  tif::v1::Detector d;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d).ok());
+  EXPECT_EQ(d.name(), "swarms/alpha/agents/drone_0");
+  EXPECT_EQ(d.feature_dimension(), 14);
+  EXPECT_EQ(d.senders_per_frame(), 2);
+  EXPECT_EQ(d.baseline_vectors() + d.calibration_vectors(), 10 * 200 * 2);
+  EXPECT_EQ(d.spec().recovery(), "historical_average");
+
+  auto spec = SpecFromProto(SwarmSpec());
+  ASSERT_TRUE(spec.ok());
+  auto model = FilterModel::Fit(Data().baseline[0], *spec);
+  ASSERT_TRUE(model.ok());
+  EXPECT_EQ(d.threshold(), (*model)->trust_model().threshold());
+  AgentFilter direct(*model);
+  for (const Frame& f : Data().test[0][0]) {
+    tif::v1::FilterResponse got;
+    ASSERT_TRUE(Filter("drone_0", f, &got).ok());
+    auto want = direct.Filter(f);
+    ASSERT_TRUE(want.ok());
+    ASSERT_EQ(got.verdicts_size(), 2);
+    for (int k = 0; k < 2; ++k) {
+      EXPECT_EQ(got.verdicts(k).score(), want->messages[k].score);
+      EXPECT_EQ(got.verdicts(k).trusted(), want->messages[k].trusted);
+      EXPECT_EQ(got.verdicts(k).values(0), want->messages[k].output(0));
+    }
+  }
+}
+
+TEST_F(TrustServiceTest, OneStreamPerEpisodeForTheWholeSwarm) {
+  for (int a = 0; a < 3; ++a) {
+    tif::v1::Detector d;
+    ASSERT_TRUE(Fit("drone_" + std::to_string(a), a, SwarmSpec(), &d).ok());
+  }
+  auto spec = *SpecFromProto(SwarmSpec());
+  std::vector<std::unique_ptr<AgentFilter>> direct;
+  for (int a = 0; a < 3; ++a) {
+    direct.push_back(std::make_unique<AgentFilter>(*FilterModel::Fit(Data().baseline[a], spec)));
+  }
+  grpc::ClientContext ctx;
+  auto stream = stub_->StreamFilter(&ctx);
+  const int steps = static_cast<int>(Data().test[0][1].size());
+  for (int t = 0; t < steps; ++t) {
+    tif::v1::StreamFilterRequest r;
+    r.set_swarm("alpha");
+    r.set_reset(t == 0);
+    for (int a = 0; a < 3; ++a) {
+      auto* af = r.add_frames();
+      af->set_agent("drone_" + std::to_string(a));
+      *af->mutable_frame() = ToProto(Data().test[a][1][t]);
+    }
+    ASSERT_TRUE(stream->Write(r));
+    tif::v1::StreamFilterResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    ASSERT_EQ(resp.results_size(), 3);
+    for (int a = 0; a < 3; ++a) {
+      auto want = direct[a]->Filter(Data().test[a][1][t]);
+      for (int k = 0; k < 2; ++k) {
+        EXPECT_EQ(resp.results(a).verdicts(k).score(), want->messages[k].score);
+      }
+    }
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
+TEST_F(TrustServiceTest, BadInputGetsItsCodeAndChangesNothing) {
+  tif::v1::Detector d;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d).ok());
+  const Frame& f0 = Data().test[0][0][0];
+  tif::v1::FilterResponse resp;
+  ASSERT_TRUE(Filter("drone_0", f0, &resp).ok());
+  const tif::v1::Frame control = ToProto(Data().test[0][0][1]);
+  tif::v1::ScoreResponse before;
+  ASSERT_TRUE(Score("drone_0", control, &before).ok());
+
+  auto expect_code = [&](const grpc::Status& s, grpc::StatusCode code, const std::string& text) {
+    EXPECT_EQ(s.error_code(), code) << s.error_message();
+    EXPECT_THAT(s.error_message(), HasSubstr(text));
+  };
+  tif::v1::ScoreResponse out;
+  expect_code(Score("nobody", control, &out), grpc::StatusCode::NOT_FOUND, "no fitted detector");
+  expect_code(Score("../etc", control, &out), grpc::StatusCode::INVALID_ARGUMENT, "character");
+  tif::v1::Frame wrong_size = control;
+  wrong_size.mutable_messages(0)->add_values(1.0);
+  expect_code(Score("drone_0", wrong_size, &out), grpc::StatusCode::INVALID_ARGUMENT,
+              "has 5 values, schema expects 4");
+  tif::v1::Frame nan = control;
+  nan.mutable_messages(1)->set_values(2, std::nan(""));
+  expect_code(Score("drone_0", nan, &out), grpc::StatusCode::INVALID_ARGUMENT, "finite");
+  tif::v1::FilterResponse fr;
+  expect_code(Filter("drone_0", f0, &fr), grpc::StatusCode::FAILED_PRECONDITION,
+              "not after the last filtered step");
+
+  tif::v1::DetectorSpec unknown = SwarmSpec();
+  unknown.set_feature_configuration("everything");
+  expect_code(Fit("drone_1", 1, unknown, &d), grpc::StatusCode::INVALID_ARGUMENT,
+              "spec.feature_configuration");
+  tif::v1::DetectorSpec bad_kind = SwarmSpec();
+  bad_kind.set_kind("svm");
+  expect_code(Fit("drone_1", 1, bad_kind, &d), grpc::StatusCode::INVALID_ARGUMENT, "spec.kind");
+  expect_code(Fit("drone_1", 1, SwarmSpec(), &d, /*episodes=*/0), grpc::StatusCode::INVALID_ARGUMENT,
+              "no baseline frames");
+  {
+    // 50,000 vectors is this server's limit: 13 episodes x 200 steps x 2 = 5,200 fit, so ask for a
+    // tiny limit by refitting on a core with max_baseline_vectors below the upload instead.
+    Limits tiny;
+    tiny.max_baseline_vectors = 100;
+    FitSession session(tiny);
+    tif::v1::FitRequest h;
+    h.mutable_header()->set_swarm("alpha");
+    h.mutable_header()->set_agent("x");
+    *h.mutable_header()->mutable_spec() = SwarmSpec();
+    ASSERT_TRUE(session.Add(h).ok());
+    absl::Status last;
+    for (const Frame& f : Data().baseline[0][0]) {
+      tif::v1::FitRequest r;
+      *r.mutable_frame()->mutable_frame() = ToProto(f);
+      last = session.Add(r);
+      if (!last.ok()) break;
+    }
+    EXPECT_THAT(last, ::tif::testing::StatusIs(absl::StatusCode::kResourceExhausted));
+  }
+  // Nothing above changed drone_0's detector or state.
+  tif::v1::ScoreResponse after;
+  ASSERT_TRUE(Score("drone_0", control, &after).ok());
+  EXPECT_EQ(after.SerializeAsString(), before.SerializeAsString());
+  grpc::ClientContext ctx;
+  tif::v1::ListDetectorsRequest list;
+  tif::v1::ListDetectorsResponse listed;
+  ASSERT_TRUE(stub_->ListDetectors(&ctx, list, &listed).ok());
+  EXPECT_EQ(listed.detectors_size(), 1);
+}
+
+TEST_F(TrustServiceTest, TooManyAgentsIsResourceExhausted) {
+  tif::v1::Detector d;
+  for (int a = 0; a < 5; ++a) ASSERT_TRUE(Fit(absl::StrCat("a", a), 0, SwarmSpec(), &d, 2).ok());
+  const grpc::Status s = Fit("a5", 0, SwarmSpec(), &d, 2);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  // A refit of a hosted agent is still fine.
+  EXPECT_TRUE(Fit("a0", 0, SwarmSpec(), &d, 2).ok());
+}
+
+TEST_F(TrustServiceTest, ConcurrentClientsOnTheSameAndDifferentAgents) {
+  tif::v1::Detector d;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d).ok());
+  ASSERT_TRUE(Fit("drone_1", 1, SwarmSpec(), &d).ok());
+  std::atomic<int> errors{0};
+  std::vector<std::thread> clients;
+  for (int c = 0; c < 8; ++c) {
+    clients.emplace_back([&, c] {
+      const std::string agent = c % 2 == 0 ? "drone_0" : "drone_1";
+      const int a = c % 2;
+      for (int t = 0; t < 100; ++t) {
+        tif::v1::ScoreResponse out;
+        if (!Score(agent, ToProto(Data().test[a][0][t]), &out).ok()) ++errors;
+      }
+    });
+  }
+  // A refit of drone_0 while the readers run.
+  clients.emplace_back([&] {
+    tif::v1::Detector refit;
+    if (!Fit("drone_0", 0, SwarmSpec(), &refit, 5).ok()) ++errors;
+  });
+  for (auto& t : clients) t.join();
+  EXPECT_EQ(errors.load(), 0);
+}
+
+TEST(DetectorStoreTest, RestoreGivesBitIdenticalScoresAndSkipsCorruptFiles) {
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / ("tif_store_test_" + std::to_string(getpid())))
+          .string();
+  std::filesystem::remove_all(dir);
+  DetectorStore store(dir);
+  auto spec = *SpecFromProto(SwarmSpec());
+  auto model = *FilterModel::Fit(Data().baseline[0], spec);
+  TrustCore core;
+  auto d = core.Install("alpha", "drone_0", model, 0.5);
+  ASSERT_TRUE(d.ok());
+  TIF_ASSERT_OK(store.Save(*d, *model));
+  auto d1 = core.Install("alpha", "drone_1", model, 0.5);
+  TIF_ASSERT_OK(store.Save(*d1, *model));
+  // Corrupt drone_1's file.
+  const std::string path = store.PathFor("alpha", "drone_1");
+  std::string bytes = *ReadFile(path);
+  bytes[bytes.size() / 2] ^= 0x5A;
+  TIF_ASSERT_OK(WriteFileAtomically(path, bytes));
+
+  const RestoreReport report = store.LoadAll();
+  ASSERT_EQ(report.detectors.size(), 1u);
+  ASSERT_EQ(report.skipped.size(), 1u);
+  EXPECT_THAT(report.skipped[0], HasSubstr("drone_1"));
+  EXPECT_THAT(report.skipped[0], HasSubstr("DATA_LOSS"));
+  AgentFilter original(model), restored(report.detectors[0].model);
+  for (const Frame& f : Data().test[0][0]) {
+    EXPECT_EQ(original.Filter(f)->messages[0].score, restored.Filter(f)->messages[0].score);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace tif::server
