@@ -1,11 +1,15 @@
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+
 add_library(tif_server
+  rest_service.cc
   trust_core.cc
   grpc_service.cc
   work_pool.cc
   detector_store.cc
 )
 target_link_libraries(tif_server PUBLIC tif_models tif_proto tif_common absl::synchronization
-  absl::status absl::statusor absl::strings)
+  absl::status absl::statusor absl::strings PRIVATE PkgConfig::HTTPLIB)
 
 add_executable(tif-server main.cc)
 target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl::flags

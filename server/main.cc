@@ -22,11 +22,13 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "server/detector_store.h"
 #include "server/grpc_service.h"
+#include "server/rest_service.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
 
 ABSL_FLAG(std::string, host, "127.0.0.1", "address to listen on (0.0.0.0 in a container)");
 ABSL_FLAG(int, grpc_port, 50051, "gRPC port (0: pick a free one and print it)");
+ABSL_FLAG(int, http_port, 8080, "REST/JSON port (0: pick a free one, -1: no REST)");
 ABSL_FLAG(std::string, data_dir, "", "where fitted detectors persist; empty: in memory only");
 ABSL_FLAG(int, fit_threads, 2, "threads of the fit pool");
 ABSL_FLAG(int, max_queued_fits, 64, "fits waiting for the pool before Fit is refused");
@@ -90,6 +92,16 @@ int main(int argc, char** argv) {
   auto* health = server->GetHealthCheckService();
   health->SetServingStatus(false);
   std::printf("tif-server: listening on %s:%d (gRPC)\n", absl::GetFlag(FLAGS_host).c_str(), port);
+  RestServer rest(&core, &service);
+  if (absl::GetFlag(FLAGS_http_port) >= 0) {
+    auto http_port = rest.Start(absl::GetFlag(FLAGS_host), absl::GetFlag(FLAGS_http_port));
+    if (!http_port.ok()) {
+      std::fprintf(stderr, "tif-server: %s\n", http_port.status().ToString().c_str());
+      return 1;
+    }
+    std::printf("tif-server: listening on %s:%d (REST)\n", absl::GetFlag(FLAGS_host).c_str(),
+                *http_port);
+  }
   std::fflush(stdout);
 
   if (store) {
@@ -108,6 +120,7 @@ int main(int argc, char** argv) {
                 report.detectors.size(), data_dir.c_str(), report.skipped.size());
   }
   health->SetServingStatus(true);
+  rest.set_serving(true);
   std::printf("tif-server: serving\n");
   std::fflush(stdout);
 
@@ -120,6 +133,8 @@ int main(int argc, char** argv) {
   std::printf("tif-server: shutting down\n");
   std::fflush(stdout);
   health->SetServingStatus(false);
+  rest.set_serving(false);
+  rest.Stop();
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(
                        static_cast<int64_t>(1000 * absl::GetFlag(FLAGS_shutdown_grace_s))));

@@ -24,4 +24,4 @@ add_test(NAME tif_detect_parity
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc
-  LIBS tif_server tif_sim tif_models tif_common)
+  LIBS tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)

@@ -9,13 +9,17 @@
 #include "gtest/gtest.h"
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
+#include "google/protobuf/util/json_util.h"
 #include "server/detector_store.h"
+#include "server/rest_service.h"
 #include "server/grpc_service.h"
 #include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tests/testing/status_matchers.h"
 #include "tif/v1/trust_service.grpc.pb.h"
+// Last: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen headers included after it.
+#include "httplib.h"
 
 namespace tif::server {
 namespace {
@@ -335,6 +339,104 @@ TEST(DetectorStoreTest, RestoreGivesBitIdenticalScoresAndSkipsCorruptFiles) {
     EXPECT_EQ(original.Filter(f)->messages[0].score, restored.Filter(f)->messages[0].score);
   }
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace tif::server
+
+namespace tif::server {
+namespace {
+
+class RestTest : public TrustServiceTest {
+ protected:
+  void SetUp() override {
+    TrustServiceTest::SetUp();
+    rest_ = std::make_unique<RestServer>(core_.get(), service_.get());
+    auto port = rest_->Start("127.0.0.1", 0);
+    ASSERT_TRUE(port.ok()) << port.status();
+    rest_->set_serving(true);
+    http_ = std::make_unique<httplib::Client>("127.0.0.1", *port);
+  }
+  void TearDown() override {
+    rest_->Stop();
+    TrustServiceTest::TearDown();
+  }
+  std::unique_ptr<RestServer> rest_;
+  std::unique_ptr<httplib::Client> http_;
+};
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out);
+  return out;
+}
+
+TEST_F(RestTest, SameAnswersAsGrpc) {
+  // Fit over REST, score over both.
+  tif::v1::FitBatch batch;
+  *batch.mutable_spec() = SwarmSpec();
+  for (int e = 0; e < 10; ++e) {
+    for (const Frame& f : Data().baseline[0][e]) {
+      auto* bf = batch.add_frames();
+      bf->set_episode(e);
+      *bf->mutable_frame() = ToProto(f);
+    }
+  }
+  auto fit = http_->Post("/v1/swarms/alpha/agents/drone_0:fit", Json(batch), "application/json");
+  ASSERT_TRUE(fit);
+  ASSERT_EQ(fit->status, 200) << fit->body;
+  tif::v1::Detector via_rest;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(fit->body, &via_rest).ok());
+  EXPECT_EQ(via_rest.feature_dimension(), 14);
+
+  tif::v1::ScoreRequest score;
+  *score.mutable_frame() = ToProto(Data().test[0][0][3]);
+  auto rest_score = http_->Post("/v1/swarms/alpha/agents/drone_0:score", Json(score),
+                                "application/json");
+  ASSERT_TRUE(rest_score);
+  ASSERT_EQ(rest_score->status, 200) << rest_score->body;
+  tif::v1::ScoreResponse from_rest, from_grpc;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(rest_score->body, &from_rest).ok());
+  ASSERT_TRUE(Score("drone_0", score.frame(), &from_grpc).ok());
+  EXPECT_EQ(from_rest.SerializeAsString(), from_grpc.SerializeAsString());
+
+  auto get = http_->Get("/v1/swarms/alpha/agents/drone_0");
+  ASSERT_TRUE(get);
+  EXPECT_EQ(get->status, 200);
+  auto list = http_->Get("/v1/detectors");
+  ASSERT_TRUE(list);
+  EXPECT_THAT(list->body, HasSubstr("swarms/alpha/agents/drone_0"));
+  auto health = http_->Get("/healthz");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+}
+
+TEST_F(RestTest, BadRequestsGetMappedStatuses) {
+  auto malformed = http_->Post("/v1/swarms/alpha/agents/drone_0:score", "{not json",
+                               "application/json");
+  ASSERT_TRUE(malformed);
+  EXPECT_EQ(malformed->status, 400);
+  EXPECT_THAT(malformed->body, HasSubstr("INVALID_ARGUMENT"));
+  auto unknown_field = http_->Post("/v1/swarms/alpha/agents/drone_0:score",
+                                   R"({"frame": {"step": 1}, "bogus": 3})", "application/json");
+  ASSERT_TRUE(unknown_field);
+  EXPECT_EQ(unknown_field->status, 400);
+  EXPECT_THAT(unknown_field->body, HasSubstr("bogus"));
+  auto wrong_type = http_->Post("/v1/swarms/alpha/agents/drone_0:score",
+                                R"({"frame": {"step": "soon"}})", "application/json");
+  ASSERT_TRUE(wrong_type);
+  EXPECT_EQ(wrong_type->status, 400);
+  auto missing = http_->Post("/v1/swarms/alpha/agents/nobody:score", R"({"frame": {"step": 1}})",
+                             "application/json");
+  ASSERT_TRUE(missing);
+  EXPECT_EQ(missing->status, 404);
+  auto mismatch = http_->Post("/v1/swarms/alpha/agents/drone_0:score",
+                              R"({"swarm": "beta", "frame": {"step": 1}})", "application/json");
+  ASSERT_TRUE(mismatch);
+  EXPECT_EQ(mismatch->status, 400);
+  auto no_route = http_->Get("/v2/nothing");
+  ASSERT_TRUE(no_route);
+  EXPECT_EQ(no_route->status, 404);
 }
 
 }  // namespace

@@ -1,0 +1,61 @@
+// REST/JSON next to gRPC, calling the same TrustCore (and the same fit-and-persist path), with
+// the protobuf JSON mapping and strict parsing (unknown fields are errors). Routes:
+//   POST   /v1/swarms/{swarm}/agents/{agent}:fit      FitBatch        -> Detector
+//   POST   /v1/swarms/{swarm}/agents/{agent}:score    ScoreRequest    -> ScoreResponse
+//   POST   /v1/swarms/{swarm}/agents/{agent}:filter   FilterRequest   -> FilterResponse
+//   POST   /v1/swarms/{swarm}/agents/{agent}:reset    {}              -> {}
+//   GET    /v1/swarms/{swarm}/agents/{agent}                          -> Detector
+//   DELETE /v1/swarms/{swarm}/agents/{agent}                          -> {}
+//   GET    /v1/swarms/{swarm}/agents                                  -> ListDetectorsResponse
+//   GET    /v1/detectors                                              -> ListDetectorsResponse
+//   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
+//   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
+// The path names the swarm and agent; a body that names different ones is a 400. Errors are
+// {"code": "INVALID_ARGUMENT", "message": "..."} with the HTTP status mapped from the code.
+#ifndef TIF_SERVER_REST_SERVICE_H_
+#define TIF_SERVER_REST_SERVICE_H_
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "server/grpc_service.h"
+#include "server/trust_core.h"
+
+namespace httplib {
+class Server;
+}
+
+namespace tif::server {
+
+struct RestOptions {
+  size_t max_body_bytes = 64u << 20;
+};
+
+class RestServer {
+ public:
+  // Not owned; must outlive the server.
+  RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options = {});
+  ~RestServer();
+
+  // Binds and serves on its own thread; returns the bound port (port 0 picks a free one).
+  absl::StatusOr<int> Start(const std::string& host, int port);
+  void Stop();
+  void set_serving(bool serving) { serving_ = serving; }
+
+ private:
+  void Route();
+
+  TrustCore* core_;
+  TrustGrpcService* fits_;
+  RestOptions options_;
+  std::unique_ptr<httplib::Server> http_;
+  std::thread thread_;
+  std::atomic<bool> serving_{false};
+};
+
+}  // namespace tif::server
+
+#endif  // TIF_SERVER_REST_SERVICE_H_
