@@ -1,7 +1,10 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
+find_package(prometheus-cpp CONFIG REQUIRED)
+
 add_library(tif_server
+  metrics.cc
   rest_service.cc
   trust_core.cc
   grpc_service.cc
@@ -9,7 +12,8 @@ add_library(tif_server
   detector_store.cc
 )
 target_link_libraries(tif_server PUBLIC tif_models tif_proto tif_common absl::synchronization
-  absl::status absl::statusor absl::strings PRIVATE PkgConfig::HTTPLIB)
+  absl::status absl::statusor absl::strings prometheus-cpp::core prometheus-cpp::pull
+  PRIVATE PkgConfig::HTTPLIB)
 
 add_executable(tif-server main.cc)
 target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl::flags

@@ -22,6 +22,9 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "server/detector_store.h"
 #include "server/grpc_service.h"
+#include "prometheus/exposer.h"
+#include "prometheus/registry.h"
+#include "server/metrics.h"
 #include "server/rest_service.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
@@ -29,6 +32,7 @@
 ABSL_FLAG(std::string, host, "127.0.0.1", "address to listen on (0.0.0.0 in a container)");
 ABSL_FLAG(int, grpc_port, 50051, "gRPC port (0: pick a free one and print it)");
 ABSL_FLAG(int, http_port, 8080, "REST/JSON port (0: pick a free one, -1: no REST)");
+ABSL_FLAG(int, metrics_port, 9464, "Prometheus /metrics port (-1: none)");
 ABSL_FLAG(std::string, data_dir, "", "where fitted detectors persist; empty: in memory only");
 ABSL_FLAG(int, fit_threads, 2, "threads of the fit pool");
 ABSL_FLAG(int, max_queued_fits, 64, "fits waiting for the pool before Fit is refused");
@@ -62,6 +66,17 @@ int main(int argc, char** argv) {
   limits.max_message_values = absl::GetFlag(FLAGS_max_message_values);
   limits.max_senders = absl::GetFlag(FLAGS_max_senders);
   TrustCore core(limits);
+  auto registry = std::make_shared<prometheus::Registry>();
+  ServiceMetrics metrics(registry);
+  core.set_observer(&metrics);
+  std::unique_ptr<prometheus::Exposer> exposer;
+  if (absl::GetFlag(FLAGS_metrics_port) >= 0) {
+    exposer = std::make_unique<prometheus::Exposer>(
+        absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_metrics_port)));
+    exposer->RegisterCollectable(registry);
+    std::printf("tif-server: metrics on %s:%d/metrics\n", absl::GetFlag(FLAGS_host).c_str(),
+                exposer->GetListeningPorts().front());
+  }
   WorkPool fit_pool(absl::GetFlag(FLAGS_fit_threads), absl::GetFlag(FLAGS_max_queued_fits));
 
   std::unique_ptr<DetectorStore> store;
@@ -84,6 +99,9 @@ int main(int argc, char** argv) {
   builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
   builder.RegisterService(&service);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(metrics.InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     std::fprintf(stderr, "tif-server: cannot listen on %s\n", address.c_str());

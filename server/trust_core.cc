@@ -177,6 +177,24 @@ absl::Status FitSession::Finish() {
   return absl::OkStatus();
 }
 
+void TrustCore::Observe(const std::string& swarm, const FrameVerdict& verdict,
+                        RecoveryMethod method,
+                        std::chrono::steady_clock::time_point started) const {
+  if (observer_ == nullptr) return;
+  int trusted = 0, untrusted = 0, recovered = 0;
+  for (const auto& v : verdict.messages) {
+    (v.trusted ? trusted : untrusted) += 1;
+    recovered += v.recovered ? 1 : 0;
+  }
+  observer_->OnVerdicts(
+      swarm, trusted, untrusted, recovered, RecoveryMethodName(method),
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+}
+
+void TrustCore::ObserveCount() const {
+  if (observer_ != nullptr) observer_->OnDetectorCount(num_agents());
+}
+
 absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
   if (auto s = session.Finish(); !s.ok()) return s;
   const auto started = std::chrono::steady_clock::now();
@@ -184,6 +202,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
   if (!model.ok()) return model.status();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  if (observer_ != nullptr) observer_->OnFit(seconds);
   return Install(session.header().swarm(), session.header().agent(), *std::move(model), seconds);
 }
 
@@ -218,13 +237,16 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
     slot = it->second;
     d.set_generation(next_generation_++);
   }
-  absl::MutexLock lock(&slot->mu);
-  if (slot->filter == nullptr) {
-    slot->filter = std::make_unique<AgentFilter>(std::move(model));
-  } else {
-    slot->filter->set_model(std::move(model));
+  {
+    absl::MutexLock lock(&slot->mu);
+    if (slot->filter == nullptr) {
+      slot->filter = std::make_unique<AgentFilter>(std::move(model));
+    } else {
+      slot->filter->set_model(std::move(model));
+    }
+    slot->detector = d;
   }
-  slot->detector = d;
+  ObserveCount();
   return d;
 }
 
@@ -259,10 +281,12 @@ absl::StatusOr<tif::v1::ScoreResponse> TrustCore::Score(const tif::v1::ScoreRequ
   if (auto s = CheckFrame(r.frame()); !s.ok()) return s;
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
+  const auto started = std::chrono::steady_clock::now();
   const Frame frame = FrameFromProto(r.frame());
   absl::ReaderMutexLock lock(&(*slot)->mu);
   auto verdict = (*slot)->filter->Score(frame);
   if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
+  Observe(r.swarm(), *verdict, (*slot)->filter->recovery(), started);
   tif::v1::ScoreResponse out;
   out.set_step(verdict->step);
   for (const auto& v : verdict->messages) VerdictToProto(v, false, out.add_verdicts());
@@ -273,10 +297,12 @@ absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterR
   if (auto s = CheckFrame(r.frame()); !s.ok()) return s;
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
+  const auto started = std::chrono::steady_clock::now();
   const Frame frame = FrameFromProto(r.frame());
   absl::MutexLock lock(&(*slot)->mu);
   auto verdict = (*slot)->filter->Filter(frame);
   if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
+  Observe(r.swarm(), *verdict, (*slot)->filter->recovery(), started);
   tif::v1::FilterResponse out;
   out.set_step(verdict->step);
   for (const auto& v : verdict->messages) VerdictToProto(v, true, out.add_verdicts());
@@ -315,11 +341,13 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
   tif::v1::StreamFilterResponse out;
   for (size_t i = 0; i < slots.size(); ++i) {
     const std::string& agent = r.frames(static_cast<int>(i)).agent();
+    const auto started = std::chrono::steady_clock::now();
     absl::MutexLock lock(&slots[i]->mu);
     if (r.reset()) slots[i]->filter->Reset();
     auto verdict = r.score_only() ? slots[i]->filter->Score(frames[i])
                                   : slots[i]->filter->Filter(frames[i]);
     if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), agent));
+    Observe(r.swarm(), *verdict, slots[i]->filter->recovery(), started);
     auto* result = out.add_results();
     result->set_agent(agent);
     result->set_step(verdict->step);
@@ -361,10 +389,14 @@ absl::StatusOr<tif::v1::ListDetectorsResponse> TrustCore::ListDetectors(
 absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) {
   if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(r.agent(), "agent"); !s.ok()) return s;
-  absl::MutexLock lock(&mu_);
-  if (slots_.erase({r.swarm(), r.agent()}) == 0) {
-    return absl::NotFoundError(absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
+  {
+    absl::MutexLock lock(&mu_);
+    if (slots_.erase({r.swarm(), r.agent()}) == 0) {
+      return absl::NotFoundError(
+          absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
+    }
   }
+  ObserveCount();
   return absl::OkStatus();
 }
 

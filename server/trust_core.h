@@ -10,6 +10,7 @@
 #ifndef TIF_SERVER_TRUST_CORE_H_
 #define TIF_SERVER_TRUST_CORE_H_
 
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -59,9 +60,23 @@ class FitSession {
   int64_t vectors_ = 0;
 };
 
+// Told about what the core does, for metrics. Calls come from RPC threads, concurrently.
+class CoreObserver {
+ public:
+  virtual ~CoreObserver() = default;
+  // One agent's frame was scored (and, for Filter, recovered) in `seconds`.
+  virtual void OnVerdicts(const std::string& swarm, int trusted, int untrusted, int recovered,
+                          const std::string& recovery_method, double seconds) = 0;
+  virtual void OnFit(double seconds) = 0;
+  virtual void OnDetectorCount(int count) = 0;
+};
+
 class TrustCore {
  public:
   explicit TrustCore(const Limits& limits = {}) : limits_(limits) {}
+
+  // Not owned; set before serving.
+  void set_observer(CoreObserver* observer) { observer_ = observer; }
 
   const Limits& limits() const { return limits_; }
 
@@ -99,7 +114,11 @@ class TrustCore {
   absl::StatusOr<std::shared_ptr<Slot>> Find(const std::string& swarm,
                                              const std::string& agent) const;
   absl::Status CheckFrame(const tif::v1::Frame& frame) const;
+  void Observe(const std::string& swarm, const FrameVerdict& verdict, RecoveryMethod method,
+               std::chrono::steady_clock::time_point started) const;
+  void ObserveCount() const;
 
+  CoreObserver* observer_ = nullptr;
   Limits limits_;
   mutable absl::Mutex mu_;
   std::map<Key, std::shared_ptr<Slot>> slots_ ABSL_GUARDED_BY(mu_);

@@ -11,6 +11,9 @@
 #include "common/file_io.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/detector_store.h"
+#include "prometheus/exposer.h"
+#include "prometheus/registry.h"
+#include "server/metrics.h"
 #include "server/rest_service.h"
 #include "server/grpc_service.h"
 #include "server/trust_core.h"
@@ -78,10 +81,16 @@ class TrustServiceTest : public ::testing::Test {
     core_ = std::make_unique<TrustCore>(limits);
     pool_ = std::make_unique<WorkPool>(2, 8);
     service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get());
+    registry_ = std::make_shared<prometheus::Registry>();
+    metrics_ = std::make_unique<ServiceMetrics>(registry_);
+    core_->set_observer(metrics_.get());
     grpc::ServerBuilder builder;
     int port = 0;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
     builder.RegisterService(service_.get());
+    std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> creators;
+    creators.push_back(metrics_->InterceptorFactory());
+    builder.experimental().SetInterceptorCreators(std::move(creators));
     server_ = builder.BuildAndStart();
     ASSERT_NE(port, 0);
     channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
@@ -133,6 +142,8 @@ class TrustServiceTest : public ::testing::Test {
     return stub_->Score(&ctx, r, out);
   }
 
+  std::shared_ptr<prometheus::Registry> registry_;
+  std::unique_ptr<ServiceMetrics> metrics_;
   std::unique_ptr<TrustCore> core_;
   std::unique_ptr<WorkPool> pool_;
   std::unique_ptr<TrustGrpcService> service_;
@@ -409,6 +420,41 @@ TEST_F(RestTest, SameAnswersAsGrpc) {
   auto health = http_->Get("/healthz");
   ASSERT_TRUE(health);
   EXPECT_EQ(health->status, 200);
+}
+
+// Scrape the real exposition over HTTP and check it with promtool (from Debian's prometheus).
+TEST_F(RestTest, MetricsAreExposedAndPassPromtool) {
+  prometheus::Exposer exposer("127.0.0.1:0");
+  exposer.RegisterCollectable(registry_);
+  tif::v1::Detector d;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d).ok());
+  for (int t = 0; t < 20; ++t) {
+    tif::v1::FilterResponse out;
+    ASSERT_TRUE(Filter("drone_0", Data().test[0][0][t], &out).ok());
+  }
+  tif::v1::ScoreResponse out;
+  EXPECT_FALSE(Score("nobody", ToProto(Data().test[0][0][0]), &out).ok());
+  httplib::Client scrape("127.0.0.1", exposer.GetListeningPorts().front());
+  auto res = scrape.Get("/metrics");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  const std::string& text = res->body;
+  EXPECT_THAT(text, HasSubstr("grpc_server_started_total{grpc_method=\"Filter\""));
+  EXPECT_THAT(text, HasSubstr("grpc_code=\"NotFound\""));
+  EXPECT_THAT(text, HasSubstr("grpc_server_handling_seconds_bucket"));
+  EXPECT_THAT(text, HasSubstr("tif_messages_scored_total{decision=\"trusted\",swarm=\"alpha\"}"));
+  EXPECT_THAT(text, HasSubstr("tif_fitted_detectors 1"));
+  EXPECT_THAT(text, HasSubstr("tif_fit_duration_seconds_count 1"));
+  EXPECT_THAT(text, HasSubstr("tif_build_info"));
+  const std::string path = ::testing::TempDir() + "/tif_metrics.txt";
+  ASSERT_TRUE(WriteFileAtomically(path, text).ok());
+  const std::string command = "/usr/bin/promtool check metrics < " + path + " 2>&1";
+  FILE* p = popen(command.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string output;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof(buffer), p)) output.append(buffer, n);
+  EXPECT_EQ(pclose(p), 0) << output;
 }
 
 TEST_F(RestTest, BadRequestsGetMappedStatuses) {
