@@ -7,3 +7,20 @@ protobuf_generate(TARGET tif_proto LANGUAGE cpp IMPORT_DIRS ${CMAKE_CURRENT_SOUR
 protobuf_generate(TARGET tif_proto LANGUAGE grpc GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
   PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR})
+
+# The standard gRPC health protocol (Debian's grpc-proto package), for the health-check binary
+# and the tests; the server itself uses gRPC's built-in implementation.
+set(TIF_HEALTH_DIR /usr/share/grpc-proto)
+set(TIF_HEALTH_OUT ${CMAKE_CURRENT_BINARY_DIR}/grpc/health/v1)
+add_custom_command(
+  OUTPUT ${TIF_HEALTH_OUT}/health.pb.cc ${TIF_HEALTH_OUT}/health.pb.h
+         ${TIF_HEALTH_OUT}/health.grpc.pb.cc ${TIF_HEALTH_OUT}/health.grpc.pb.h
+  COMMAND protobuf::protoc -I ${TIF_HEALTH_DIR} --cpp_out=${CMAKE_CURRENT_BINARY_DIR}
+          --grpc_out=${CMAKE_CURRENT_BINARY_DIR}
+          --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+          ${TIF_HEALTH_DIR}/grpc/health/v1/health.proto
+  DEPENDS ${TIF_HEALTH_DIR}/grpc/health/v1/health.proto
+  COMMENT "Generating the gRPC health protocol")
+add_library(tif_health_proto ${TIF_HEALTH_OUT}/health.pb.cc ${TIF_HEALTH_OUT}/health.grpc.pb.cc)
+target_link_libraries(tif_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+target_include_directories(tif_health_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})

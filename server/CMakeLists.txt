@@ -18,3 +18,6 @@ target_link_libraries(tif_server PUBLIC tif_models tif_proto tif_common absl::sy
 add_executable(tif-server main.cc)
 target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl::flags
   absl::flags_parse absl::flags_usage absl::synchronization absl::time)
+
+add_executable(tif-health health_main.cc)
+target_link_libraries(tif-health PRIVATE tif_health_proto absl::flags absl::flags_parse)

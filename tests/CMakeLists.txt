@@ -25,3 +25,9 @@ add_test(NAME tif_detect_parity
 tif_test(server_test
   SOURCES server/trust_service_test.cc
   LIBS tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
+
+tif_test(integration_test
+  SOURCES integration/server_process_test.cc
+  LIBS tif_proto tif_health_proto tif_sim tif_models tif_common)
+target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
+add_dependencies(integration_test tif-server)
