@@ -4,6 +4,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 find_package(prometheus-cpp CONFIG REQUIRED)
 
 add_library(tif_server
+  auth.cc
   metrics.cc
   rest_service.cc
   trust_core.cc

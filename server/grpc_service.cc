@@ -6,6 +6,12 @@
 namespace tif::server {
 namespace {
 
+std::string Authorization(const grpc::CallbackServerContext* context) {
+  const auto& md = context->client_metadata();
+  auto it = md.find("authorization");
+  return it == md.end() ? std::string() : std::string(it->second.data(), it->second.size());
+}
+
 template <typename Response, typename Result>
 grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
                                       absl::StatusOr<Result> result, Response* response) {
@@ -25,8 +31,12 @@ grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
 class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
  public:
   FitReactor(TrustGrpcService* service, TrustCore* core, WorkPool* pool,
-             tif::v1::Detector* response)
-      : service_(service), session_(core->limits()), pool_(pool), response_(response) {
+             tif::v1::Detector* response, std::string authorization)
+      : service_(service),
+        session_(core->limits()),
+        pool_(pool),
+        response_(response),
+        authorization_(std::move(authorization)) {
     StartRead(&request_);
   }
 
@@ -43,6 +53,12 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
       }
       return;
     }
+    if (request_.has_header()) {
+      if (auto s = service_->auth().Check(request_.header().swarm(), authorization_); !s.ok()) {
+        Finish(ToGrpcStatus(s));
+        return;
+      }
+    }
     if (auto s = session_.Add(request_); !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
@@ -57,17 +73,25 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
   FitSession session_;
   WorkPool* pool_;
   tif::v1::Detector* response_;
+  std::string authorization_;
   tif::v1::FitRequest request_;
 };
 
 class StreamReactor final
     : public grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse> {
  public:
-  explicit StreamReactor(TrustCore* core) : core_(core) { StartRead(&request_); }
+  StreamReactor(TrustCore* core, const AuthGate* auth, std::string authorization)
+      : core_(core), auth_(auth), authorization_(std::move(authorization)) {
+    StartRead(&request_);
+  }
 
   void OnReadDone(bool ok) override {
     if (!ok) {
       Finish(grpc::Status::OK);
+      return;
+    }
+    if (auto s = auth_->Check(request_.swarm(), authorization_); !s.ok()) {
+      Finish(ToGrpcStatus(s));
       return;
     }
     auto result = core_->StreamStep(request_);
@@ -91,6 +115,8 @@ class StreamReactor final
 
  private:
   TrustCore* core_;
+  const AuthGate* auth_;
+  std::string authorization_;
   tif::v1::StreamFilterRequest request_;
   tif::v1::StreamFilterResponse response_;
 };
@@ -120,48 +146,66 @@ absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& ses
 }
 
 grpc::ServerReadReactor<tif::v1::FitRequest>* TrustGrpcService::Fit(
-    grpc::CallbackServerContext*, tif::v1::Detector* response) {
-  return new FitReactor(this, core_, fit_pool_, response);
+    grpc::CallbackServerContext* context, tif::v1::Detector* response) {
+  return new FitReactor(this, core_, fit_pool_, response, Authorization(context));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Score(grpc::CallbackServerContext* context,
                                                   const tif::v1::ScoreRequest* request,
                                                   tif::v1::ScoreResponse* response) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishUnary(context, core_->Score(*request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Filter(grpc::CallbackServerContext* context,
                                                    const tif::v1::FilterRequest* request,
                                                    tif::v1::FilterResponse* response) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishUnary(context, core_->Filter(*request), response);
 }
 
 grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse>*
-TrustGrpcService::StreamFilter(grpc::CallbackServerContext*) {
-  return new StreamReactor(core_);
+TrustGrpcService::StreamFilter(grpc::CallbackServerContext* context) {
+  return new StreamReactor(core_, &auth_, Authorization(context));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::GetDetector(
     grpc::CallbackServerContext* context, const tif::v1::GetDetectorRequest* request,
     tif::v1::Detector* response) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishUnary(context, core_->GetDetector(*request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ListDetectors(
     grpc::CallbackServerContext* context, const tif::v1::ListDetectorsRequest* request,
     tif::v1::ListDetectorsResponse* response) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishUnary(context, core_->ListDetectors(*request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::DeleteDetector(
     grpc::CallbackServerContext* context, const tif::v1::DeleteDetectorRequest* request,
     tif::v1::DeleteDetectorResponse*) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishStatus(context, core_->DeleteDetector(*request));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ResetAgent(grpc::CallbackServerContext* context,
                                                        const tif::v1::ResetAgentRequest* request,
                                                        tif::v1::ResetAgentResponse*) {
+  if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
+    return FinishStatus(context, s);
+  }
   return FinishStatus(context, core_->ResetAgent(*request));
 }
 

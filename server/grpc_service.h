@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 
+#include "server/auth.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
 #include "tif/v1/trust_service.grpc.pb.h"
@@ -21,8 +22,11 @@ using FitCommitHook = std::function<absl::Status(const tif::v1::Detector&,
 class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
  public:
   // Not owned; both must outlive the service.
-  TrustGrpcService(TrustCore* core, WorkPool* fit_pool, FitCommitHook on_fitted = {})
-      : core_(core), fit_pool_(fit_pool), on_fitted_(std::move(on_fitted)) {}
+  TrustGrpcService(TrustCore* core, WorkPool* fit_pool, FitCommitHook on_fitted = {},
+                   AuthGate auth = {})
+      : core_(core), fit_pool_(fit_pool), on_fitted_(std::move(on_fitted)), auth_(std::move(auth)) {}
+
+  const AuthGate& auth() const { return auth_; }
 
   grpc::ServerReadReactor<tif::v1::FitRequest>* Fit(grpc::CallbackServerContext* context,
                                                      tif::v1::Detector* response) override;
@@ -54,6 +58,7 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
   TrustCore* core_;
   WorkPool* fit_pool_;
   FitCommitHook on_fitted_;
+  AuthGate auth_;
 };
 
 }  // namespace tif::server

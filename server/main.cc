@@ -20,6 +20,8 @@
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "common/file_io.h"
+#include "server/auth.h"
 #include "server/detector_store.h"
 #include "server/grpc_service.h"
 #include "prometheus/exposer.h"
@@ -41,6 +43,8 @@ ABSL_FLAG(int64_t, max_baseline_vectors, 2'000'000, "message vectors in one Fit 
 ABSL_FLAG(int, max_message_values, 1024, "values in one message at most");
 ABSL_FLAG(int, max_senders, 256, "messages in one frame at most");
 ABSL_FLAG(int, max_receive_mb, 64, "largest gRPC message accepted, MiB");
+ABSL_FLAG(std::string, auth_token_file, "",
+          "per-swarm bearer tokens, one 'swarm token' a line ('*' for every swarm); empty: none");
 ABSL_FLAG(bool, enable_reflection, false, "serve gRPC server reflection");
 ABSL_FLAG(double, shutdown_grace_s, 5.0, "seconds in-flight calls get on shutdown");
 
@@ -88,7 +92,26 @@ int main(int argc, char** argv) {
       return store->Save(d, *m);
     };
   }
-  TrustGrpcService service(&core, &fit_pool, commit);
+  AuthGate auth;
+  std::unique_ptr<AuthPolicy> policy;
+  if (!absl::GetFlag(FLAGS_auth_token_file).empty()) {
+    auto text = tif::ReadFile(absl::GetFlag(FLAGS_auth_token_file));
+    if (!text.ok()) {
+      std::fprintf(stderr, "tif-server: --auth_token_file: %s\n", text.status().ToString().c_str());
+      return 1;
+    }
+    auto parsed = AuthPolicy::Parse(*text);
+    if (!parsed.ok()) {
+      std::fprintf(stderr, "tif-server: --auth_token_file: %s\n",
+                   parsed.status().ToString().c_str());
+      return 1;
+    }
+    policy = std::make_unique<AuthPolicy>(*std::move(parsed));
+    auth.policy = policy.get();
+    auth.on_failure = [&metrics](const absl::Status& s) { metrics.AuthFailed(s); };
+    std::printf("tif-server: bearer-token auth on, %d tokens\n", policy->num_tokens());
+  }
+  TrustGrpcService service(&core, &fit_pool, commit, auth);
 
   grpc::EnableDefaultHealthCheckService(true);
   if (absl::GetFlag(FLAGS_enable_reflection)) grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -97,6 +97,10 @@ ServiceMetrics::ServiceMetrics(std::shared_ptr<prometheus::Registry> registry, i
                       .Name("tif_recoveries_total")
                       .Help("Untrusted messages replaced by a recovered one, by recovery method.")
                       .Register(*registry_)),
+      auth_failures_(prometheus::BuildCounter()
+                         .Name("tif_auth_failures_total")
+                         .Help("Calls refused for a missing, invalid or foreign bearer token.")
+                         .Register(*registry_)),
       fitted_(prometheus::BuildGauge()
                   .Name("tif_fitted_detectors")
                   .Help("Agents with a fitted detector on this server.")
@@ -165,6 +169,10 @@ void ServiceMetrics::OnVerdicts(const std::string& swarm, int trusted, int untru
     recoveries_.Add({{"swarm", label}, {"method", recovery_method}}).Increment(recovered);
   }
   score_latency_.Observe(seconds);
+}
+
+void ServiceMetrics::AuthFailed(const absl::Status& status) {
+  auth_failures_.Add({{"code", absl::StatusCodeToString(status.code())}}).Increment();
 }
 
 void ServiceMetrics::OnFit(double seconds) { fit_duration_.Observe(seconds); }

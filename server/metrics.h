@@ -4,7 +4,7 @@
 // grpc_server_handling_seconds{grpc_type, grpc_service, grpc_method}, recorded by a server
 // interceptor. Domain metrics: tif_messages_scored_total{swarm, decision},
 // tif_recoveries_total{swarm, method}, tif_fitted_detectors, tif_fit_duration_seconds,
-// tif_score_latency_seconds, tif_build_info. The swarm label is bounded: past max_swarm_labels
+// tif_score_latency_seconds, tif_auth_failures_total{code}, tif_build_info. The swarm label is bounded: past max_swarm_labels
 // distinct swarms, further ones are counted under swarm="other".
 #ifndef TIF_SERVER_METRICS_H_
 #define TIF_SERVER_METRICS_H_
@@ -41,6 +41,8 @@ class ServiceMetrics final : public CoreObserver {
                   const std::string& recovery_method, double seconds) override;
   void OnFit(double seconds) override;
   void OnDetectorCount(int count) override;
+  // An unauthorised attempt (by status code, never by token).
+  void AuthFailed(const absl::Status& status);
 
   // The interceptor factory to register with the grpc::ServerBuilder.
   std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> InterceptorFactory();
@@ -54,6 +56,7 @@ class ServiceMetrics final : public CoreObserver {
   prometheus::Family<prometheus::Histogram>& handling_;
   prometheus::Family<prometheus::Counter>& scored_;
   prometheus::Family<prometheus::Counter>& recoveries_;
+  prometheus::Family<prometheus::Counter>& auth_failures_;
   prometheus::Gauge& fitted_;
   prometheus::Histogram& fit_duration_;
   prometheus::Histogram& score_latency_;

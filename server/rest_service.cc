@@ -63,6 +63,10 @@ absl::Status BindTarget(Request& r, const std::string& swarm, const std::string&
 
 }  // namespace
 
+absl::Status RestServer::Authorize(const httplib::Request& req, const std::string& swarm) const {
+  return fits_->auth().Check(swarm, req.get_header_value("Authorization"));
+}
+
 RestServer::RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options)
     : core_(core), fits_(fits), options_(options), http_(std::make_unique<httplib::Server>()) {
   Route();
@@ -75,6 +79,7 @@ void RestServer::Route() {
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
 
   http_->Post(agent_path + ":fit", [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::FitBatch batch;
     if (auto s = ParseJson(req.body, &batch); !s.ok()) return Reply(res, s, nullptr);
     FitSession session(core_->limits());
@@ -93,6 +98,7 @@ void RestServer::Route() {
     Reply(res, detector.status(), detector.ok() ? &*detector : nullptr);
   });
   http_->Post(agent_path + ":score", [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::ScoreRequest r;
     absl::Status s = ParseJson(req.body, &r);
     if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
@@ -101,6 +107,7 @@ void RestServer::Route() {
     Reply(res, out.status(), out.ok() ? &*out : nullptr);
   });
   http_->Post(agent_path + ":filter", [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::FilterRequest r;
     absl::Status s = ParseJson(req.body, &r);
     if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
@@ -109,6 +116,7 @@ void RestServer::Route() {
     Reply(res, out.status(), out.ok() ? &*out : nullptr);
   });
   http_->Post(agent_path + ":reset", [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::ResetAgentRequest r;
     absl::Status s = ParseJson(req.body, &r);
     if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
@@ -116,6 +124,7 @@ void RestServer::Route() {
     Reply(res, s, nullptr);
   });
   http_->Get(agent_path, [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::GetDetectorRequest r;
     r.set_swarm(req.matches[1]);
     r.set_agent(req.matches[2]);
@@ -123,6 +132,7 @@ void RestServer::Route() {
     Reply(res, out.status(), out.ok() ? &*out : nullptr);
   });
   http_->Delete(agent_path, [this](const httplib::Request& req, httplib::Response& res) {
+    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
     tif::v1::DeleteDetectorRequest r;
     r.set_swarm(req.matches[1]);
     r.set_agent(req.matches[2]);
@@ -130,6 +140,9 @@ void RestServer::Route() {
   });
   http_->Get(R"(/v1/swarms/([^/:]+)/agents)",
              [this](const httplib::Request& req, httplib::Response& res) {
+               if (auto s = Authorize(req, req.matches[1]); !s.ok()) {
+                 return Reply(res, s, nullptr);
+               }
                tif::v1::ListDetectorsRequest r;
                r.set_swarm(req.matches[1]);
                auto out = core_->ListDetectors(r);
@@ -138,11 +151,15 @@ void RestServer::Route() {
   http_->Get("/v1/detectors", [this](const httplib::Request& req, httplib::Response& res) {
     tif::v1::ListDetectorsRequest r;
     if (req.has_param("swarm")) r.set_swarm(req.get_param_value("swarm"));
+    if (auto s = Authorize(req, r.swarm()); !s.ok()) return Reply(res, s, nullptr);
     auto out = core_->ListDetectors(r);
     Reply(res, out.status(), out.ok() ? &*out : nullptr);
   });
   http_->Post(R"(/v1/swarms/([^/:]+):streamStep)",
               [this](const httplib::Request& req, httplib::Response& res) {
+                if (auto s = Authorize(req, req.matches[1]); !s.ok()) {
+                  return Reply(res, s, nullptr);
+                }
                 tif::v1::StreamFilterRequest r;
                 absl::Status s = ParseJson(req.body, &r);
                 if (s.ok() && !r.swarm().empty() && r.swarm() != req.matches[1].str()) {

@@ -10,6 +10,7 @@
 //   GET    /v1/detectors                                              -> ListDetectorsResponse
 //   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
 //   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
+// Authentication is the gRPC service's AuthGate, with the "Authorization: Bearer" header.
 // The path names the swarm and agent; a body that names different ones is a 400. Errors are
 // {"code": "INVALID_ARGUMENT", "message": "..."} with the HTTP status mapped from the code.
 #ifndef TIF_SERVER_REST_SERVICE_H_
@@ -26,6 +27,7 @@
 
 namespace httplib {
 class Server;
+struct Request;
 }
 
 namespace tif::server {
@@ -47,6 +49,7 @@ class RestServer {
 
  private:
   void Route();
+  absl::Status Authorize(const httplib::Request& req, const std::string& swarm) const;
 
   TrustCore* core_;
   TrustGrpcService* fits_;

@@ -80,7 +80,7 @@ class TrustServiceTest : public ::testing::Test {
     limits.max_baseline_vectors = 50'000;
     core_ = std::make_unique<TrustCore>(limits);
     pool_ = std::make_unique<WorkPool>(2, 8);
-    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get());
+    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get(), FitCommitHook{}, auth_);
     registry_ = std::make_shared<prometheus::Registry>();
     metrics_ = std::make_unique<ServiceMetrics>(registry_);
     core_->set_observer(metrics_.get());
@@ -105,6 +105,7 @@ class TrustServiceTest : public ::testing::Test {
   grpc::Status Fit(const std::string& agent_id, int agent, const tif::v1::DetectorSpec& spec,
                    tif::v1::Detector* out, int episodes = 10) {
     grpc::ClientContext ctx;
+    if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
     auto writer = stub_->Fit(&ctx, out);
     tif::v1::FitRequest header;
     header.mutable_header()->set_swarm("alpha");
@@ -125,6 +126,7 @@ class TrustServiceTest : public ::testing::Test {
 
   grpc::Status Filter(const std::string& agent, const Frame& f, tif::v1::FilterResponse* out) {
     grpc::ClientContext ctx;
+    if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
     tif::v1::FilterRequest r;
     r.set_swarm("alpha");
     r.set_agent(agent);
@@ -135,6 +137,7 @@ class TrustServiceTest : public ::testing::Test {
   grpc::Status Score(const std::string& agent, const tif::v1::Frame& f,
                      tif::v1::ScoreResponse* out) {
     grpc::ClientContext ctx;
+    if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
     tif::v1::ScoreRequest r;
     r.set_swarm("alpha");
     r.set_agent(agent);
@@ -142,6 +145,7 @@ class TrustServiceTest : public ::testing::Test {
     return stub_->Score(&ctx, r, out);
   }
 
+  AuthGate auth_;  // set by fixtures that test authentication, before SetUp
   std::shared_ptr<prometheus::Registry> registry_;
   std::unique_ptr<ServiceMetrics> metrics_;
   std::unique_ptr<TrustCore> core_;
@@ -150,6 +154,7 @@ class TrustServiceTest : public ::testing::Test {
   std::unique_ptr<grpc::Server> server_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<tif::v1::TrustService::Stub> stub_;
+  std::string token_;  // sent as a bearer token when set
 };
 
 TEST_F(TrustServiceTest, FitThenFilterGivesTheEnginesDecisions) {
@@ -483,6 +488,92 @@ TEST_F(RestTest, BadRequestsGetMappedStatuses) {
   auto no_route = http_->Get("/v2/nothing");
   ASSERT_TRUE(no_route);
   EXPECT_EQ(no_route->status, 404);
+}
+
+}  // namespace
+}  // namespace tif::server
+
+namespace tif::server {
+namespace {
+
+TEST(AuthPolicyTest, CodesForMissingInvalidAndForeignTokens) {
+  auto policy = AuthPolicy::Parse(
+      "# swarm token\nalpha alpha-token-0123456789\nbeta beta-token-0123456789\n"
+      "* operator-token-0123456789\n");
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  using ::tif::testing::StatusIs;
+  EXPECT_TRUE(policy->Authorize("alpha", "Bearer alpha-token-0123456789").ok());
+  EXPECT_TRUE(policy->Authorize("alpha", "Bearer operator-token-0123456789").ok());
+  EXPECT_TRUE(policy->Authorize("", "Bearer operator-token-0123456789").ok());
+  EXPECT_THAT(policy->Authorize("alpha", ""), StatusIs(absl::StatusCode::kUnauthenticated));
+  EXPECT_THAT(policy->Authorize("alpha", "Basic abc"), StatusIs(absl::StatusCode::kUnauthenticated));
+  EXPECT_THAT(policy->Authorize("alpha", "Bearer nope-nope-nope-nope"),
+              StatusIs(absl::StatusCode::kUnauthenticated));
+  EXPECT_THAT(policy->Authorize("alpha", "Bearer beta-token-0123456789"),
+              StatusIs(absl::StatusCode::kPermissionDenied));
+  EXPECT_THAT(policy->Authorize("", "Bearer beta-token-0123456789"),
+              StatusIs(absl::StatusCode::kPermissionDenied));
+  // The token never appears in an error message.
+  EXPECT_THAT(std::string(policy->Authorize("alpha", "Bearer beta-token-0123456789").message()),
+              ::testing::Not(HasSubstr("beta-token")));
+  EXPECT_THAT(AuthPolicy::Parse("alpha short"), StatusIs(absl::StatusCode::kInvalidArgument));
+  EXPECT_THAT(AuthPolicy::Parse("../x long-enough-token-123"),
+              StatusIs(absl::StatusCode::kInvalidArgument));
+  EXPECT_THAT(AuthPolicy::Parse("# nothing\n"), StatusIs(absl::StatusCode::kInvalidArgument));
+  EXPECT_TRUE(ConstantTimeEquals("abc", "abc"));
+  EXPECT_FALSE(ConstantTimeEquals("abc", "abd"));
+  EXPECT_FALSE(ConstantTimeEquals("abc", "abcd"));
+}
+
+class AuthTest : public RestTest {
+ protected:
+  void SetUp() override {
+    policy_ = std::make_unique<AuthPolicy>(
+        *AuthPolicy::Parse("alpha alpha-token-0123456789\nbeta beta-token-0123456789\n"));
+    auth_.policy = policy_.get();
+    auth_.on_failure = [this](const absl::Status& s) { metrics_->AuthFailed(s); };
+    RestTest::SetUp();
+  }
+  std::unique_ptr<AuthPolicy> policy_;
+};
+
+TEST_F(AuthTest, NoReadOrWriteOnASwarmWithoutItsToken) {
+  tif::v1::Detector d;
+  token_ = "";
+  EXPECT_EQ(Fit("drone_0", 0, SwarmSpec(), &d, 2).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  token_ = "beta-token-0123456789";
+  EXPECT_EQ(Fit("drone_0", 0, SwarmSpec(), &d, 2).error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(core_->num_agents(), 0);  // nothing was fitted
+  token_ = "alpha-token-0123456789";
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d, 2).ok());
+  tif::v1::ScoreResponse out;
+  EXPECT_TRUE(Score("drone_0", ToProto(Data().test[0][0][0]), &out).ok());
+  token_ = "wrong-token-0123456789";
+  EXPECT_EQ(Score("drone_0", ToProto(Data().test[0][0][0]), &out).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  // REST: the same policy.
+  auto no_token = http_->Post("/v1/swarms/alpha/agents/drone_0:score", R"({"frame": {"step": 1}})",
+                              "application/json");
+  ASSERT_TRUE(no_token);
+  EXPECT_EQ(no_token->status, 401);
+  httplib::Headers foreign = {{"Authorization", "Bearer beta-token-0123456789"}};
+  auto denied = http_->Get("/v1/swarms/alpha/agents/drone_0", foreign);
+  ASSERT_TRUE(denied);
+  EXPECT_EQ(denied->status, 403);
+  httplib::Headers own = {{"Authorization", "Bearer alpha-token-0123456789"}};
+  auto allowed = http_->Get("/v1/swarms/alpha/agents/drone_0", own);
+  ASSERT_TRUE(allowed);
+  EXPECT_EQ(allowed->status, 200);
+  // Unauthorised attempts are counted.
+  prometheus::Exposer exposer("127.0.0.1:0");
+  exposer.RegisterCollectable(registry_);
+  httplib::Client scrape("127.0.0.1", exposer.GetListeningPorts().front());
+  auto metrics = scrape.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_THAT(metrics->body, HasSubstr("tif_auth_failures_total{code=\"UNAUTHENTICATED\"} 3"));
+  EXPECT_THAT(metrics->body, HasSubstr("tif_auth_failures_total{code=\"PERMISSION_DENIED\"} 2"));
+  EXPECT_THAT(metrics->body, ::testing::Not(HasSubstr("alpha-token")));
 }
 
 }  // namespace

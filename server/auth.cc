@@ -1,0 +1,79 @@
+#include "server/auth.h"
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "server/trust_core.h"
+
+namespace tif::server {
+
+bool ConstantTimeEquals(absl::string_view a, absl::string_view b) {
+  // Compare over the longer length so the time depends only on the lengths.
+  const size_t n = std::max(a.size(), b.size());
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  for (size_t i = 0; i < n; ++i) {
+    const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
+    const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
+    diff |= x ^ y;
+  }
+  return diff == 0;
+}
+
+absl::StatusOr<AuthPolicy> AuthPolicy::Parse(absl::string_view text) {
+  AuthPolicy policy;
+  int line_number = 0;
+  for (absl::string_view line : absl::StrSplit(text, '\n')) {
+    ++line_number;
+    line = absl::StripAsciiWhitespace(line);
+    if (line.empty() || line.front() == '#') continue;
+    std::vector<absl::string_view> fields = absl::StrSplit(line, ' ', absl::SkipWhitespace());
+    if (fields.size() != 2) {
+      return absl::InvalidArgumentError(absl::StrCat("token file line ", line_number,
+                                                     ": expected 'swarm token', got ",
+                                                     fields.size(), " fields"));
+    }
+    const std::string swarm(fields[0]);
+    if (swarm != "*") {
+      if (auto s = ValidateId(swarm, absl::StrCat("token file line ", line_number, " swarm"));
+          !s.ok()) {
+        return s;
+      }
+    }
+    if (fields[1].size() < 16) {
+      return absl::InvalidArgumentError(absl::StrCat("token file line ", line_number,
+                                                     ": tokens must have at least 16 characters"));
+    }
+    policy.entries_.push_back({swarm, std::string(fields[1])});
+  }
+  if (policy.entries_.empty()) {
+    return absl::InvalidArgumentError("token file holds no tokens");
+  }
+  return policy;
+}
+
+absl::Status AuthPolicy::Authorize(absl::string_view swarm,
+                                   absl::string_view authorization) const {
+  absl::string_view token = authorization;
+  if (!absl::ConsumePrefix(&token, "Bearer ") && !absl::ConsumePrefix(&token, "bearer ")) {
+    return absl::UnauthenticatedError(
+        "missing bearer token: send 'authorization: Bearer <token>'");
+  }
+  token = absl::StripAsciiWhitespace(token);
+  bool known = false, allowed = false;
+  for (const Entry& e : entries_) {  // every entry, always: no early exit on a match
+    const bool match = ConstantTimeEquals(e.token, token);
+    known |= match;
+    allowed |= match && (e.swarm == "*" || (!swarm.empty() && e.swarm == swarm));
+  }
+  if (!known) return absl::UnauthenticatedError("the bearer token is not valid");
+  if (!allowed) {
+    return absl::PermissionDeniedError(
+        swarm.empty() ? std::string("listing every swarm needs the operator token")
+                      : absl::StrCat("the bearer token does not grant swarm '", swarm, "'"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace tif::server
