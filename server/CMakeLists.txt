@@ -5,6 +5,7 @@ find_package(prometheus-cpp CONFIG REQUIRED)
 
 add_library(tif_server
   auth.cc
+  tls.cc
   metrics.cc
   rest_service.cc
   trust_core.cc

@@ -28,6 +28,7 @@
 #include "prometheus/registry.h"
 #include "server/metrics.h"
 #include "server/rest_service.h"
+#include "server/tls.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
 
@@ -45,6 +46,9 @@ ABSL_FLAG(int, max_senders, 256, "messages in one frame at most");
 ABSL_FLAG(int, max_receive_mb, 64, "largest gRPC message accepted, MiB");
 ABSL_FLAG(std::string, auth_token_file, "",
           "per-swarm bearer tokens, one 'swarm token' a line ('*' for every swarm); empty: none");
+ABSL_FLAG(std::string, tls_cert, "", "PEM server certificate: gRPC and REST speak TLS only");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert");
+ABSL_FLAG(std::string, tls_client_ca, "", "PEM CA: require client certificates (mutual TLS)");
 ABSL_FLAG(bool, enable_reflection, false, "serve gRPC server reflection");
 ABSL_FLAG(double, shutdown_grace_s, 5.0, "seconds in-flight calls get on shutdown");
 
@@ -119,7 +123,14 @@ int main(int argc, char** argv) {
   int port = 0;
   const std::string address =
       absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_grpc_port));
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  TlsOptions tls{absl::GetFlag(FLAGS_tls_cert), absl::GetFlag(FLAGS_tls_key),
+                 absl::GetFlag(FLAGS_tls_client_ca)};
+  auto credentials = MakeServerCredentials(tls);
+  if (!credentials.ok()) {
+    std::fprintf(stderr, "tif-server: TLS: %s\n", credentials.status().ToString().c_str());
+    return 1;
+  }
+  builder.AddListeningPort(address, *credentials, &port);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
   builder.RegisterService(&service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
@@ -132,8 +143,13 @@ int main(int argc, char** argv) {
   }
   auto* health = server->GetHealthCheckService();
   health->SetServingStatus(false);
-  std::printf("tif-server: listening on %s:%d (gRPC)\n", absl::GetFlag(FLAGS_host).c_str(), port);
-  RestServer rest(&core, &service);
+  std::printf("tif-server: listening on %s:%d (gRPC%s)\n", absl::GetFlag(FLAGS_host).c_str(), port,
+              tls.enabled() ? (tls.client_ca_file.empty() ? ", TLS" : ", mutual TLS") : "");
+  RestOptions rest_options;
+  rest_options.tls_cert_file = tls.cert_file;
+  rest_options.tls_key_file = tls.key_file;
+  rest_options.tls_client_ca_file = tls.client_ca_file;
+  RestServer rest(&core, &service, rest_options);
   if (absl::GetFlag(FLAGS_http_port) >= 0) {
     auto http_port = rest.Start(absl::GetFlag(FLAGS_host), absl::GetFlag(FLAGS_http_port));
     if (!http_port.ok()) {

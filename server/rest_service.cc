@@ -68,7 +68,14 @@ absl::Status RestServer::Authorize(const httplib::Request& req, const std::strin
 }
 
 RestServer::RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options)
-    : core_(core), fits_(fits), options_(options), http_(std::make_unique<httplib::Server>()) {
+    : core_(core), fits_(fits), options_(std::move(options)) {
+  if (!options_.tls_cert_file.empty()) {
+    http_ = std::make_unique<httplib::SSLServer>(
+        options_.tls_cert_file.c_str(), options_.tls_key_file.c_str(),
+        options_.tls_client_ca_file.empty() ? nullptr : options_.tls_client_ca_file.c_str());
+  } else {
+    http_ = std::make_unique<httplib::Server>();
+  }
   Route();
 }
 
@@ -191,6 +198,9 @@ void RestServer::Route() {
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
+  if (!http_->is_valid()) {
+    return absl::UnavailableError("REST server cannot start: the TLS certificate or key did not load");
+  }
   const int bound = port == 0 ? http_->bind_to_any_port(host) : (http_->bind_to_port(host, port) ? port : -1);
   if (bound <= 0) {
     return absl::UnavailableError(absl::StrCat("cannot listen on ", host, ":", port, " (REST)"));

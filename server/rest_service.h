@@ -34,6 +34,10 @@ namespace tif::server {
 
 struct RestOptions {
   size_t max_body_bytes = 64u << 20;
+  // HTTPS when set (the same files as gRPC's TLS); a client CA requires client certificates.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
 };
 
 class RestServer {
@@ -43,6 +47,7 @@ class RestServer {
   ~RestServer();
 
   // Binds and serves on its own thread; returns the bound port (port 0 picks a free one).
+  // UNAVAILABLE when the port is taken or the TLS files do not load.
   absl::StatusOr<int> Start(const std::string& host, int port);
   void Stop();
   void set_serving(bool serving) { serving_ = serving; }
