@@ -233,6 +233,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
             "the server already hosts ", slots_.size(), " agents (its limit); delete one first"));
       }
       it = slots_.emplace(Key{swarm, agent}, std::make_shared<Slot>()).first;
+      deleted_.erase(Key{swarm, agent});
     }
     slot = it->second;
     d.set_generation(next_generation_++);
@@ -257,7 +258,12 @@ absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::stri
   absl::MutexLock lock(&mu_);
   auto it = slots_.find({swarm, agent});
   if (it == slots_.end()) {
-    return absl::NotFoundError(absl::StrCat(Name(swarm, agent), " has no fitted detector"));
+    if (deleted_.count({swarm, agent})) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          Name(swarm, agent), " has no fitted detector (it was deleted); call Fit first"));
+    }
+    return absl::NotFoundError(absl::StrCat(Name(swarm, agent), " is unknown: no detector was "
+                                            "ever fitted for it"));
   }
   return it->second;
 }
@@ -395,6 +401,7 @@ absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) 
       return absl::NotFoundError(
           absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
     }
+    deleted_.insert({r.swarm(), r.agent()});
   }
   ObserveCount();
   return absl::OkStatus();

@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstdint>
 #include <map>
+#include <set>
 #include <memory>
 #include <string>
 #include <utility>
@@ -122,6 +123,9 @@ class TrustCore {
   Limits limits_;
   mutable absl::Mutex mu_;
   std::map<Key, std::shared_ptr<Slot>> slots_ ABSL_GUARDED_BY(mu_);
+  // Agents whose detector was deleted: calls on them are FAILED_PRECONDITION (known agent, no
+  // detector) rather than NOT_FOUND (never fitted). A refit removes the entry.
+  std::set<Key> deleted_ ABSL_GUARDED_BY(mu_);
   uint64_t next_generation_ ABSL_GUARDED_BY(mu_) = 1;
 };
 

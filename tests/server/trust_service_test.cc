@@ -238,7 +238,7 @@ TEST_F(TrustServiceTest, BadInputGetsItsCodeAndChangesNothing) {
     EXPECT_THAT(s.error_message(), HasSubstr(text));
   };
   tif::v1::ScoreResponse out;
-  expect_code(Score("nobody", control, &out), grpc::StatusCode::NOT_FOUND, "no fitted detector");
+  expect_code(Score("nobody", control, &out), grpc::StatusCode::NOT_FOUND, "is unknown");
   expect_code(Score("../etc", control, &out), grpc::StatusCode::INVALID_ARGUMENT, "character");
   tif::v1::Frame wrong_size = control;
   wrong_size.mutable_messages(0)->add_values(1.0);
@@ -289,6 +289,23 @@ TEST_F(TrustServiceTest, BadInputGetsItsCodeAndChangesNothing) {
   tif::v1::ListDetectorsResponse listed;
   ASSERT_TRUE(stub_->ListDetectors(&ctx, list, &listed).ok());
   EXPECT_EQ(listed.detectors_size(), 1);
+}
+
+TEST_F(TrustServiceTest, DeletedAgentIsFailedPreconditionUntilRefitted) {
+  tif::v1::Detector d;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d, 2).ok());
+  grpc::ClientContext ctx;
+  tif::v1::DeleteDetectorRequest del;
+  del.set_swarm("alpha");
+  del.set_agent("drone_0");
+  tif::v1::DeleteDetectorResponse deleted;
+  ASSERT_TRUE(stub_->DeleteDetector(&ctx, del, &deleted).ok());
+  tif::v1::ScoreResponse out;
+  const grpc::Status s = Score("drone_0", ToProto(Data().test[0][0][0]), &out);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_THAT(s.error_message(), HasSubstr("call Fit first"));
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &d, 2).ok());
+  EXPECT_TRUE(Score("drone_0", ToProto(Data().test[0][0][0]), &out).ok());
 }
 
 TEST_F(TrustServiceTest, TooManyAgentsIsResourceExhausted) {
