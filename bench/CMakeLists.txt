@@ -5,3 +5,7 @@ target_link_libraries(mappo_training_bench PRIVATE tif_sim benchmark::benchmark)
 
 add_executable(detector_bench detector_bench.cc)
 target_link_libraries(detector_bench PRIVATE tif_models tif_common benchmark::benchmark)
+
+add_executable(service_bench service_bench.cc)
+target_link_libraries(service_bench PRIVATE tif_server tif_sim tif_health_proto absl::flags
+  absl::flags_parse)
