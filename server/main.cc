@@ -43,7 +43,7 @@ ABSL_FLAG(int, max_agents, 10000, "fitted agents the server hosts at most");
 ABSL_FLAG(int64_t, max_baseline_vectors, 2'000'000, "message vectors in one Fit at most");
 ABSL_FLAG(int, max_message_values, 1024, "values in one message at most");
 ABSL_FLAG(int, max_senders, 256, "messages in one frame at most");
-ABSL_FLAG(int, max_receive_mb, 64, "largest gRPC message accepted, MiB");
+ABSL_FLAG(int, max_receive_mb, 64, "largest gRPC message or REST body accepted, MiB");
 ABSL_FLAG(std::string, auth_token_file, "",
           "per-swarm bearer tokens, one 'swarm token' a line ('*' for every swarm); empty: none");
 ABSL_FLAG(std::string, tls_cert, "", "PEM server certificate: gRPC and REST speak TLS only");
@@ -146,6 +146,7 @@ int main(int argc, char** argv) {
   std::printf("tif-server: listening on %s:%d (gRPC%s)\n", absl::GetFlag(FLAGS_host).c_str(), port,
               tls.enabled() ? (tls.client_ca_file.empty() ? ", TLS" : ", mutual TLS") : "");
   RestOptions rest_options;
+  rest_options.max_body_bytes = static_cast<size_t>(absl::GetFlag(FLAGS_max_receive_mb)) << 20;
   rest_options.tls_cert_file = tls.cert_file;
   rest_options.tls_key_file = tls.key_file;
   rest_options.tls_client_ca_file = tls.client_ca_file;
