@@ -1,5 +1,6 @@
 add_library(tif_sim
   baseline_recorder.cc
+  compromise.cc
   false_positive_report.cc
   formation.cc
   swarm_env.cc

@@ -15,7 +15,7 @@ tif_test(models_test
   LIBS tif_models tif_common)
 
 tif_test(sim_test
-  SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc
+  SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc sim/compromise_test.cc
   LIBS tif_sim tif_models tif_common)
 
 add_test(NAME tif_detect_parity
