@@ -17,6 +17,7 @@ namespace tif::sim {
 struct ReceivedMessage {
   Eigen::VectorXd payload;
   bool compromised = false;  // ground truth: the payload is not what the sender broadcast
+  bool flagged = false;      // set by an inbox filter that judged the message untrusted
 };
 
 // What one receiver holds at a step: one entry per sender, indexed by sender id. The entry at the

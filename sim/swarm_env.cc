@@ -148,20 +148,25 @@ absl::Status SwarmEnv::Communicate(std::vector<Eigen::VectorXd>& observations) {
   for (int j = 0; j < n; ++j) broadcast[j] << positions_[j], velocities_[j];
   infos_.resize(n);
   observations.resize(n);
+  std::vector<Inbox> inboxes(n);
   for (int i = 0; i < n; ++i) {
-    Inbox& inbox = infos_[i].inbox;
-    inbox.messages.resize(n);
+    inboxes[i].messages.resize(n);
     for (int j = 0; j < n; ++j) {
-      inbox.messages[j] = (j == i) ? ReceivedMessage{broadcast[i], false}
-                                   : channel_->Deliver(step_, j, i, broadcast);
+      inboxes[i].messages[j] = (j == i) ? ReceivedMessage{broadcast[i], false}
+                                        : channel_->Deliver(step_, j, i, broadcast);
     }
-    if (filter_ != nullptr) {
-      if (auto s = filter_->Filter(step_, i, inbox); !s.ok()) return s;
+  }
+  if (filter_ != nullptr) {
+    if (auto s = filter_->Filter(step_, inboxes); !s.ok()) return s;
+    for (const Inbox& inbox : inboxes) {
       if (static_cast<int>(inbox.messages.size()) != n) {
         return absl::InternalError("the inbox filter changed the number of messages");
       }
     }
-    observations[i] = Observe(i, inbox);
+  }
+  for (int i = 0; i < n; ++i) {
+    infos_[i].inbox = std::move(inboxes[i]);
+    observations[i] = Observe(i, infos_[i].inbox);
   }
   return absl::OkStatus();
 }

@@ -112,12 +112,15 @@ struct StepResult {
   std::vector<AgentInfo> infos;
 };
 
-// Placed between the channel and the observation: may rewrite a receiver's inbox (the trust
-// filter). Called once per receiver per step, step 0 (reset) included.
+// Placed between the channel and the observations: may rewrite what the drones received (the
+// trust filter), and marks the messages it judged untrusted with `flagged`. Called once per step
+// with every receiver's inbox (inboxes[i] is drone i's), step 0 (reset) included, so that a
+// remote filter can serve a whole swarm step in one request. It must not change the number of
+// messages or the ground-truth labels.
 class InboxFilter {
  public:
   virtual ~InboxFilter() = default;
-  virtual absl::Status Filter(int step, int receiver, Inbox& inbox) = 0;
+  virtual absl::Status Filter(int step, std::vector<Inbox>& inboxes) = 0;
 };
 
 // Not thread-safe; one instance per rollout worker.

@@ -31,3 +31,7 @@ tif_test(integration_test
   LIBS tif_proto tif_health_proto tif_sim tif_models tif_common)
 target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
 add_dependencies(integration_test tif-server)
+
+tif_test(client_test
+  SOURCES client/evaluation_test.cc
+  LIBS tif_client)

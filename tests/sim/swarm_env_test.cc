@@ -218,9 +218,11 @@ TEST(SwarmEnvTest, PeerBlockComesFromTheChannel) {
 
 class ZeroingFilter : public InboxFilter {
  public:
-  absl::Status Filter(int, int receiver, Inbox& inbox) override {
-    for (size_t j = 0; j < inbox.messages.size(); ++j) {
-      if (static_cast<int>(j) != receiver) inbox.messages[j].payload.setZero();
+  absl::Status Filter(int, std::vector<Inbox>& inboxes) override {
+    for (size_t i = 0; i < inboxes.size(); ++i) {
+      for (size_t j = 0; j < inboxes[i].messages.size(); ++j) {
+        if (j != i) inboxes[i].messages[j].payload.setZero();
+      }
     }
     return absl::OkStatus();
   }

@@ -1,0 +1,13 @@
+add_library(tif_client
+  baseline_filters.cc
+  detection_metrics.cc
+  evaluation.cc
+  report.cc
+  trust_client.cc
+)
+target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server)
+target_link_libraries(tif_client PRIVATE tif_common absl::str_format)
+
+add_executable(tif-client tif_client_main.cc)
+target_link_libraries(tif-client PRIVATE tif_client tif_common absl::flags absl::flags_parse
+  absl::flags_usage absl::str_format)

@@ -1,0 +1,171 @@
+#include "client/evaluation.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
+#include "sim/baseline_recorder.h"
+
+namespace tif::client {
+namespace {
+
+// Counts each step's decisions on top of the wrapped filter.
+class CountingFilter final : public sim::InboxFilter {
+ public:
+  CountingFilter(ResettableFilter* inner, DetectionTally* tally) : inner_(inner), tally_(tally) {}
+  absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override {
+    if (auto s = inner_->Filter(step, inboxes); !s.ok()) return s;
+    tally_->Observe(inboxes);
+    return absl::OkStatus();
+  }
+
+ private:
+  ResettableFilter* inner_;
+  DetectionTally* tally_;
+};
+
+}  // namespace
+
+std::string ScenarioSpec::Name() const {
+  return absl::StrFormat("%s-%.2f-%s%s/%s/%s/%s", sim::CompromiseTypeName(compromise.type),
+                         compromise.rate, sim::CompromiseProcessName(compromise.process),
+                         compromise.faulty_agent ? "-faulty" : "", detector, configuration,
+                         RecoveryMethodName(recovery));
+}
+
+const ArmResult* ScenarioResult::Arm(const std::string& name) const {
+  for (const auto& a : arms) {
+    if (a.arm == name) return &a;
+  }
+  return nullptr;
+}
+
+double ScenarioResult::ImprovementPercent(const std::string& arm) const {
+  const ArmResult* base = Arm("no_filter");
+  const ArmResult* a = Arm(arm);
+  if (base == nullptr || a == nullptr || base->mean_formation_error <= 0) return 0;
+  return 100.0 * (base->mean_formation_error - a->mean_formation_error) / base->mean_formation_error;
+}
+
+double ScenarioResult::OracleShare() const {
+  const double oracle = ImprovementPercent("oracle");
+  return oracle == 0 ? 0 : ImprovementPercent("tif") / oracle;
+}
+
+absl::Status Evaluator::RecordBaseline() {
+  if (!baseline_.empty()) return absl::OkStatus();
+  auto baseline = sim::RecordBaseline(config_, *policy_, {}, options_.baseline_episodes,
+                                      options_.baseline_seed);
+  if (!baseline.ok()) return baseline.status();
+  baseline_ = *std::move(baseline);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
+  const std::string swarm = absl::StrReplaceAll(
+      absl::StrCat(options_.swarm_prefix, "-", spec.detector, "-", spec.configuration, "-",
+                   RecoveryMethodName(spec.recovery)),
+      {{"_", "-"}});
+  if (fitted_.count(swarm)) return swarm;
+  if (auto s = RecordBaseline(); !s.ok()) return s;
+  tif::v1::DetectorSpec p;
+  p.set_kind(spec.detector);
+  p.set_feature_configuration(spec.configuration);
+  p.set_recovery(RecoveryMethodName(spec.recovery));
+  auto* schema = p.mutable_schema();
+  schema->set_message_size(4);
+  schema->set_position_offset(0);
+  schema->set_velocity_offset(2);
+  schema->set_dt(config_.dt);
+  for (int i = 0; i < config_.num_agents; ++i) {
+    auto d = client_->Fit(swarm, absl::StrCat("drone_", i), p, baseline_[i]);
+    if (!d.ok()) return d.status();
+  }
+  fitted_[swarm] = true;
+  return swarm;
+}
+
+absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
+                                            const sim::CompromiseSpec* compromise,
+                                            ResettableFilter* filter) {
+  std::unique_ptr<sim::Channel> channel;
+  if (compromise != nullptr) channel = std::make_unique<sim::CompromisedChannel>(*compromise);
+  auto env = sim::SwarmEnv::Create(config_, std::move(channel));
+  if (!env.ok()) return env.status();
+  ArmResult result;
+  result.arm = arm;
+  result.has_detection = filter != nullptr;
+  result.min_separation = std::numeric_limits<double>::infinity();
+  DetectionTally tally;
+  CountingFilter counting(filter, &tally);
+  if (filter != nullptr) (*env)->set_inbox_filter(&counting);
+  std::vector<Eigen::VectorXd> actions(config_.num_agents);
+  for (int e = 0; e < options_.episodes; ++e) {
+    if (filter != nullptr) filter->Reset();
+    auto obs = (*env)->Reset(options_.first_seed + e);
+    if (!obs.ok()) return obs.status();
+    sim::EpisodeMetricsAccumulator acc(config_);
+    for (int t = 0; t < config_.max_steps; ++t) {
+      for (int i = 0; i < config_.num_agents; ++i) actions[i] = policy_->Act(i, (*obs)[i]);
+      auto step = (*env)->Step(actions);
+      if (!step.ok()) return step.status();
+      acc.Observe(**env, *step);
+      *obs = std::move(step->observations);
+    }
+    const sim::EpisodeMetrics m = acc.Finish();
+    result.episode_errors.push_back(m.mean_formation_error);
+    result.mean_formation_error += m.mean_formation_error / options_.episodes;
+    result.steady_formation_error += m.steady_formation_error / options_.episodes;
+    result.min_separation = std::min(result.min_separation, m.min_separation);
+    result.collisions += m.collisions;
+  }
+  result.episodes = options_.episodes;
+  if (filter != nullptr) result.detection = tally.Finish();
+  return result;
+}
+
+absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
+  if (auto s = sim::ValidateCompromise(spec.compromise); !s.ok()) return s;
+  auto swarm = EnsureFitted(spec);
+  if (!swarm.ok()) return swarm.status();
+  ScenarioResult result;
+  result.spec = spec;
+  const std::string compromise_key = spec.Name().substr(0, spec.Name().find('/'));
+  auto cached = [&](const std::string& key, auto run) -> absl::StatusOr<ArmResult> {
+    auto it = cached_.find(key);
+    if (it != cached_.end()) return it->second;
+    auto r = run();
+    if (r.ok()) cached_[key] = *r;
+    return r;
+  };
+  auto clean = cached("clean", [&] { return RunArm("clean", nullptr, nullptr); });
+  if (!clean.ok()) return clean.status();
+  auto none = cached(compromise_key + "/no_filter",
+                     [&] { return RunArm("no_filter", &spec.compromise, nullptr); });
+  if (!none.ok()) return none.status();
+  ServiceFilter tif_filter(client_, *swarm);
+  auto tif = RunArm("tif", &spec.compromise, &tif_filter);
+  if (!tif.ok()) return tif.status();
+  OracleFilter oracle_filter(spec.recovery);
+  auto oracle = cached(compromise_key + "/oracle/" + RecoveryMethodName(spec.recovery),
+                       [&] { return RunArm("oracle", &spec.compromise, &oracle_filter); });
+  if (!oracle.ok()) return oracle.status();
+  MedianGateFilter median;
+  auto gate = cached(compromise_key + "/median_gate",
+                     [&] { return RunArm("median_gate", &spec.compromise, &median); });
+  if (!gate.ok()) return gate.status();
+  KalmanFilter kalman_filter;
+  auto kalman = cached(compromise_key + "/kalman",
+                       [&] { return RunArm("kalman", &spec.compromise, &kalman_filter); });
+  if (!kalman.ok()) return kalman.status();
+  ServiceFilter tif_clean_filter(client_, *swarm);
+  auto tif_clean = cached(*swarm + "/tif_clean",
+                          [&] { return RunArm("tif_clean", nullptr, &tif_clean_filter); });
+  if (!tif_clean.ok()) return tif_clean.status();
+  result.arms = {*clean, *none, *tif, *oracle, *gate, *kalman, *tif_clean};
+  return result;
+}
+
+}  // namespace tif::client

@@ -1,0 +1,98 @@
+// The paper's experiments (section 6) through the trust service: record a clean baseline, fit one
+// detector per drone through Fit, then run every arm of a scenario on the same seeded episodes
+// (differences are paired: the channel's draws happen in the same order in every arm).
+//
+// Arms: clean (no compromise, no filter: the floor), no_filter (compromised: the paper's
+// baseline), tif (compromised, filtered by the service), oracle (ground-truth labels, same
+// recovery), median_gate and kalman (plain post-hoc filters), tif_clean (TIF on a clean channel:
+// its nominal cost).
+#ifndef TIF_CLIENT_EVALUATION_H_
+#define TIF_CLIENT_EVALUATION_H_
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "client/detection_metrics.h"
+#include "client/trust_client.h"
+#include "sim/baseline_recorder.h"
+#include "sim/compromise.h"
+#include "sim/episode_metrics.h"
+#include "sim/mappo_policy.h"
+
+namespace tif::client {
+
+struct ScenarioSpec {
+  sim::CompromiseSpec compromise;
+  std::string detector = "lof";
+  std::string configuration = "comprehensive";
+  RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
+  std::string Name() const;  // e.g. "noise-0.10-independent/lof/comprehensive/historical_average"
+};
+
+struct ArmResult {
+  std::string arm;
+  int episodes = 0;
+  double mean_formation_error = 0;
+  double steady_formation_error = 0;
+  double min_separation = 0;  // worst over episodes
+  int collisions = 0;
+  std::vector<double> episode_errors;  // per episode, for paired statistics
+  DetectionCounts detection;
+  bool has_detection = false;
+};
+
+struct ScenarioResult {
+  ScenarioSpec spec;
+  std::vector<ArmResult> arms;  // in the order of kArms
+  const ArmResult* Arm(const std::string& name) const;
+  // (no_filter - arm) / no_filter, percent.
+  double ImprovementPercent(const std::string& arm) const;
+  // Share of the oracle's improvement over no_filter that TIF captures.
+  double OracleShare() const;
+};
+
+inline const std::vector<std::string>& ArmNames() {
+  static const std::vector<std::string> names = {"clean",       "no_filter", "tif",   "oracle",
+                                                 "median_gate", "kalman",    "tif_clean"};
+  return names;
+}
+
+struct EvaluationOptions {
+  int baseline_episodes = 100;
+  uint64_t baseline_seed = 200000;
+  int episodes = 20;            // per arm and scenario
+  uint64_t first_seed = 700000;  // of the evaluation episodes
+  std::string swarm_prefix = "eval";
+};
+
+class Evaluator {
+ public:
+  // Not owned: both must outlive the evaluator.
+  Evaluator(const sim::SwarmConfig& config, const sim::MappoPolicy* policy, TrustClient* client,
+            EvaluationOptions options)
+      : config_(config), policy_(policy), client_(client), options_(options) {}
+
+  // Records the clean baseline (once; later calls reuse it).
+  absl::Status RecordBaseline();
+  absl::StatusOr<ScenarioResult> Run(const ScenarioSpec& spec);
+
+ private:
+  absl::StatusOr<std::string> EnsureFitted(const ScenarioSpec& spec);
+  absl::StatusOr<ArmResult> RunArm(const std::string& arm, const sim::CompromiseSpec* compromise,
+                                   ResettableFilter* filter);
+
+  sim::SwarmConfig config_;
+  const sim::MappoPolicy* policy_;
+  TrustClient* client_;
+  EvaluationOptions options_;
+  sim::SwarmBaseline baseline_;
+  std::map<std::string, bool> fitted_;  // swarm id -> fitted
+  std::map<std::string, ArmResult> cached_;  // arms that do not depend on the whole scenario
+};
+
+}  // namespace tif::client
+
+#endif  // TIF_CLIENT_EVALUATION_H_

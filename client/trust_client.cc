@@ -1,0 +1,136 @@
+#include "client/trust_client.h"
+
+#include "absl/strings/str_cat.h"
+#include "sim/baseline_recorder.h"
+
+namespace tif::client {
+namespace {
+
+absl::Status FromGrpc(const grpc::Status& s) {
+  if (s.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(s.error_code()), s.error_message());
+}
+
+}  // namespace
+
+tif::v1::Frame FrameToProto(const Frame& f) {
+  tif::v1::Frame p;
+  p.set_step(f.step);
+  for (Eigen::Index i = 0; i < f.own.size(); ++i) p.add_own(f.own(i));
+  for (size_t k = 0; k < f.messages.size(); ++k) {
+    auto* m = p.add_messages();
+    m->set_sender(f.senders[k]);
+    for (Eigen::Index i = 0; i < f.messages[k].size(); ++i) m->add_values(f.messages[k](i));
+  }
+  return p;
+}
+
+TrustClient::TrustClient(const std::string& address, std::string token)
+    : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
+      stub_(tif::v1::TrustService::NewStub(channel_)),
+      token_(std::move(token)) {}
+
+void TrustClient::Authorize(grpc::ClientContext& context) const {
+  if (!token_.empty()) context.AddMetadata("authorization", "Bearer " + token_);
+}
+
+absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
+                                                   const std::string& agent,
+                                                   const tif::v1::DetectorSpec& spec,
+                                                   const std::vector<Episode>& baseline) {
+  grpc::ClientContext context;
+  Authorize(context);
+  tif::v1::Detector detector;
+  auto writer = stub_->Fit(&context, &detector);
+  tif::v1::FitRequest header;
+  header.mutable_header()->set_swarm(swarm);
+  header.mutable_header()->set_agent(agent);
+  *header.mutable_header()->mutable_spec() = spec;
+  bool open = writer->Write(header);
+  for (size_t e = 0; open && e < baseline.size(); ++e) {
+    for (const Frame& f : baseline[e]) {
+      tif::v1::FitRequest r;
+      r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
+      *r.mutable_frame()->mutable_frame() = FrameToProto(f);
+      if (!(open = writer->Write(r))) break;
+    }
+  }
+  writer->WritesDone();
+  if (auto s = FromGrpc(writer->Finish()); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat("Fit of swarms/", swarm, "/agents/", agent, ": ",
+                                               s.message()));
+  }
+  return detector;
+}
+
+std::unique_ptr<TrustClient::Stream> TrustClient::OpenStream() {
+  auto stream = std::make_unique<Stream>();
+  Authorize(stream->context_);
+  stream->stream_ = stub_->StreamFilter(&stream->context_);
+  return stream;
+}
+
+TrustClient::Stream::~Stream() { Close().IgnoreError(); }
+
+absl::StatusOr<tif::v1::StreamFilterResponse> TrustClient::Stream::Step(
+    const tif::v1::StreamFilterRequest& r) {
+  tif::v1::StreamFilterResponse response;
+  if (closed_ || !stream_->Write(r) || !stream_->Read(&response)) {
+    closed_ = true;
+    auto s = FromGrpc(stream_->Finish());
+    return s.ok() ? absl::UnavailableError("the filter stream closed") : s;
+  }
+  return response;
+}
+
+absl::Status TrustClient::Stream::Close() {
+  if (closed_ || stream_ == nullptr) return absl::OkStatus();
+  closed_ = true;
+  stream_->WritesDone();
+  return FromGrpc(stream_->Finish());
+}
+
+EmbeddedServer::EmbeddedServer() {
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service_);
+  server_ = builder.BuildAndStart();
+  address_ = absl::StrCat("127.0.0.1:", port);
+}
+
+EmbeddedServer::~EmbeddedServer() {
+  if (server_) server_->Shutdown();
+}
+
+absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
+  if (stream_ == nullptr || step == 0) stream_ = client_->OpenStream();
+  tif::v1::StreamFilterRequest request;
+  request.set_swarm(swarm_);
+  request.set_reset(step == 0);
+  const int n = static_cast<int>(inboxes.size());
+  for (int i = 0; i < n; ++i) {
+    auto* af = request.add_frames();
+    af->set_agent(absl::StrCat("drone_", i));
+    *af->mutable_frame() = FrameToProto(sim::FrameFromInbox(step, i, inboxes[i]));
+  }
+  auto response = stream_->Step(request);
+  if (!response.ok()) return response.status();
+  if (response->results_size() != n) {
+    return absl::InternalError(absl::StrCat("the service answered for ", response->results_size(),
+                                            " agents, ", n, " were sent"));
+  }
+  for (int i = 0; i < n; ++i) {
+    for (const auto& v : response->results(i).verdicts()) {
+      if (v.sender() < 0 || v.sender() >= n || v.values_size() != 4) {
+        return absl::InternalError("the service returned a malformed verdict");
+      }
+      sim::ReceivedMessage& m = inboxes[i].messages[v.sender()];
+      m.flagged = !v.trusted();
+      m.payload = Eigen::Map<const Eigen::VectorXd>(v.values().data(), v.values_size());
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace tif::client

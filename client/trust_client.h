@@ -1,0 +1,88 @@
+// The simulation client's side of the trust service: a gRPC client (remote server, or the
+// embedded one), and the TIF arm as an inbox filter that sends each whole swarm step through one
+// StreamFilter request.
+#ifndef TIF_CLIENT_TRUST_CLIENT_H_
+#define TIF_CLIENT_TRUST_CLIENT_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "client/baseline_filters.h"
+#include "grpcpp/grpcpp.h"
+#include "models/agent_filter.h"
+#include "server/grpc_service.h"
+#include "server/trust_core.h"
+#include "server/work_pool.h"
+#include "tif/v1/trust_service.grpc.pb.h"
+
+namespace tif::client {
+
+tif::v1::Frame FrameToProto(const Frame& frame);
+
+class TrustClient {
+ public:
+  // `token` is sent as a bearer token when non-empty.
+  TrustClient(const std::string& address, std::string token = "");
+
+  // Streams the baseline of one agent to Fit.
+  absl::StatusOr<tif::v1::Detector> Fit(const std::string& swarm, const std::string& agent,
+                                        const tif::v1::DetectorSpec& spec,
+                                        const std::vector<Episode>& baseline);
+
+  class Stream {
+   public:
+    ~Stream();
+    absl::StatusOr<tif::v1::StreamFilterResponse> Step(const tif::v1::StreamFilterRequest& r);
+    absl::Status Close();
+
+   private:
+    friend class TrustClient;
+    grpc::ClientContext context_;
+    std::unique_ptr<grpc::ClientReaderWriter<tif::v1::StreamFilterRequest,
+                                             tif::v1::StreamFilterResponse>>
+        stream_;
+    bool closed_ = false;
+  };
+  std::unique_ptr<Stream> OpenStream();
+
+ private:
+  void Authorize(grpc::ClientContext& context) const;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<tif::v1::TrustService::Stub> stub_;
+  std::string token_;
+};
+
+// The service in this process on 127.0.0.1 (a free port): the embedded default of tif-client.
+class EmbeddedServer {
+ public:
+  EmbeddedServer();
+  ~EmbeddedServer();
+  const std::string& address() const { return address_; }
+
+ private:
+  server::TrustCore core_;
+  server::WorkPool pool_{2, 64};
+  server::TrustGrpcService service_{&core_, &pool_};
+  std::unique_ptr<grpc::Server> server_;
+  std::string address_;
+};
+
+// The TIF arm: agent i of `swarm` is "drone_<i>"; every step is one StreamFilter request with
+// every drone's frame (reset at step 0). Verdicts replace payloads and set `flagged`.
+class ServiceFilter final : public ResettableFilter {
+ public:
+  ServiceFilter(TrustClient* client, std::string swarm) : client_(client), swarm_(std::move(swarm)) {}
+  absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override;
+  void Reset() override { stream_.reset(); }
+
+ private:
+  TrustClient* client_;
+  std::string swarm_;
+  std::unique_ptr<TrustClient::Stream> stream_;
+};
+
+}  // namespace tif::client
+
+#endif  // TIF_CLIENT_TRUST_CLIENT_H_

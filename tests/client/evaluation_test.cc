@@ -1,0 +1,113 @@
+#include "client/evaluation.h"
+
+#include "client/baseline_filters.h"
+#include "client/detection_metrics.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace tif::client {
+namespace {
+
+// An inbox of receiver `receiver` whose other messages have the given (compromised, flagged).
+sim::Inbox MakeInbox(int receiver, const std::vector<std::pair<bool, bool>>& truth_and_flag) {
+  sim::Inbox inbox;
+  inbox.messages.resize(truth_and_flag.size() + 1);
+  size_t k = 0;
+  for (int s = 0; s < static_cast<int>(inbox.messages.size()); ++s) {
+    inbox.messages[s].payload = Eigen::Vector4d::Zero();
+    if (s == receiver) continue;
+    inbox.messages[s].compromised = truth_and_flag[k].first;
+    inbox.messages[s].flagged = truth_and_flag[k].second;
+    ++k;
+  }
+  return inbox;
+}
+
+TEST(DetectionMetricsTest, CountsAndScoresOnHandMadeLabels) {
+  DetectionTally tally;
+  // (compromised, flagged) for senders 1 and 2 of receiver 0, over four steps.
+  tally.Observe(0, MakeInbox(0, {{true, true}, {false, false}}));    // TP, TN
+  tally.Observe(0, MakeInbox(0, {{true, false}, {false, true}}));    // FN, FP
+  tally.Observe(0, MakeInbox(0, {{false, false}, {false, true}}));   // TN, FP (run of 2)
+  tally.Observe(0, MakeInbox(0, {{false, false}, {false, false}}));  // TN, TN
+  const DetectionCounts c = tally.Finish();
+  EXPECT_EQ(c.true_positives, 1);
+  EXPECT_EQ(c.false_negatives, 1);
+  EXPECT_EQ(c.false_positives, 2);
+  EXPECT_EQ(c.true_negatives, 4);
+  EXPECT_DOUBLE_EQ(c.precision(), 1.0 / 3);
+  EXPECT_DOUBLE_EQ(c.recall(), 0.5);
+  EXPECT_DOUBLE_EQ(c.f1(), 2 * (1.0 / 3) * 0.5 / (1.0 / 3 + 0.5));
+  EXPECT_DOUBLE_EQ(c.accuracy(), 5.0 / 8);
+  EXPECT_DOUBLE_EQ(c.false_positive_rate(), 2.0 / 6);
+  EXPECT_EQ(c.longest_false_alarm_run, 2);
+  EXPECT_EQ(c.false_alarm_runs, 1);
+  DetectionCounts none;
+  EXPECT_EQ(none.precision(), 1.0);
+  EXPECT_EQ(none.recall(), 1.0);
+}
+
+TEST(BaselineFiltersTest, KalmanGatesAJumpAndPassesSmoothMotion) {
+  KalmanFilter kalman;
+  int flagged_clean = 0;
+  bool flagged_jump = false;
+  for (int step = 0; step < 60; ++step) {
+    std::vector<sim::Inbox> inboxes(2);
+    for (int i = 0; i < 2; ++i) {
+      inboxes[i].messages.resize(2);
+      for (int j = 0; j < 2; ++j) {
+        Eigen::VectorXd m(4);
+        m << 0.1 * step, 0.05 * step, 1.0, 0.5;
+        if (j == 1 && step == 40) m(0) += 3.0;
+        inboxes[i].messages[j].payload = m;
+      }
+    }
+    ASSERT_TRUE(kalman.Filter(step, inboxes).ok());
+    const bool flagged = inboxes[0].messages[1].flagged;
+    if (step == 40) {
+      flagged_jump = flagged;
+      EXPECT_NEAR(inboxes[0].messages[1].payload(0), 4.0, 0.2);  // replaced by the prediction
+    } else {
+      flagged_clean += flagged;
+    }
+  }
+  EXPECT_TRUE(flagged_jump);
+  EXPECT_EQ(flagged_clean, 0);
+}
+
+// A tiny grid end to end through the embedded service.
+TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
+  auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                           "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok());
+  EmbeddedServer server;
+  TrustClient client(server.address());
+  EvaluationOptions options;
+  options.baseline_episodes = 12;
+  options.episodes = 2;
+  Evaluator evaluator(sim::SwarmConfig{}, &*policy, &client, options);
+  ScenarioSpec spec;
+  spec.compromise.type = sim::CompromiseType::kOffset;
+  spec.compromise.rate = 0.2;
+  spec.compromise.offset_m = 4.0;
+  auto result = evaluator.Run(spec);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->arms.size(), ArmNames().size());
+  for (size_t i = 0; i < ArmNames().size(); ++i) EXPECT_EQ(result->arms[i].arm, ArmNames()[i]);
+  const ArmResult* oracle = result->Arm("oracle");
+  EXPECT_EQ(oracle->detection.f1(), 1.0);  // ground truth
+  EXPECT_GT(oracle->detection.true_positives, 0);
+  EXPECT_FALSE(result->Arm("clean")->has_detection);
+  EXPECT_EQ(result->Arm("tif_clean")->detection.true_positives, 0);  // nothing to find
+  // Offsets of 4 m hurt the unfiltered swarm, and the oracle recovers most of it.
+  EXPECT_GT(result->Arm("no_filter")->mean_formation_error,
+            result->Arm("clean")->mean_formation_error);
+  EXPECT_GT(result->ImprovementPercent("oracle"), 0.0);
+  // Paired seeds: running the same scenario again gives the same numbers.
+  auto again = evaluator.Run(spec);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->Arm("tif")->episode_errors, result->Arm("tif")->episode_errors);
+}
+
+}  // namespace
+}  // namespace tif::client
