@@ -62,6 +62,11 @@ absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& nam
 }
 
 Eigen::MatrixXd FeatureTracker::Extract(const Frame& frame) const {
+  return Extract(frame, frame.messages);
+}
+
+Eigen::MatrixXd FeatureTracker::Extract(const Frame& frame,
+                                        const std::vector<Eigen::VectorXd>& as_other) const {
   const int n = static_cast<int>(frame.messages.size());
   Eigen::MatrixXd rows(n, extractor_->dimension());
   Eigen::VectorXd out(extractor_->dimension());
@@ -79,7 +84,7 @@ Eigen::MatrixXd FeatureTracker::Extract(const Frame& frame) const {
     }
     context.others.clear();
     for (int j = 0; j < n; ++j) {
-      if (j != k) context.others.push_back(&frame.messages[j]);
+      if (j != k) context.others.push_back(&as_other[j]);
     }
     if (frame.own.size() > 0) context.others.push_back(&frame.own);
     extractor_->Extract(context, out);
@@ -301,14 +306,46 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(const Frame& frame) const {
         absl::StrCat("step ", frame.step, " is not after the last filtered step ", last_step_,
                      "; reset the agent at an episode boundary"));
   }
-  const Eigen::MatrixXd features = tracker_.Extract(frame);
+  Eigen::MatrixXd features = tracker_.Extract(frame);
+  const size_t n = frame.messages.size();
+  std::vector<TrustDecision> decisions(n);
+  Eigen::VectorXd row(features.cols());
+  auto decide_all = [&] {
+    bool any_flagged = false;
+    for (size_t k = 0; k < n; ++k) {
+      row = features.row(static_cast<Eigen::Index>(k)).transpose();
+      decisions[k] = model_->trust_model().Decide(row);
+      any_flagged |= !decisions[k].trusted;
+    }
+    return any_flagged;
+  };
+  const uint32_t groups = model_->extractor().configuration().groups;
+  if (decide_all() && (groups & (kInterAgent | kFormation)) && n > 1) {
+    // Consensus pass: flagged messages appear to the others as their recovered values.
+    std::vector<Eigen::VectorXd> as_other = frame.messages;
+    for (size_t k = 0; k < n; ++k) {
+      if (decisions[k].trusted) continue;
+      const auto it = histories_.find(frame.senders[k]);
+      if (it == histories_.end()) continue;
+      if (auto recovered = it->second.Recover(recovery_, frame.step, model_->spec().schema)) {
+        as_other[k] = *std::move(recovered);
+      }
+    }
+    // A second look can only clear a message: one flagged because another corrupted message
+    // distorted its comparisons is trusted when that one no longer counts; a message trusted
+    // in the first pass stays trusted. Each keeps its better-scoring decision.
+    const std::vector<TrustDecision> first = decisions;
+    features = tracker_.Extract(frame, as_other);
+    decide_all();
+    for (size_t k = 0; k < n; ++k) {
+      if (first[k].score > decisions[k].score) decisions[k] = first[k];
+    }
+  }
   FrameVerdict verdict;
   verdict.step = frame.step;
-  verdict.messages.resize(frame.messages.size());
-  Eigen::VectorXd row(features.cols());
-  for (size_t k = 0; k < frame.messages.size(); ++k) {
-    row = features.row(static_cast<Eigen::Index>(k)).transpose();
-    const TrustDecision d = model_->trust_model().Decide(row);
+  verdict.messages.resize(n);
+  for (size_t k = 0; k < n; ++k) {
+    const TrustDecision& d = decisions[k];
     MessageVerdict& v = verdict.messages[k];
     v.sender = frame.senders[k];
     v.score = d.score;

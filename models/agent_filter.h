@@ -24,6 +24,13 @@
 // compromise lasting longer than that looks temporally normal afterwards, and only the
 // inter-agent and formation features can still see it.
 //
+// Consensus. Inter-agent and formation features compare a message with the other messages of
+// the step, so one grossly corrupted sender would make every other sender look odd too. When
+// the first pass flags messages and the configuration uses those groups, a second pass scores
+// every message again with each flagged message replaced, as seen by the others, by its
+// recovered value: an untrusted message is not the yardstick for the rest. The second look can
+// only clear a message (each keeps the better-scoring of its two decisions).
+//
 // Score vs Filter. Score computes verdicts against the current context and changes nothing.
 // Filter computes the same verdicts, then commits them: trusted messages join the sender's
 // history (and become its reference); untrusted ones are replaced by the recovered message and
@@ -84,6 +91,9 @@ class FeatureTracker {
   explicit FeatureTracker(const FeatureExtractor* extractor) : extractor_(extractor) {}
   // One row per message of the frame, in frame order. REQUIRES: frame validated.
   Eigen::MatrixXd Extract(const Frame& frame) const;
+  // The same, but message j appears to the others' inter-agent and formation features as
+  // `as_other[j]` (the message under test is always the received one).
+  Eigen::MatrixXd Extract(const Frame& frame, const std::vector<Eigen::VectorXd>& as_other) const;
   // Makes message k the reference of its sender when `becomes_reference[k]`.
   void Commit(const Frame& frame, const std::vector<bool>& becomes_reference);
   void Reset() { references_.clear(); }
