@@ -8,9 +8,11 @@
 //   noise   Gaussian noise: position + N(0, noise_position_m^2), velocity + N(0, noise_velocity^2)
 //   random  implausible random values: position uniform within +-random_position_m of the world
 //           origin, velocity uniform within +-random_velocity
-// Defaults are relative to the formation spacing (2 m) and the maximum speed (2 m/s): offset 1 m
-// (half a spacing), position noise 0.5 m (a quarter spacing), velocity noise 0.5 m/s, random
-// positions within 100 m and velocities within 10 m/s.
+// Defaults are relative to the formation spacing (2 m) and the maximum speed (2 m/s): offset 4 m
+// (two spacings), position noise 2 m (one spacing), velocity noise 1 m/s (half the maximum
+// speed), random positions within 100 m and velocities within 10 m/s. Smaller ones barely move
+// this policy (an offset of half a spacing at a 20% rate raised its formation error by 4%), so
+// they would measure nothing.
 //
 // Processes, for a compromise rate r:
 //   independent  every received message is compromised with probability r (the paper's setting)
@@ -51,9 +53,9 @@ struct CompromiseSpec {
   CompromiseProcess process = CompromiseProcess::kIndependent;
   double mean_burst_length = 10.0;  // steps
   bool faulty_agent = false;
-  double offset_m = 1.0;
-  double noise_position_m = 0.5;
-  double noise_velocity = 0.5;
+  double offset_m = 4.0;
+  double noise_position_m = 2.0;
+  double noise_velocity = 1.0;
   double random_position_m = 100.0;
   double random_velocity = 10.0;
 };

@@ -146,6 +146,24 @@ TEST_F(AgentFilterTest, GrossCorruptionIsFlaggedAndRecovered) {
   EXPECT_EQ(v->messages[1].output, bad.messages[1]);
 }
 
+// With inter-agent features a gross corruption distorts the other senders' comparisons; the
+// consensus pass clears them once the corrupted message no longer counts.
+TEST_F(AgentFilterTest, ConsensusPassKeepsTheCleanSenderTrusted) {
+  AgentFilter filter(*model_);  // comprehensive: T, M, I, F
+  // Constant-velocity recovery tracks the circling sender closely, so the corrupted message's
+  // stand-in is where the sender really is.
+  filter.set_recovery(RecoveryMethod::kMotionModel);
+  Circles world(77);
+  for (int t = 0; t < 30; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+  Frame bad = world.At(30);
+  bad.messages[0] = Eigen::Vector4d(300, -200, 9, 9);  // implausible random values
+  auto v = filter.Filter(bad);
+  ASSERT_TRUE(v.ok());
+  EXPECT_FALSE(v->messages[0].trusted);
+  EXPECT_TRUE(v->messages[0].recovered);
+  EXPECT_TRUE(v->messages[1].trusted) << "score " << v->messages[1].score;
+}
+
 TEST_F(AgentFilterTest, ScoreChangesNothingFilterCommits) {
   AgentFilter filter(*model_);
   Circles world(5);
