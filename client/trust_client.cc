@@ -13,17 +13,7 @@ absl::Status FromGrpc(const grpc::Status& s) {
 
 }  // namespace
 
-tif::v1::Frame FrameToProto(const Frame& f) {
-  tif::v1::Frame p;
-  p.set_step(f.step);
-  for (Eigen::Index i = 0; i < f.own.size(); ++i) p.add_own(f.own(i));
-  for (size_t k = 0; k < f.messages.size(); ++k) {
-    auto* m = p.add_messages();
-    m->set_sender(f.senders[k]);
-    for (Eigen::Index i = 0; i < f.messages[k].size(); ++i) m->add_values(f.messages[k](i));
-  }
-  return p;
-}
+using server::FrameToProto;
 
 TrustClient::TrustClient(const std::string& address, std::string token)
     : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),

@@ -19,8 +19,6 @@
 
 namespace tif::client {
 
-tif::v1::Frame FrameToProto(const Frame& frame);
-
 class TrustClient {
  public:
   // `token` is sent as a bearer token when non-empty.

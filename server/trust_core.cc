@@ -121,6 +121,18 @@ Frame FrameFromProto(const tif::v1::Frame& p) {
   return f;
 }
 
+tif::v1::Frame FrameToProto(const Frame& f) {
+  tif::v1::Frame p;
+  p.set_step(f.step);
+  p.mutable_own()->Add(f.own.data(), f.own.data() + f.own.size());
+  for (size_t k = 0; k < f.messages.size(); ++k) {
+    auto* m = p.add_messages();
+    m->set_sender(f.senders[k]);
+    m->mutable_values()->Add(f.messages[k].data(), f.messages[k].data() + f.messages[k].size());
+  }
+  return p;
+}
+
 absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
   if (request.has_header()) {
     if (has_header_) return absl::InvalidArgumentError("Fit stream has a second header");

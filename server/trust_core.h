@@ -137,6 +137,7 @@ absl::Status ValidateId(const std::string& id, const std::string& field);
 absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& spec);
 tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec);
 Frame FrameFromProto(const tif::v1::Frame& frame);
+tif::v1::Frame FrameToProto(const Frame& frame);
 
 }  // namespace tif::server
 

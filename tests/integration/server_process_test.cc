@@ -18,6 +18,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tif/v1/trust_service.grpc.pb.h"
@@ -99,17 +100,7 @@ class ServerProcess {
   std::string output_;
 };
 
-tif::v1::Frame ToProto(const Frame& f) {
-  tif::v1::Frame p;
-  p.set_step(f.step);
-  for (Eigen::Index i = 0; i < f.own.size(); ++i) p.add_own(f.own(i));
-  for (size_t k = 0; k < f.messages.size(); ++k) {
-    auto* m = p.add_messages();
-    m->set_sender(f.senders[k]);
-    for (Eigen::Index i = 0; i < f.messages[k].size(); ++i) m->add_values(f.messages[k](i));
-  }
-  return p;
-}
+tif::v1::Frame ToProto(const Frame& f) { return server::FrameToProto(f); }
 
 TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
   const std::string dir = ::testing::TempDir() + "/tif_server_process_" + std::to_string(getpid());

@@ -29,17 +29,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-tif::v1::Frame ToProto(const Frame& f) {
-  tif::v1::Frame p;
-  p.set_step(f.step);
-  for (Eigen::Index i = 0; i < f.own.size(); ++i) p.add_own(f.own(i));
-  for (size_t k = 0; k < f.messages.size(); ++k) {
-    auto* m = p.add_messages();
-    m->set_sender(f.senders[k]);
-    for (Eigen::Index i = 0; i < f.messages[k].size(); ++i) m->add_values(f.messages[k](i));
-  }
-  return p;
-}
+tif::v1::Frame ToProto(const Frame& f) { return FrameToProto(f); }
 
 tif::v1::DetectorSpec SwarmSpec() {
   tif::v1::DetectorSpec spec;
