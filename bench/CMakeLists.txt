@@ -7,5 +7,5 @@ add_executable(detector_bench detector_bench.cc)
 target_link_libraries(detector_bench PRIVATE tif_models tif_common benchmark::benchmark)
 
 add_executable(service_bench service_bench.cc)
-target_link_libraries(service_bench PRIVATE tif_server tif_sim tif_health_proto absl::flags
+target_link_libraries(service_bench PRIVATE tif_client tif_server tif_sim tif_health_proto absl::flags
   absl::flags_parse)

@@ -16,6 +16,7 @@
 #include "absl/flags/parse.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "client/trust_client.h"
 #include "server/grpc_service.h"
 #include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
@@ -75,28 +76,17 @@ int Main() {
   auto stub = tif::v1::TrustService::NewStub(channel);
   auto health = grpc::health::v1::Health::NewStub(channel);
 
+  client::TrustClient fitter("127.0.0.1:" + std::to_string(port));
+  tif::v1::DetectorSpec spec;
+  spec.mutable_schema()->set_message_size(4);
+  spec.mutable_schema()->set_position_offset(0);
+  spec.mutable_schema()->set_velocity_offset(2);
   for (int agent = 0; agent < 3; ++agent) {
-    grpc::ClientContext ctx;
-    tif::v1::Detector d;
-    auto writer = stub->Fit(&ctx, &d);
-    tif::v1::FitRequest h;
-    h.mutable_header()->set_swarm("bench");
-    h.mutable_header()->set_agent("drone_" + std::to_string(agent));
-    auto* schema = h.mutable_header()->mutable_spec()->mutable_schema();
-    schema->set_message_size(4);
-    schema->set_position_offset(0);
-    schema->set_velocity_offset(2);
-    writer->Write(h);
-    for (size_t e = 0; e < baseline[agent].size(); ++e) {
-      for (const Frame& f : baseline[agent][e]) {
-        tif::v1::FitRequest r;
-        r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
-        *r.mutable_frame()->mutable_frame() = ToProto(f);
-        writer->Write(r);
-      }
+    auto fitted = fitter.Fit("bench", "drone_" + std::to_string(agent), spec, baseline[agent]);
+    if (!fitted.ok()) {
+      std::fprintf(stderr, "service_bench: %s\n", fitted.status().ToString().c_str());
+      return 1;
     }
-    writer->WritesDone();
-    if (!writer->Finish().ok()) return 1;
   }
   // Frames of test episode 0, replayed; Filter needs increasing steps, so each pass resets.
   std::vector<tif::v1::Frame> frames;

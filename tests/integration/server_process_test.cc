@@ -18,6 +18,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "client/trust_client.h"
 #include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
@@ -125,28 +126,14 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
       EXPECT_EQ(r.status(), grpc::health::v1::HealthCheckResponse::SERVING);
     }
     auto stub = tif::v1::TrustService::NewStub(channel);
+    client::TrustClient fitter("127.0.0.1:" + std::to_string(server.port()));
+    tif::v1::DetectorSpec spec;
+    spec.mutable_schema()->set_message_size(4);
+    spec.mutable_schema()->set_position_offset(0);
+    spec.mutable_schema()->set_velocity_offset(2);
     for (int agent = 0; agent < 2; ++agent) {
-      grpc::ClientContext ctx;
-      tif::v1::Detector d;
-      auto writer = stub->Fit(&ctx, &d);
-      tif::v1::FitRequest h;
-      h.mutable_header()->set_swarm("s1");
-      h.mutable_header()->set_agent("drone_" + std::to_string(agent));
-      auto* spec = h.mutable_header()->mutable_spec();
-      spec->mutable_schema()->set_message_size(4);
-      spec->mutable_schema()->set_position_offset(0);
-      spec->mutable_schema()->set_velocity_offset(2);
-      writer->Write(h);
-      for (size_t e = 0; e < baseline[agent].size(); ++e) {
-        for (const Frame& f : baseline[agent][e]) {
-          tif::v1::FitRequest r;
-          r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
-          *r.mutable_frame()->mutable_frame() = ToProto(f);
-          writer->Write(r);
-        }
-      }
-      writer->WritesDone();
-      ASSERT_TRUE(writer->Finish().ok());
+      auto fitted = fitter.Fit("s1", "drone_" + std::to_string(agent), spec, baseline[agent]);
+      ASSERT_TRUE(fitted.ok()) << fitted.status();
     }
     for (int t = 0; t < 50; ++t) {
       grpc::ClientContext ctx;
