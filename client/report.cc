@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/file_io.h"
@@ -101,7 +102,48 @@ absl::Status WriteReport(const std::string& dir, const std::vector<ScenarioResul
                  [](const auto& r) { return RecoveryMethodName(r.spec.recovery); }),
       "\n## By detector\n\n",
       GroupTable(results, "detector", [](const auto& r) { return r.spec.detector; }),
-      "\nEvery scenario and arm is in `scenarios.csv`.\n");
+      "\nEvery scenario and arm is in `scenarios.csv` and `scenarios.json`.\n");
+  // The same rows as JSON: one object per scenario with its arms.
+  std::string json = "{\"command_line\": \"" + absl::CEscape(settings.command_line) +
+                     "\", \"scenarios\": [";
+  for (size_t i = 0; i < results.size(); ++i) {
+    const auto& r = results[i];
+    absl::StrAppendFormat(&json,
+                          "%s\n  {\"name\": \"%s\", \"type\": \"%s\", \"rate\": %.3f, "
+                          "\"process\": \"%s\", \"faulty_agent\": %s, \"detector\": \"%s\", "
+                          "\"configuration\": \"%s\", \"recovery\": \"%s\", "
+                          "\"oracle_share\": %.6f, \"arms\": [",
+                          i == 0 ? "" : ",", r.spec.Name(),
+                          sim::CompromiseTypeName(r.spec.compromise.type), r.spec.compromise.rate,
+                          sim::CompromiseProcessName(r.spec.compromise.process),
+                          r.spec.compromise.faulty_agent ? "true" : "false", r.spec.detector,
+                          r.spec.configuration, RecoveryMethodName(r.spec.recovery),
+                          r.OracleShare());
+    for (size_t k = 0; k < r.arms.size(); ++k) {
+      const auto& a = r.arms[k];
+      absl::StrAppendFormat(&json,
+                            "%s{\"arm\": \"%s\", \"episodes\": %d, "
+                            "\"mean_formation_error\": %.6f, \"steady_formation_error\": %.6f, "
+                            "\"min_separation\": %.6f, \"collisions\": %d, "
+                            "\"improvement_percent\": %.3f",
+                            k == 0 ? "" : ", ", a.arm, a.episodes, a.mean_formation_error,
+                            a.steady_formation_error, a.min_separation, a.collisions,
+                            r.ImprovementPercent(a.arm));
+      if (a.has_detection) {
+        absl::StrAppendFormat(&json,
+                              ", \"precision\": %.6f, \"recall\": %.6f, \"f1\": %.6f, "
+                              "\"accuracy\": %.6f, \"false_positive_rate\": %.6f, "
+                              "\"longest_false_alarm_run\": %d",
+                              a.detection.precision(), a.detection.recall(), a.detection.f1(),
+                              a.detection.accuracy(), a.detection.false_positive_rate(),
+                              a.detection.longest_false_alarm_run);
+      }
+      json += "}";
+    }
+    json += "]}";
+  }
+  json += "\n]}\n";
+  if (auto s = WriteFileAtomically(dir + "/scenarios.json", json); !s.ok()) return s;
   if (auto s = WriteFileAtomically(dir + "/scenarios.csv", csv); !s.ok()) return s;
   return WriteFileAtomically(dir + "/report.md", md);
 }

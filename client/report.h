@@ -1,5 +1,5 @@
 // The evaluation report: report.md (tables in the paper's form), scenarios.csv (one row per
-// scenario and arm) and a headline table for the terminal.
+// scenario and arm), scenarios.json (the same data) and a headline table for the terminal.
 #ifndef TIF_CLIENT_REPORT_H_
 #define TIF_CLIENT_REPORT_H_
 
@@ -18,7 +18,7 @@ struct ReportSettings {
 // Mean formation error by compromise type and arm, TIF and oracle improvements, detection F1.
 std::string HeadlineTable(const std::vector<ScenarioResult>& results);
 
-// Creates `dir` and writes report.md and scenarios.csv there.
+// Creates `dir` and writes report.md, scenarios.csv and scenarios.json there.
 absl::Status WriteReport(const std::string& dir, const std::vector<ScenarioResult>& results,
                          const ReportSettings& settings);
 
