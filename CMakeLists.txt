@@ -16,6 +16,7 @@ find_package(GTest REQUIRED)
 find_package(Protobuf REQUIRED)  # module mode (DESIGN.md)
 find_package(gRPC CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
 
 enable_testing()
 

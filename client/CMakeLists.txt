@@ -2,10 +2,12 @@ add_library(tif_client
   baseline_filters.cc
   detection_metrics.cc
   evaluation.cc
+  metrics_export.cc
   report.cc
   trust_client.cc
 )
-target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server)
+target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server
+  prometheus-cpp::core prometheus-cpp::pull prometheus-cpp::push)
 target_link_libraries(tif_client PRIVATE tif_common absl::str_format)
 
 add_executable(tif-client tif_client_main.cc)

@@ -20,11 +20,15 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/evaluation.h"
+#include "client/metrics_export.h"
 #include "client/report.h"
 #include "common/file_io.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
 ABSL_FLAG(std::string, token, "", "bearer token for the service");
+ABSL_FLAG(std::string, metrics_address, "127.0.0.1:9465",
+          "expose per-scenario metrics here while running (empty: off)");
+ABSL_FLAG(std::string, pushgateway, "", "push each scenario's metrics to this host:port");
 ABSL_FLAG(std::string, policy, "models/policy_3drones.tifp", "the pre-trained policy");
 ABSL_FLAG(std::string, out, "report", "report directory");
 ABSL_FLAG(std::string, types, "noise,offset,freeze,random", "compromise types");
@@ -119,11 +123,20 @@ int Main() {
   std::fflush(stdout);
   if (auto s = evaluator.RecordBaseline(); !s.ok()) return Fail(s);
 
+  auto exporter = EvaluationExporter::Create(absl::GetFlag(FLAGS_metrics_address),
+                                             absl::GetFlag(FLAGS_pushgateway));
+  if (!exporter.ok()) return Fail(exporter.status());
+  if ((*exporter)->port() > 0) {
+    std::printf("tif-client: metrics on port %d/metrics\n", (*exporter)->port());
+  }
   std::vector<ScenarioResult> results;
   const auto started = std::chrono::steady_clock::now();
   for (size_t i = 0; i < grid.size(); ++i) {
     auto result = evaluator.Run(grid[i]);
     if (!result.ok()) return Fail(result.status());
+    if (auto s = (*exporter)->Publish(*result); !s.ok()) {
+      std::fprintf(stderr, "tif-client: %s (the run goes on)\n", s.ToString().c_str());
+    }
     results.push_back(*std::move(result));
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();

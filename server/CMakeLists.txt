@@ -1,7 +1,6 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
-find_package(prometheus-cpp CONFIG REQUIRED)
 
 add_library(tif_server
   auth.cc

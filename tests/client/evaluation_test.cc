@@ -2,6 +2,8 @@
 
 #include "client/baseline_filters.h"
 #include "client/detection_metrics.h"
+#include "client/metrics_export.h"
+#include "common/file_io.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -103,6 +105,16 @@ TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
   EXPECT_GT(result->Arm("no_filter")->mean_formation_error,
             result->Arm("clean")->mean_formation_error);
   EXPECT_GT(result->ImprovementPercent("oracle"), 0.0);
+  // Exported per scenario; the exposition is valid for promtool.
+  auto exporter = EvaluationExporter::Create("127.0.0.1:0", "");
+  ASSERT_TRUE(exporter.ok()) << exporter.status();
+  ASSERT_TRUE((*exporter)->Publish(*result).ok());
+  const std::string text = (*exporter)->Exposition();
+  EXPECT_THAT(text, ::testing::HasSubstr("tif_eval_formation_error_meters{arm=\"tif\""));
+  EXPECT_THAT(text, ::testing::HasSubstr("tif_eval_scenarios_completed_total 1"));
+  const std::string path = ::testing::TempDir() + "/tif_eval_metrics.txt";
+  ASSERT_TRUE(WriteFileAtomically(path, text).ok());
+  EXPECT_EQ(std::system(("/usr/bin/promtool check metrics < " + path).c_str()), 0);
   // Paired seeds: running the same scenario again gives the same numbers.
   auto again = evaluator.Run(spec);
   ASSERT_TRUE(again.ok());
