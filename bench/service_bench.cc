@@ -77,10 +77,7 @@ int Main() {
   auto health = grpc::health::v1::Health::NewStub(channel);
 
   client::TrustClient fitter("127.0.0.1:" + std::to_string(port));
-  tif::v1::DetectorSpec spec;
-  spec.mutable_schema()->set_message_size(4);
-  spec.mutable_schema()->set_position_offset(0);
-  spec.mutable_schema()->set_velocity_offset(2);
+  const tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
   for (int agent = 0; agent < 3; ++agent) {
     auto fitted = fitter.Fit("bench", "drone_" + std::to_string(agent), spec, baseline[agent]);
     if (!fitted.ok()) {
@@ -107,7 +104,6 @@ int Main() {
     tif::v1::ScoreResponse out;
     stub->Score(&ctx, r, &out);
   });
-  int64_t step = 0;
   const Percentiles filter = Measure(calls, [&](int i) {
     if (i % frames.size() == 0) {
       grpc::ClientContext ctx;
@@ -124,7 +120,6 @@ int Main() {
     *r.mutable_frame() = frames[i % frames.size()];
     tif::v1::FilterResponse out;
     stub->Filter(&ctx, r, &out);
-    ++step;
   });
 
   // Throughput: concurrent bidirectional streams, each filtering whole swarm steps (3 agents).

@@ -70,15 +70,10 @@ absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
       {{"_", "-"}});
   if (fitted_.count(swarm)) return swarm;
   if (auto s = RecordBaseline(); !s.ok()) return s;
-  tif::v1::DetectorSpec p;
+  tif::v1::DetectorSpec p = SwarmDetectorSpec(config_.dt);
   p.set_kind(spec.detector);
   p.set_feature_configuration(spec.configuration);
   p.set_recovery(RecoveryMethodName(spec.recovery));
-  auto* schema = p.mutable_schema();
-  schema->set_message_size(4);
-  schema->set_position_offset(0);
-  schema->set_velocity_offset(2);
-  schema->set_dt(config_.dt);
   for (int i = 0; i < config_.num_agents; ++i) {
     auto d = client_->Fit(swarm, absl::StrCat("drone_", i), p, baseline_[i]);
     if (!d.ok()) return d.status();

@@ -15,6 +15,16 @@ absl::Status FromGrpc(const grpc::Status& s) {
 
 using server::FrameToProto;
 
+tif::v1::DetectorSpec SwarmDetectorSpec(double dt) {
+  tif::v1::DetectorSpec spec;
+  auto* schema = spec.mutable_schema();
+  schema->set_message_size(4);
+  schema->set_position_offset(0);
+  schema->set_velocity_offset(2);
+  schema->set_dt(dt);
+  return spec;
+}
+
 TrustClient::TrustClient(const std::string& address, std::string token)
     : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
       stub_(tif::v1::TrustService::NewStub(channel_)),

@@ -19,6 +19,10 @@
 
 namespace tif::client {
 
+// A detector spec for the simulator's messages ([x, y, vx, vy], positions at 0, velocities at 2),
+// every other field left to the service's defaults.
+tif::v1::DetectorSpec SwarmDetectorSpec(double dt = 0.1);
+
 class TrustClient {
  public:
   // `token` is sent as a bearer token when non-empty.

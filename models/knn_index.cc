@@ -77,7 +77,6 @@ int KdTree::BuildNode(int begin, int end, int leaf_size, std::vector<int>& order
     box_lo_.conservativeResize(Eigen::NoChange, 2 * box_lo_.cols() + 1);
     box_hi_.conservativeResize(Eigen::NoChange, 2 * box_hi_.cols() + 1);
   }
-  const int d = static_cast<int>(source.rows());
   Eigen::VectorXd lo = source.col(order[begin]);
   Eigen::VectorXd hi = lo;
   for (int i = begin + 1; i < end; ++i) {
@@ -93,7 +92,6 @@ int KdTree::BuildNode(int begin, int end, int leaf_size, std::vector<int>& order
   const int mid = begin + (end - begin) / 2;
   std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
                    [&](int a, int b) { return source(split_dim, a) < source(split_dim, b); });
-  (void)d;
   const double split_value = source(split_dim, order[mid]);
   const int left = BuildNode(begin, mid, leaf_size, order, source);
   const int right = BuildNode(mid, end, leaf_size, order, source);

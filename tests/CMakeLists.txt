@@ -24,7 +24,7 @@ add_test(NAME tif_detect_parity
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc
-  LIBS tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
+  LIBS tif_client tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
 
 tif_test(integration_test
   SOURCES integration/server_process_test.cc

@@ -103,6 +103,23 @@ class ServerProcess {
 
 tif::v1::Frame ToProto(const Frame& f) { return server::FrameToProto(f); }
 
+// Scores of drone_0 of swarm s1 for the first 50 frames of `episode`, serialised back to back;
+// empty if any call fails.
+std::string ScoreFirstFrames(tif::v1::TrustService::Stub& stub, const Episode& episode) {
+  std::string scores;
+  for (int t = 0; t < 50; ++t) {
+    grpc::ClientContext ctx;
+    tif::v1::ScoreRequest r;
+    r.set_swarm("s1");
+    r.set_agent("drone_0");
+    *r.mutable_frame() = ToProto(episode[t]);
+    tif::v1::ScoreResponse out;
+    if (!stub.Score(&ctx, r, &out).ok()) return "";
+    scores += out.SerializeAsString();
+  }
+  return scores;
+}
+
 TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
   const std::string dir = ::testing::TempDir() + "/tif_server_process_" + std::to_string(getpid());
   std::filesystem::remove_all(dir);
@@ -127,24 +144,13 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
     }
     auto stub = tif::v1::TrustService::NewStub(channel);
     client::TrustClient fitter("127.0.0.1:" + std::to_string(server.port()));
-    tif::v1::DetectorSpec spec;
-    spec.mutable_schema()->set_message_size(4);
-    spec.mutable_schema()->set_position_offset(0);
-    spec.mutable_schema()->set_velocity_offset(2);
+    const tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
     for (int agent = 0; agent < 2; ++agent) {
       auto fitted = fitter.Fit("s1", "drone_" + std::to_string(agent), spec, baseline[agent]);
       ASSERT_TRUE(fitted.ok()) << fitted.status();
     }
-    for (int t = 0; t < 50; ++t) {
-      grpc::ClientContext ctx;
-      tif::v1::ScoreRequest r;
-      r.set_swarm("s1");
-      r.set_agent("drone_0");
-      *r.mutable_frame() = ToProto(test[0][0][t]);
-      tif::v1::ScoreResponse out;
-      ASSERT_TRUE(stub->Score(&ctx, r, &out).ok());
-      first_scores += out.SerializeAsString();
-    }
+    first_scores = ScoreFirstFrames(*stub, test[0][0]);
+    ASSERT_FALSE(first_scores.empty());
     EXPECT_EQ(server.Terminate(), 0) << server.output();
     EXPECT_THAT(server.output(), HasSubstr("tif-server: stopped"));
   }
@@ -160,17 +166,7 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
     EXPECT_THAT(server.output(), HasSubstr("drone_1.tifm"));
     auto stub = tif::v1::TrustService::NewStub(grpc::CreateChannel(
         "127.0.0.1:" + std::to_string(server.port()), grpc::InsecureChannelCredentials()));
-    std::string second_scores;
-    for (int t = 0; t < 50; ++t) {
-      grpc::ClientContext ctx;
-      tif::v1::ScoreRequest r;
-      r.set_swarm("s1");
-      r.set_agent("drone_0");
-      *r.mutable_frame() = ToProto(test[0][0][t]);
-      tif::v1::ScoreResponse out;
-      ASSERT_TRUE(stub->Score(&ctx, r, &out).ok());
-      second_scores += out.SerializeAsString();
-    }
+    const std::string second_scores = ScoreFirstFrames(*stub, test[0][0]);
     EXPECT_EQ(second_scores, first_scores);
     grpc::ClientContext ctx;
     tif::v1::GetDetectorRequest g;

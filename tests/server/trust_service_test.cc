@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
 #include "google/protobuf/util/json_util.h"
+#include "client/trust_client.h"
 #include "server/detector_store.h"
 #include "prometheus/exposer.h"
 #include "prometheus/registry.h"
@@ -32,14 +33,9 @@ using ::testing::HasSubstr;
 tif::v1::Frame ToProto(const Frame& f) { return FrameToProto(f); }
 
 tif::v1::DetectorSpec SwarmSpec() {
-  tif::v1::DetectorSpec spec;
+  tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
   spec.set_kind("lof");
   spec.set_feature_configuration("comprehensive");
-  auto* s = spec.mutable_schema();
-  s->set_message_size(4);
-  s->set_position_offset(0);
-  s->set_velocity_offset(2);
-  s->set_dt(0.1);
   return spec;
 }
 
