@@ -17,6 +17,7 @@ find_package(Protobuf REQUIRED)  # module mode (DESIGN.md)
 find_package(gRPC CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 enable_testing()
 

@@ -2,13 +2,17 @@ add_library(tif_client
   baseline_filters.cc
   detection_metrics.cc
   evaluation.cc
+  grid.cc
   metrics_export.cc
+  plots.cc
   report.cc
+  results_io.cc
+  run.cc
   trust_client.cc
 )
 target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server
   prometheus-cpp::core prometheus-cpp::pull prometheus-cpp::push)
-target_link_libraries(tif_client PRIVATE tif_common absl::str_format)
+target_link_libraries(tif_client PRIVATE tif_common absl::str_format nlohmann_json::nlohmann_json)
 
 add_executable(tif-client tif_client_main.cc)
 target_link_libraries(tif-client PRIVATE tif_client tif_common absl::flags absl::flags_parse

@@ -46,6 +46,7 @@ struct ArmResult {
 
 struct ScenarioResult {
   ScenarioSpec spec;
+  int grid_index = 0;  // position in the run's grid (client/grid.h), kept through shard + merge
   std::vector<ArmResult> arms;  // in the order of kArms
   const ArmResult* Arm(const std::string& name) const;
   // (no_filter - arm) / no_filter, percent.

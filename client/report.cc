@@ -1,32 +1,51 @@
 #include "client/report.h"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <map>
-#include <set>
 
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "client/plots.h"
 #include "common/file_io.h"
 
 namespace tif::client {
 namespace {
 
-struct Mean {
-  double sum = 0;
-  int n = 0;
-  void Add(double v) {
-    sum += v;
-    ++n;
+// Mean and sample standard deviation of a set of values.
+struct Stat {
+  std::vector<double> values;
+  void Add(double v) { values.push_back(v); }
+  double mean() const {
+    if (values.empty()) return 0;
+    double sum = 0;
+    for (double v : values) sum += v;
+    return sum / values.size();
   }
-  double value() const { return n == 0 ? 0 : sum / n; }
+  double std() const {
+    if (values.size() < 2) return 0;
+    const double m = mean();
+    double ss = 0;
+    for (double v : values) ss += (v - m) * (v - m);
+    return std::sqrt(ss / (values.size() - 1));
+  }
 };
+
+using Key = std::function<std::string(const ScenarioResult&)>;
+
+std::string TypeKey(const ScenarioResult& r) { return sim::CompromiseTypeName(r.spec.compromise.type); }
+std::string RateKey(const ScenarioResult& r) { return absl::StrFormat("%.2f", r.spec.compromise.rate); }
+std::string ProcessKey(const ScenarioResult& r) {
+  return absl::StrCat(sim::CompromiseProcessName(r.spec.compromise.process),
+                      r.spec.compromise.faulty_agent ? " (faulty agent)" : " (per link)");
+}
 
 // Groups scenarios by a key and averages arm errors, improvements and TIF's detection.
 std::string GroupTable(const std::vector<ScenarioResult>& results, const std::string& title,
-                       const std::function<std::string(const ScenarioResult&)>& key) {
-  std::map<std::string, std::map<std::string, Mean>> groups;
+                       const Key& key) {
+  std::map<std::string, std::map<std::string, Stat>> groups;
   for (const auto& r : results) {
     auto& g = groups[key(r)];
     for (const auto& arm : r.arms) g[arm.arm].Add(arm.mean_formation_error);
@@ -36,116 +55,249 @@ std::string GroupTable(const std::vector<ScenarioResult>& results, const std::st
     g["tif_f1"].Add(r.Arm("tif")->detection.f1());
     g["tif_fpr"].Add(r.Arm("tif")->detection.false_positive_rate());
   }
-  std::string out = absl::StrCat("| ", title,
-                                 " | clean | no filter | TIF | oracle | median gate | Kalman | TIF "
-                                 "clean | TIF impr. % | oracle impr. % | TIF share of oracle | "
-                                 "TIF F1 | TIF FPR |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::string out = absl::StrCat(
+      "| ", title,
+      " | clean | no filter | TIF | oracle | median gate | Kalman | TIF clean | TIF impr. % | "
+      "oracle impr. % | TIF share of oracle | TIF F1 | TIF FPR |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& [name, g] : groups) {
     absl::StrAppendFormat(
         &out, "| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %+.1f | %+.1f | %.2f | %.3f | %.3f |\n",
-        name, g.at("clean").value(), g.at("no_filter").value(), g.at("tif").value(),
-        g.at("oracle").value(), g.at("median_gate").value(), g.at("kalman").value(),
-        g.at("tif_clean").value(), g.at("tif_improvement").value(),
-        g.at("oracle_improvement").value(), g.at("oracle_share").value(), g.at("tif_f1").value(),
-        g.at("tif_fpr").value());
+        name, g.at("clean").mean(), g.at("no_filter").mean(), g.at("tif").mean(),
+        g.at("oracle").mean(), g.at("median_gate").mean(), g.at("kalman").mean(),
+        g.at("tif_clean").mean(), g.at("tif_improvement").mean(),
+        g.at("oracle_improvement").mean(), g.at("oracle_share").mean(), g.at("tif_f1").mean(),
+        g.at("tif_fpr").mean());
   }
   return out;
 }
 
-}  // namespace
-
-std::string HeadlineTable(const std::vector<ScenarioResult>& results) {
-  return GroupTable(results, "compromise type (mean formation error, m)", [](const auto& r) {
-    return sim::CompromiseTypeName(r.spec.compromise.type);
-  });
+// The paper's Table 2 form: groups ranked by TIF's average F1, with standard deviations over
+// scenarios, and the false-positive rate on the clean channel (tif_clean).
+std::string RankingTable(const std::vector<ScenarioResult>& results, const std::string& title,
+                         const Key& key) {
+  struct Row {
+    Stat f1, accuracy, precision, recall, clean_fpr;
+  };
+  std::map<std::string, Row> rows;
+  for (const auto& r : results) {
+    Row& row = rows[key(r)];
+    const DetectionCounts& d = r.Arm("tif")->detection;
+    row.f1.Add(d.f1());
+    row.accuracy.Add(d.accuracy());
+    row.precision.Add(d.precision());
+    row.recall.Add(d.recall());
+    row.clean_fpr.Add(r.Arm("tif_clean")->detection.false_positive_rate());
+  }
+  std::vector<std::pair<std::string, Row>> ranked(rows.begin(), rows.end());
+  std::stable_sort(ranked.begin(), ranked.end(),
+                   [](const auto& a, const auto& b) { return a.second.f1.mean() > b.second.f1.mean(); });
+  std::string out = absl::StrCat("| rank | ", title,
+                                 " | scenarios | F1 (mean ± std) | accuracy (mean ± std) | "
+                                 "precision | recall | FPR, clean channel |\n"
+                                 "|---|---|---|---|---|---|---|---|\n");
+  for (size_t i = 0; i < ranked.size(); ++i) {
+    const Row& row = ranked[i].second;
+    absl::StrAppendFormat(&out, "| %d | %s | %d | %.3f ± %.3f | %.3f ± %.3f | %.3f | %.3f | %.3f |\n",
+                          i + 1, ranked[i].first, row.f1.values.size(), row.f1.mean(),
+                          row.f1.std(), row.accuracy.mean(), row.accuracy.std(),
+                          row.precision.mean(), row.recall.mean(), row.clean_fpr.mean());
+  }
+  return out;
 }
 
-absl::Status WriteReport(const std::string& dir, const std::vector<ScenarioResult>& results,
-                         const ReportSettings& settings) {
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return absl::UnavailableError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
+// What detection loses and what recovery loses: the oracle's improvement is the limit of the
+// recovery method; the gap from TIF to it is what detection loses.
+std::string RecoveryTable(const std::vector<ScenarioResult>& results) {
+  std::map<std::string, std::map<std::string, Stat>> groups;
+  for (const auto& r : results) {
+    auto& g = groups[RecoveryMethodName(r.spec.recovery)];
+    g["tif"].Add(r.Arm("tif")->mean_formation_error);
+    g["oracle"].Add(r.Arm("oracle")->mean_formation_error);
+    g["tif_improvement"].Add(r.ImprovementPercent("tif"));
+    g["oracle_improvement"].Add(r.ImprovementPercent("oracle"));
+  }
+  std::string out =
+      "| recovery | TIF error, m | oracle error, m | TIF impr. % (std) | oracle impr. % = recovery "
+      "limit (std) | lost to detection, points |\n|---|---|---|---|---|---|\n";
+  for (const auto& [name, g] : groups) {
+    absl::StrAppendFormat(&out, "| %s | %.3f | %.3f | %+.1f (%.1f) | %+.1f (%.1f) | %.1f |\n", name,
+                          g.at("tif").mean(), g.at("oracle").mean(),
+                          g.at("tif_improvement").mean(), g.at("tif_improvement").std(),
+                          g.at("oracle_improvement").mean(), g.at("oracle_improvement").std(),
+                          g.at("oracle_improvement").mean() - g.at("tif_improvement").mean());
+  }
+  return out;
+}
+
+// TIF's cost on a clean channel (paper RQ1), per fitted detector: extra formation error, the
+// false-positive rate on episodes never used for fitting, and false-alarm cascades.
+std::string NominalCostTable(const std::vector<ScenarioResult>& results) {
+  std::map<std::string, const ScenarioResult*> detectors;  // the tif_clean arm is per detector
+  for (const auto& r : results) {
+    detectors.emplace(absl::StrCat(r.spec.detector, " / ", r.spec.configuration, " / ",
+                                   RecoveryMethodName(r.spec.recovery)),
+                      &r);
+  }
+  std::string out =
+      "| detector / configuration / recovery | clean error, m | TIF clean error, m | extra error % "
+      "| FPR | longest false-alarm run | runs of >= 2 |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& [name, r] : detectors) {
+    const ArmResult* clean = r->Arm("clean");
+    const ArmResult* tif = r->Arm("tif_clean");
+    absl::StrAppendFormat(
+        &out, "| %s | %.3f | %.3f | %+.1f | %.3f | %d | %d |\n", name, clean->mean_formation_error,
+        tif->mean_formation_error,
+        100.0 * (tif->mean_formation_error - clean->mean_formation_error) /
+            clean->mean_formation_error,
+        tif->detection.false_positive_rate(), tif->detection.longest_false_alarm_run,
+        tif->detection.false_alarm_runs);
+  }
+  return out;
+}
+
+// Ordered distinct keys of the results, in order of first appearance.
+std::vector<std::string> Keys(const std::vector<ScenarioResult>& results, const Key& key) {
+  std::vector<std::string> keys;
+  for (const auto& r : results) {
+    if (std::find(keys.begin(), keys.end(), key(r)) == keys.end()) keys.push_back(key(r));
+  }
+  return keys;
+}
+
+// Mean of `value` over the scenarios whose key is each of `categories` (and whose series key,
+// when given, is `series`).
+std::vector<double> MeansBy(const std::vector<ScenarioResult>& results,
+                            const std::vector<std::string>& categories, const Key& key,
+                            const std::function<double(const ScenarioResult&)>& value,
+                            const Key& series_key = nullptr, const std::string& series = "") {
+  std::vector<double> means;
+  for (const auto& c : categories) {
+    Stat s;
+    for (const auto& r : results) {
+      if (key(r) == c && (!series_key || series_key(r) == series)) s.Add(value(r));
+    }
+    means.push_back(s.values.empty() ? NAN : s.mean());
+  }
+  return means;
+}
+
+// Figure 1: mean formation error by compromise type, the arms side by side.
+BarChart ErrorByType(const std::vector<ScenarioResult>& results) {
+  BarChart chart{"Formation error by compromise type", "mean formation error (m)",
+                 Keys(results, TypeKey), {}};
+  for (const std::string arm : {"clean", "no_filter", "tif", "oracle", "median_gate", "kalman"}) {
+    chart.series.push_back({arm, MeansBy(results, chart.categories, TypeKey, [&](const auto& r) {
+                              return r.Arm(arm)->mean_formation_error;
+                            })});
+  }
+  return chart;
+}
+
+// Figure 2: TIF's improvement over no filter by compromise type, one bar per rate.
+BarChart ImprovementByTypeAndRate(const std::vector<ScenarioResult>& results) {
+  BarChart chart{"TIF improvement over no filter", "formation error improvement (%)",
+                 Keys(results, TypeKey), {}};
+  for (const auto& rate : Keys(results, RateKey)) {
+    chart.series.push_back(
+        {"rate " + rate,
+         MeansBy(results, chart.categories, TypeKey,
+                 [](const auto& r) { return r.ImprovementPercent("tif"); }, RateKey, rate)});
+  }
+  return chart;
+}
+
+// Detection F1 by feature configuration, one bar per detector.
+BarChart F1ByConfiguration(const std::vector<ScenarioResult>& results) {
+  const Key configuration = [](const ScenarioResult& r) { return r.spec.configuration; };
+  const Key detector = [](const ScenarioResult& r) { return r.spec.detector; };
+  BarChart chart{"Detection F1 by feature configuration", "F1", Keys(results, configuration), {}};
+  for (const auto& d : Keys(results, detector)) {
+    chart.series.push_back({d, MeansBy(results, chart.categories, configuration,
+                                       [](const auto& r) { return r.Arm("tif")->detection.f1(); },
+                                       detector, d)});
+  }
+  return chart;
+}
+
+std::string Csv(const std::vector<ScenarioResult>& results) {
   std::string csv =
       "scenario,type,rate,process,faulty_agent,detector,configuration,recovery,arm,episodes,"
       "mean_formation_error,steady_formation_error,min_separation,collisions,precision,recall,f1,"
       "accuracy,false_positive_rate,longest_false_alarm_run,improvement_percent\n";
   for (const auto& r : results) {
     for (const auto& a : r.arms) {
+      auto detection = [&](double v) { return a.has_detection ? absl::StrFormat("%.6f", v) : ""; };
       absl::StrAppendFormat(
           &csv, "%s,%s,%.3f,%s,%d,%s,%s,%s,%s,%d,%.6f,%.6f,%.6f,%d,%s,%s,%s,%s,%s,%s,%.3f\n",
           r.spec.Name(), sim::CompromiseTypeName(r.spec.compromise.type), r.spec.compromise.rate,
           sim::CompromiseProcessName(r.spec.compromise.process), r.spec.compromise.faulty_agent,
           r.spec.detector, r.spec.configuration, RecoveryMethodName(r.spec.recovery), a.arm,
           a.episodes, a.mean_formation_error, a.steady_formation_error, a.min_separation,
-          a.collisions,
-          a.has_detection ? absl::StrFormat("%.6f", a.detection.precision()) : "",
-          a.has_detection ? absl::StrFormat("%.6f", a.detection.recall()) : "",
-          a.has_detection ? absl::StrFormat("%.6f", a.detection.f1()) : "",
-          a.has_detection ? absl::StrFormat("%.6f", a.detection.accuracy()) : "",
-          a.has_detection ? absl::StrFormat("%.6f", a.detection.false_positive_rate()) : "",
+          a.collisions, detection(a.detection.precision()), detection(a.detection.recall()),
+          detection(a.detection.f1()), detection(a.detection.accuracy()),
+          detection(a.detection.false_positive_rate()),
           a.has_detection ? absl::StrCat(a.detection.longest_false_alarm_run) : "",
           r.ImprovementPercent(a.arm));
     }
   }
+  return csv;
+}
+
+}  // namespace
+
+std::string HeadlineTable(const std::vector<ScenarioResult>& results) {
+  return GroupTable(results, "compromise type (mean formation error, m)", TypeKey);
+}
+
+absl::Status WriteReport(const std::string& dir, const EvaluationResults& run) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return absl::UnavailableError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
+  const std::vector<ScenarioResult>& results = run.scenarios;
+  const Key configuration = [](const ScenarioResult& r) { return r.spec.configuration; };
+  const Key detector = [](const ScenarioResult& r) { return r.spec.detector; };
+  const Key recovery = [](const ScenarioResult& r) { return RecoveryMethodName(r.spec.recovery); };
+  const std::string slice =
+      run.shard.count > 1 ? absl::StrFormat(" (shard %d/%d of a grid of %d: merge the shards for "
+                                            "the whole run)",
+                                            run.shard.index, run.shard.count, run.grid_size)
+                          : "";
   std::string md = absl::StrCat(
-      "# TIF evaluation report\n\nRepeat with:\n\n```\n", settings.command_line, "\n```\n\n",
-      results.size(), " scenarios. Errors are mean formation errors in metres (mean over drones and "
-      "steps of the distance to the slot); improvements are relative to no filter on the same "
-      "seeds; TIF's share of the oracle's improvement is the ratio of the two improvements.\n\n",
-      "## By compromise type\n\n", HeadlineTable(results), "\n## By rate\n\n",
-      GroupTable(results, "rate",
-                 [](const auto& r) { return absl::StrFormat("%.2f", r.spec.compromise.rate); }),
-      "\n## By feature configuration\n\n",
-      GroupTable(results, "configuration", [](const auto& r) { return r.spec.configuration; }),
-      "\n## By recovery\n\n",
-      GroupTable(results, "recovery",
-                 [](const auto& r) { return RecoveryMethodName(r.spec.recovery); }),
-      "\n## By detector\n\n",
-      GroupTable(results, "detector", [](const auto& r) { return r.spec.detector; }),
+      "# TIF evaluation report\n\nRepeat with:\n\n```\n", run.command_line, "\n```\n\n",
+      results.size(), " scenarios", slice,
+      ". Errors are mean formation errors in metres (mean over drones and steps of the distance "
+      "to the slot); improvements are relative to no filter on the same seeds; TIF's share of "
+      "the oracle's improvement is the ratio of the two improvements. Detection is scored "
+      "message by message against the channel's ground truth (positive = compromised).\n\n",
+      "![Formation error by compromise type](fig1_error_by_type.svg)\n\n",
+      "![TIF improvement by type and rate](fig2_improvement_by_type_and_rate.svg)\n\n",
+      "## Formation error by compromise type\n\n", HeadlineTable(results),
+      "\n## Formation error by rate\n\n", GroupTable(results, "rate", RateKey),
+      "\n## Formation error by compromise process\n\n", GroupTable(results, "process", ProcessKey),
+      "\n## Feature configurations ranked by detection F1 (the paper's Table 2)\n\n",
+      RankingTable(results, "configuration", configuration),
+      "\n![Detection F1 by feature configuration](fig3_f1_by_configuration.svg)\n\n"
+      "## Detectors ranked by detection F1\n\n",
+      RankingTable(results, "detector", detector),
+      "\n## Recovery methods: what detection loses and what recovery loses\n\n",
+      RecoveryTable(results), "\n## Nominal cost: TIF on a clean channel\n\n",
+      NominalCostTable(results), "\n## Formation error by feature configuration\n\n",
+      GroupTable(results, "configuration", configuration), "\n## Formation error by recovery\n\n",
+      GroupTable(results, "recovery", recovery), "\n## Formation error by detector\n\n",
+      GroupTable(results, "detector", detector),
       "\nEvery scenario and arm is in `scenarios.csv` and `scenarios.json`.\n");
-  // The same rows as JSON: one object per scenario with its arms.
-  std::string json = "{\"command_line\": \"" + absl::CEscape(settings.command_line) +
-                     "\", \"scenarios\": [";
-  for (size_t i = 0; i < results.size(); ++i) {
-    const auto& r = results[i];
-    absl::StrAppendFormat(&json,
-                          "%s\n  {\"name\": \"%s\", \"type\": \"%s\", \"rate\": %.3f, "
-                          "\"process\": \"%s\", \"faulty_agent\": %s, \"detector\": \"%s\", "
-                          "\"configuration\": \"%s\", \"recovery\": \"%s\", "
-                          "\"oracle_share\": %.6f, \"arms\": [",
-                          i == 0 ? "" : ",", r.spec.Name(),
-                          sim::CompromiseTypeName(r.spec.compromise.type), r.spec.compromise.rate,
-                          sim::CompromiseProcessName(r.spec.compromise.process),
-                          r.spec.compromise.faulty_agent ? "true" : "false", r.spec.detector,
-                          r.spec.configuration, RecoveryMethodName(r.spec.recovery),
-                          r.OracleShare());
-    for (size_t k = 0; k < r.arms.size(); ++k) {
-      const auto& a = r.arms[k];
-      absl::StrAppendFormat(&json,
-                            "%s{\"arm\": \"%s\", \"episodes\": %d, "
-                            "\"mean_formation_error\": %.6f, \"steady_formation_error\": %.6f, "
-                            "\"min_separation\": %.6f, \"collisions\": %d, "
-                            "\"improvement_percent\": %.3f",
-                            k == 0 ? "" : ", ", a.arm, a.episodes, a.mean_formation_error,
-                            a.steady_formation_error, a.min_separation, a.collisions,
-                            r.ImprovementPercent(a.arm));
-      if (a.has_detection) {
-        absl::StrAppendFormat(&json,
-                              ", \"precision\": %.6f, \"recall\": %.6f, \"f1\": %.6f, "
-                              "\"accuracy\": %.6f, \"false_positive_rate\": %.6f, "
-                              "\"longest_false_alarm_run\": %d",
-                              a.detection.precision(), a.detection.recall(), a.detection.f1(),
-                              a.detection.accuracy(), a.detection.false_positive_rate(),
-                              a.detection.longest_false_alarm_run);
-      }
-      json += "}";
-    }
-    json += "]}";
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"scenarios.json", ResultsToJson(run)},
+      {"scenarios.csv", Csv(results)},
+      {"fig1_error_by_type.svg", RenderSvg(ErrorByType(results))},
+      {"fig2_improvement_by_type_and_rate.svg", RenderSvg(ImprovementByTypeAndRate(results))},
+      {"fig3_f1_by_configuration.svg", RenderSvg(F1ByConfiguration(results))},
+      {"report.md", md}};
+  for (const auto& [name, content] : files) {
+    if (auto s = WriteFileAtomically(dir + "/" + name, content); !s.ok()) return s;
   }
-  json += "\n]}\n";
-  if (auto s = WriteFileAtomically(dir + "/scenarios.json", json); !s.ok()) return s;
-  if (auto s = WriteFileAtomically(dir + "/scenarios.csv", csv); !s.ok()) return s;
-  return WriteFileAtomically(dir + "/report.md", md);
+  return absl::OkStatus();
 }
 
 }  // namespace tif::client

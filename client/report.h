@@ -1,5 +1,6 @@
 // The evaluation report: report.md (tables in the paper's form), scenarios.csv (one row per
-// scenario and arm), scenarios.json (the same data) and a headline table for the terminal.
+// scenario and arm), scenarios.json (lossless, client/results_io.h), SVG figures in the style of
+// the paper's Figures 1 and 2, and a headline table for the terminal.
 #ifndef TIF_CLIENT_REPORT_H_
 #define TIF_CLIENT_REPORT_H_
 
@@ -8,19 +9,17 @@
 
 #include "absl/status/status.h"
 #include "client/evaluation.h"
+#include "client/results_io.h"
 
 namespace tif::client {
-
-struct ReportSettings {
-  std::string command_line;  // how to repeat the run exactly
-};
 
 // Mean formation error by compromise type and arm, TIF and oracle improvements, detection F1.
 std::string HeadlineTable(const std::vector<ScenarioResult>& results);
 
-// Creates `dir` and writes report.md, scenarios.csv and scenarios.json there.
-absl::Status WriteReport(const std::string& dir, const std::vector<ScenarioResult>& results,
-                         const ReportSettings& settings);
+// Creates `dir` and writes report.md, scenarios.csv, scenarios.json,
+// fig1_error_by_type.svg, fig2_improvement_by_type_and_rate.svg and
+// fig3_f1_by_configuration.svg there. A shard's report covers only its slice.
+absl::Status WriteReport(const std::string& dir, const EvaluationResults& results);
 
 }  // namespace tif::client
 

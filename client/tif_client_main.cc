@@ -5,7 +5,10 @@
 //       [--detectors lof] [--configurations comprehensive,temporal_only]
 //       [--recoveries historical_average,trend_extrapolation] [--episodes 20]
 //
-// Without --server the service runs in this process (the embedded default).
+// Without --server the service runs in this process (the embedded default). Flags can come from
+// a config file with --flagfile=FILE (one --flag=value per line; client/configs/ has examples).
+// --shard i/n runs one interleaved slice of the grid; --merge DIR,DIR,... combines the shards'
+// report directories into one report (the same as the unsharded run's).
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -20,8 +23,11 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/evaluation.h"
+#include "client/grid.h"
 #include "client/metrics_export.h"
 #include "client/report.h"
+#include "client/results_io.h"
+#include "client/run.h"
 #include "common/file_io.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
@@ -46,6 +52,9 @@ ABSL_FLAG(int, baseline_episodes, 100, "clean episodes recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "seed of the first baseline episode");
 ABSL_FLAG(int, episodes, 20, "evaluation episodes per arm and scenario");
 ABSL_FLAG(uint64_t, first_seed, 700000, "seed of the first evaluation episode");
+ABSL_FLAG(std::string, shard, "", "run only slice i/n of the grid (scenario j when j mod n = i)");
+ABSL_FLAG(std::string, merge, "",
+          "instead of running: merge these shard report directories (comma list) into --out");
 
 namespace tif::client {
 namespace {
@@ -55,54 +64,75 @@ int Fail(const absl::Status& s) {
   return 1;
 }
 
-std::vector<std::string> List(const std::string& flag) {
-  return absl::StrSplit(flag, ',', absl::SkipEmpty());
+// Everything that determines the results, so the report can say how to repeat the run (the
+// shard is left out: every shard of a run records the same line).
+std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& options) {
+  const sim::CompromiseSpec& c = grid.compromise;
+  return absl::StrFormat(
+      "tif-client --types %s --rates %s --process %s --detectors %s --configurations %s "
+      "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
+      "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g%s",
+      grid.types, grid.rates, grid.processes, grid.detectors, grid.configurations,
+      grid.recoveries, options.episodes, options.baseline_episodes, options.first_seed,
+      options.baseline_seed, c.offset_m, c.noise_position_m, c.noise_velocity,
+      c.mean_burst_length, c.faulty_agent ? " --faulty_agent" : "");
+}
+
+int Merge(const std::string& dirs, const std::string& out) {
+  std::vector<EvaluationResults> shards;
+  const std::vector<std::string> list = absl::StrSplit(dirs, ',', absl::SkipEmpty());
+  for (const std::string& dir : list) {
+    const std::string path = dir + "/scenarios.json";
+    auto text = ReadFile(path);
+    if (!text.ok()) return Fail(text.status());
+    auto results = ResultsFromJson(*text, path);
+    if (!results.ok()) return Fail(results.status());
+    shards.push_back(*std::move(results));
+  }
+  auto merged = MergeShards(shards);
+  if (!merged.ok()) return Fail(merged.status());
+  if (auto s = WriteReport(out, *merged); !s.ok()) return Fail(s);
+  std::printf("%s\ntif-client: merged %zu shards (%zu scenarios) into %s/report.md\n",
+              HeadlineTable(merged->scenarios).c_str(), shards.size(), merged->scenarios.size(),
+              out.c_str());
+  return 0;
 }
 
 int Main() {
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (!absl::GetFlag(FLAGS_merge).empty()) return Merge(absl::GetFlag(FLAGS_merge), out);
+
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) return Fail(policy.status());
   sim::SwarmConfig config;
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 
-  std::vector<ScenarioSpec> grid;
-  for (const auto& type_name : List(absl::GetFlag(FLAGS_types))) {
-    auto type = sim::CompromiseTypeByName(type_name);
-    if (!type.ok()) return Fail(type.status());
-    for (const auto& process_name : List(absl::GetFlag(FLAGS_process))) {
-      auto process = sim::CompromiseProcessByName(process_name);
-      if (!process.ok()) return Fail(process.status());
-      for (const auto& rate_text : List(absl::GetFlag(FLAGS_rates))) {
-        double rate;
-        if (!absl::SimpleAtod(rate_text, &rate)) {
-          return Fail(absl::InvalidArgumentError("--rates: '" + rate_text + "' is not a number"));
-        }
-        for (const auto& detector : List(absl::GetFlag(FLAGS_detectors))) {
-          if (auto k = DetectorKindByName(detector); !k.ok()) return Fail(k.status());
-          for (const auto& configuration : List(absl::GetFlag(FLAGS_configurations))) {
-            if (auto c = ConfigurationByName(configuration); !c.ok()) return Fail(c.status());
-            for (const auto& recovery_name : List(absl::GetFlag(FLAGS_recoveries))) {
-              auto recovery = RecoveryMethodByName(recovery_name);
-              if (!recovery.ok()) return Fail(recovery.status());
-              ScenarioSpec spec;
-              spec.compromise.type = *type;
-              spec.compromise.rate = rate;
-              spec.compromise.process = *process;
-              spec.compromise.mean_burst_length = absl::GetFlag(FLAGS_mean_burst_length);
-              spec.compromise.faulty_agent = absl::GetFlag(FLAGS_faulty_agent);
-              spec.compromise.offset_m = absl::GetFlag(FLAGS_offset_m);
-              spec.compromise.noise_position_m = absl::GetFlag(FLAGS_noise_m);
-              spec.compromise.noise_velocity = absl::GetFlag(FLAGS_noise_velocity);
-              if (auto s = sim::ValidateCompromise(spec.compromise); !s.ok()) return Fail(s);
-              spec.detector = detector;
-              spec.configuration = configuration;
-              spec.recovery = *recovery;
-              grid.push_back(spec);
-            }
-          }
-        }
-      }
-    }
+  GridOptions grid_options;
+  grid_options.types = absl::GetFlag(FLAGS_types);
+  grid_options.processes = absl::GetFlag(FLAGS_process);
+  grid_options.rates = absl::GetFlag(FLAGS_rates);
+  grid_options.detectors = absl::GetFlag(FLAGS_detectors);
+  grid_options.configurations = absl::GetFlag(FLAGS_configurations);
+  grid_options.recoveries = absl::GetFlag(FLAGS_recoveries);
+  grid_options.compromise.mean_burst_length = absl::GetFlag(FLAGS_mean_burst_length);
+  grid_options.compromise.faulty_agent = absl::GetFlag(FLAGS_faulty_agent);
+  grid_options.compromise.offset_m = absl::GetFlag(FLAGS_offset_m);
+  grid_options.compromise.noise_position_m = absl::GetFlag(FLAGS_noise_m);
+  grid_options.compromise.noise_velocity = absl::GetFlag(FLAGS_noise_velocity);
+  auto grid = BuildGrid(grid_options);
+  if (!grid.ok()) return Fail(grid.status());
+  auto shard = ParseShard(absl::GetFlag(FLAGS_shard));
+  if (!shard.ok()) return Fail(shard.status());
+
+  EvaluationOptions options;
+  options.baseline_episodes = absl::GetFlag(FLAGS_baseline_episodes);
+  options.baseline_seed = absl::GetFlag(FLAGS_baseline_seed);
+  options.episodes = absl::GetFlag(FLAGS_episodes);
+  options.first_seed = absl::GetFlag(FLAGS_first_seed);
+  if (options.episodes < 1 || options.baseline_episodes < 2) {
+    return Fail(absl::InvalidArgumentError(absl::StrFormat(
+        "--episodes %d, --baseline_episodes %d (expected at least 1 and 2)", options.episodes,
+        options.baseline_episodes)));
   }
 
   std::unique_ptr<EmbeddedServer> embedded;
@@ -113,11 +143,6 @@ int Main() {
     std::printf("tif-client: embedded trust service on %s\n", address.c_str());
   }
   TrustClient client(address, absl::GetFlag(FLAGS_token));
-  EvaluationOptions options;
-  options.baseline_episodes = absl::GetFlag(FLAGS_baseline_episodes);
-  options.baseline_seed = absl::GetFlag(FLAGS_baseline_seed);
-  options.episodes = absl::GetFlag(FLAGS_episodes);
-  options.first_seed = absl::GetFlag(FLAGS_first_seed);
   Evaluator evaluator(config, &*policy, &client, options);
   std::printf("tif-client: recording %d clean baseline episodes...\n", options.baseline_episodes);
   std::fflush(stdout);
@@ -129,42 +154,31 @@ int Main() {
   if ((*exporter)->port() > 0) {
     std::printf("tif-client: metrics on port %d/metrics\n", (*exporter)->port());
   }
-  std::vector<ScenarioResult> results;
+  if (shard->count > 1) {
+    std::printf("tif-client: shard %d/%d of a grid of %zu scenarios\n", shard->index,
+                shard->count, grid->size());
+  }
   const auto started = std::chrono::steady_clock::now();
-  for (size_t i = 0; i < grid.size(); ++i) {
-    auto result = evaluator.Run(grid[i]);
-    if (!result.ok()) return Fail(result.status());
-    if (auto s = (*exporter)->Publish(*result); !s.ok()) {
+  auto on_done = [&](const ScenarioResult& r, size_t done, size_t total) {
+    if (auto s = (*exporter)->Publish(r); !s.ok()) {
       std::fprintf(stderr, "tif-client: %s (the run goes on)\n", s.ToString().c_str());
     }
-    results.push_back(*std::move(result));
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const double eta = elapsed / (i + 1) * (grid.size() - i - 1);
-    const ScenarioResult& r = results.back();
-    std::printf("[%zu/%zu] %-60s %d episodes: no filter %.3f m, TIF %.3f m (%+.1f%%), F1 %.3f, "
-                "ETA %.0f s\n",
-                i + 1, grid.size(), grid[i].Name().c_str(), options.episodes,
+    const double eta = elapsed / done * (total - done);
+    std::printf("[%zu/%zu] %-60s rate %.2f, %d episodes: no filter %.3f m, TIF %.3f m (%+.1f%%), "
+                "F1 %.3f, ETA %.0f s\n",
+                done, total, r.spec.Name().c_str(), r.spec.compromise.rate, options.episodes,
                 r.Arm("no_filter")->mean_formation_error, r.Arm("tif")->mean_formation_error,
                 r.ImprovementPercent("tif"), r.Arm("tif")->detection.f1(), eta);
     std::fflush(stdout);
-  }
-
-  ReportSettings settings;
-  settings.command_line = absl::StrFormat(
-      "tif-client --types %s --rates %s --process %s --detectors %s --configurations %s "
-      "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
-      "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g%s",
-      absl::GetFlag(FLAGS_types), absl::GetFlag(FLAGS_rates), absl::GetFlag(FLAGS_process),
-      absl::GetFlag(FLAGS_detectors), absl::GetFlag(FLAGS_configurations),
-      absl::GetFlag(FLAGS_recoveries), options.episodes, options.baseline_episodes,
-      options.first_seed, options.baseline_seed, absl::GetFlag(FLAGS_offset_m),
-      absl::GetFlag(FLAGS_noise_m), absl::GetFlag(FLAGS_noise_velocity),
-      absl::GetFlag(FLAGS_mean_burst_length), absl::GetFlag(FLAGS_faulty_agent) ? " --faulty_agent" : "");
-  const std::string out = absl::GetFlag(FLAGS_out);
-  if (auto s = WriteReport(out, results, settings); !s.ok()) return Fail(s);
-  std::printf("\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv)\n",
-              HeadlineTable(results).c_str(), out.c_str(), out.c_str());
+  };
+  auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
+  if (!run.ok()) return Fail(run.status());
+  if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
+  std::printf("\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
+              "%s/fig*.svg)\n",
+              HeadlineTable(run->scenarios).c_str(), out.c_str(), out.c_str(), out.c_str());
   return 0;
 }
 

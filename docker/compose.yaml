@@ -38,6 +38,10 @@ services:
   grafana:
     image: grafana/grafana:9.5.2
     depends_on: [prometheus]
+    volumes:
+      - ../dashboards/provisioning/datasources:/etc/grafana/provisioning/datasources:ro
+      - ../dashboards/provisioning/dashboards:/etc/grafana/provisioning/dashboards:ro
+      - ../dashboards:/var/lib/grafana/dashboards/tif:ro
     ports:
       - "3000:3000"
 volumes:

@@ -24,3 +24,20 @@ add_custom_command(
 add_library(tif_health_proto ${TIF_HEALTH_OUT}/health.pb.cc ${TIF_HEALTH_OUT}/health.grpc.pb.cc)
 target_link_libraries(tif_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 target_include_directories(tif_health_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+
+# Python stubs for external clients (client/python), with Debian's protoc and
+# grpc_python_plugin (python3-grpc-tools is too old for protobuf 3.21; DESIGN.md).
+set(TIF_PYTHON_OUT ${CMAKE_BINARY_DIR}/python)
+find_program(TIF_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
+add_custom_command(
+  OUTPUT ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2.py
+         ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2_grpc.py
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${TIF_PYTHON_OUT}
+  COMMAND protobuf::protoc -I ${CMAKE_CURRENT_SOURCE_DIR} --python_out=${TIF_PYTHON_OUT}
+          --grpc_out=${TIF_PYTHON_OUT} --plugin=protoc-gen-grpc=${TIF_GRPC_PYTHON_PLUGIN}
+          ${CMAKE_CURRENT_SOURCE_DIR}/tif/v1/trust_service.proto
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tif/v1/trust_service.proto
+  COMMENT "Generating the Python stubs of the trust service")
+add_custom_target(tif_python_stubs ALL
+  DEPENDS ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2.py
+          ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2_grpc.py)

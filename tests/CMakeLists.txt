@@ -33,9 +33,18 @@ target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FIL
 add_dependencies(integration_test tif-server)
 
 tif_test(client_test
-  SOURCES client/evaluation_test.cc
+  SOURCES client/evaluation_test.cc client/grid_test.cc
   LIBS tif_client)
 
 add_test(NAME deployment_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/deployment_check.sh ${PROJECT_SOURCE_DIR}
           ${CMAKE_BINARY_DIR}/bin)
+
+add_test(NAME python_client
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_client_test.py
+          $<TARGET_FILE:tif-server> ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/python)
+
+add_test(NAME monitoring
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/monitoring_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/python)
+set_tests_properties(monitoring PROPERTIES TIMEOUT 300)

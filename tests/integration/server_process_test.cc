@@ -1,105 +1,31 @@
 // tif-server as a process: it starts, reports SERVING on the standard health service, persists
 // fits in --data_dir, exits 0 on SIGTERM, and a restart on the same directory serves every
 // detector with bit-identical scores while a corrupt file is reported and skipped.
-#include <fcntl.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
-#include <regex>
 #include <string>
-#include <thread>
 
 #include "common/file_io.h"
 #include "gmock/gmock.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "client/evaluation.h"
 #include "client/trust_client.h"
 #include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
+#include "tests/testing/server_process.h"
 #include "tif/v1/trust_service.grpc.pb.h"
-
-extern char** environ;
 
 namespace tif {
 namespace {
 
 using ::testing::HasSubstr;
 
-class ServerProcess {
- public:
-  explicit ServerProcess(const std::string& data_dir) {
-    int out[2];
-    EXPECT_EQ(pipe(out), 0);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
-    posix_spawn_file_actions_adddup2(&actions, out[1], STDERR_FILENO);
-    posix_spawn_file_actions_addclose(&actions, out[0]);
-    std::vector<std::string> args = {TIF_SERVER_BIN, "--grpc_port=0", "--http_port=0",
-                                      "--metrics_port=0", "--data_dir=" + data_dir};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    EXPECT_EQ(posix_spawn(&pid_, TIF_SERVER_BIN, &actions, nullptr, argv.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&actions);
-    close(out[1]);
-    fd_ = out[0];
-    // Read until the server says it serves (or 20 s pass).
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    while (output_.find("tif-server: serving") == std::string::npos &&
-           std::chrono::steady_clock::now() < deadline) {
-      char buf[4096];
-      const ssize_t n = read(fd_, buf, sizeof(buf));
-      if (n <= 0) break;
-      output_.append(buf, n);
-    }
-    std::smatch m;
-    if (std::regex_search(output_, m, std::regex(R"(listening on 127\.0\.0\.1:(\d+) \(gRPC\))"))) {
-      port_ = std::stoi(m[1]);
-    }
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    if (fd_ >= 0) close(fd_);
-  }
-  // SIGTERM, then the exit status (or -1 if it did not exit within 15 s).
-  int Terminate() {
-    kill(pid_, SIGTERM);
-    for (int i = 0; i < 150; ++i) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        Drain();
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    return -1;
-  }
-  void Drain() {
-    char buf[4096];
-    ssize_t n;
-    fcntl(fd_, F_SETFL, O_NONBLOCK);
-    while ((n = read(fd_, buf, sizeof(buf))) > 0) output_.append(buf, n);
-  }
-  int port() const { return port_; }
-  const std::string& output() const { return output_; }
-
- private:
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  int port_ = 0;
-  std::string output_;
-};
+using ::tif::testing::ServerProcess;
 
 tif::v1::Frame ToProto(const Frame& f) { return server::FrameToProto(f); }
 
@@ -177,6 +103,44 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
     EXPECT_EQ(server.Terminate(), 0);
   }
   std::filesystem::remove_all(dir);
+}
+
+// The evaluation gives the same numbers whether the service runs in the client's process or as
+// a separate tif-server: remote mode adds transport, never a different answer.
+TEST(ServerProcessTest, RemoteAndEmbeddedEvaluationsAgree) {
+  auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                           "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok());
+  client::EvaluationOptions options;
+  options.baseline_episodes = 6;
+  options.episodes = 2;
+  client::ScenarioSpec spec;
+  spec.compromise.type = sim::CompromiseType::kNoise;
+  spec.compromise.rate = 0.2;
+  auto evaluate = [&](const std::string& address) {
+    client::TrustClient trust(address);
+    client::Evaluator evaluator(sim::SwarmConfig{}, &*policy, &trust, options);
+    return evaluator.Run(spec);
+  };
+  ServerProcess server("");
+  ASSERT_GT(server.port(), 0) << server.output();
+  auto remote = evaluate(server.address());
+  ASSERT_TRUE(remote.ok()) << remote.status();
+  client::EmbeddedServer embedded;
+  auto local = evaluate(embedded.address());
+  ASSERT_TRUE(local.ok()) << local.status();
+  ASSERT_EQ(remote->arms.size(), local->arms.size());
+  for (size_t i = 0; i < local->arms.size(); ++i) {
+    const client::ArmResult& a = remote->arms[i];
+    const client::ArmResult& b = local->arms[i];
+    EXPECT_EQ(a.arm, b.arm);
+    EXPECT_EQ(a.episode_errors, b.episode_errors) << a.arm;
+    EXPECT_EQ(a.detection.true_positives, b.detection.true_positives) << a.arm;
+    EXPECT_EQ(a.detection.false_positives, b.detection.false_positives) << a.arm;
+    EXPECT_EQ(a.detection.false_negatives, b.detection.false_negatives) << a.arm;
+  }
+  EXPECT_GT(remote->Arm("tif")->detection.true_positives, 0);
+  EXPECT_EQ(server.Terminate(), 0);
 }
 
 }  // namespace

@@ -1,0 +1,89 @@
+#include "client/grid.h"
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+
+namespace tif::client {
+namespace {
+
+absl::StatusOr<std::vector<std::string>> List(const std::string& what, const std::string& text) {
+  std::vector<std::string> items = absl::StrSplit(text, ',', absl::SkipWhitespace());
+  if (items.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": empty list (expected comma-separated names)"));
+  }
+  return items;
+}
+
+// Prefixes a parse error with the list it came from.
+absl::Status InList(const std::string& what, const absl::Status& s) {
+  return absl::InvalidArgumentError(absl::StrCat(what, ": ", s.message()));
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<ScenarioSpec>> BuildGrid(const GridOptions& options) {
+  auto types = List("types", options.types);
+  auto processes = List("process", options.processes);
+  auto rates = List("rates", options.rates);
+  auto detectors = List("detectors", options.detectors);
+  auto configurations = List("configurations", options.configurations);
+  auto recoveries = List("recoveries", options.recoveries);
+  for (const auto* l : {&types, &processes, &rates, &detectors, &configurations, &recoveries}) {
+    if (!l->ok()) return l->status();
+  }
+  std::vector<ScenarioSpec> grid;
+  for (const auto& type_name : *types) {
+    auto type = sim::CompromiseTypeByName(type_name);
+    if (!type.ok()) return InList("types", type.status());
+    for (const auto& process_name : *processes) {
+      auto process = sim::CompromiseProcessByName(process_name);
+      if (!process.ok()) return InList("process", process.status());
+      for (const auto& rate_text : *rates) {
+        double rate;
+        if (!absl::SimpleAtod(rate_text, &rate)) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("rates: '", rate_text, "' is not a number (expected e.g. 0.1,0.2)"));
+        }
+        for (const auto& detector : *detectors) {
+          if (auto k = DetectorKindByName(detector); !k.ok()) return InList("detectors", k.status());
+          for (const auto& configuration : *configurations) {
+            if (auto c = ConfigurationByName(configuration); !c.ok()) {
+              return InList("configurations", c.status());
+            }
+            for (const auto& recovery_name : *recoveries) {
+              auto recovery = RecoveryMethodByName(recovery_name);
+              if (!recovery.ok()) return InList("recoveries", recovery.status());
+              ScenarioSpec spec;
+              spec.compromise = options.compromise;
+              spec.compromise.type = *type;
+              spec.compromise.rate = rate;
+              spec.compromise.process = *process;
+              if (auto s = sim::ValidateCompromise(spec.compromise); !s.ok()) return s;
+              spec.detector = detector;
+              spec.configuration = configuration;
+              spec.recovery = *recovery;
+              grid.push_back(spec);
+            }
+          }
+        }
+      }
+    }
+  }
+  return grid;
+}
+
+absl::StatusOr<Shard> ParseShard(const std::string& text) {
+  if (text.empty()) return Shard{};
+  std::vector<std::string> parts = absl::StrSplit(text, '/');
+  Shard shard;
+  if (parts.size() != 2 || !absl::SimpleAtoi(parts[0], &shard.index) ||
+      !absl::SimpleAtoi(parts[1], &shard.count) || shard.count < 1 || shard.index < 0 ||
+      shard.index >= shard.count) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("shard: '", text, "' (expected i/n with 0 <= i < n, e.g. 0/4)"));
+  }
+  return shard;
+}
+
+}  // namespace tif::client

@@ -1,0 +1,193 @@
+#include "client/results_io.h"
+
+#include <algorithm>
+#include <map>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "nlohmann/json.hpp"
+
+namespace tif::client {
+namespace {
+
+using nlohmann::json;
+
+constexpr char kFormat[] = "tif-evaluation-results/1";
+
+json ArmToJson(const ScenarioResult& r, const ArmResult& a) {
+  json j = {{"arm", a.arm},
+            {"episodes", a.episodes},
+            {"mean_formation_error", a.mean_formation_error},
+            {"steady_formation_error", a.steady_formation_error},
+            {"min_separation", a.min_separation},
+            {"collisions", a.collisions},
+            {"improvement_percent", r.ImprovementPercent(a.arm)},
+            {"episode_errors", a.episode_errors}};
+  if (a.has_detection) {
+    const DetectionCounts& d = a.detection;
+    j["detection"] = {{"true_positives", d.true_positives},
+                      {"false_positives", d.false_positives},
+                      {"true_negatives", d.true_negatives},
+                      {"false_negatives", d.false_negatives},
+                      {"longest_false_alarm_run", d.longest_false_alarm_run},
+                      {"false_alarm_runs", d.false_alarm_runs},
+                      {"precision", d.precision()},
+                      {"recall", d.recall()},
+                      {"f1", d.f1()},
+                      {"accuracy", d.accuracy()},
+                      {"false_positive_rate", d.false_positive_rate()}};
+  }
+  return j;
+}
+
+json ScenarioToJson(const ScenarioResult& r) {
+  const sim::CompromiseSpec& c = r.spec.compromise;
+  json arms = json::array();
+  for (const auto& a : r.arms) arms.push_back(ArmToJson(r, a));
+  return {{"grid_index", r.grid_index},
+          {"name", r.spec.Name()},
+          {"type", sim::CompromiseTypeName(c.type)},
+          {"rate", c.rate},
+          {"process", sim::CompromiseProcessName(c.process)},
+          {"mean_burst_length", c.mean_burst_length},
+          {"faulty_agent", c.faulty_agent},
+          {"offset_m", c.offset_m},
+          {"noise_position_m", c.noise_position_m},
+          {"noise_velocity", c.noise_velocity},
+          {"random_position_m", c.random_position_m},
+          {"random_velocity", c.random_velocity},
+          {"detector", r.spec.detector},
+          {"configuration", r.spec.configuration},
+          {"recovery", RecoveryMethodName(r.spec.recovery)},
+          {"oracle_share", r.OracleShare()},
+          {"arms", arms}};
+}
+
+// Parses one scenario; throws nlohmann's exceptions on missing or mistyped fields, and a
+// std::invalid_argument on bad names.
+ScenarioResult ScenarioFromJson(const json& j) {
+  auto check = [](const auto& status_or) {
+    if (!status_or.ok()) throw std::invalid_argument(std::string(status_or.status().message()));
+    return *status_or;
+  };
+  ScenarioResult r;
+  r.grid_index = j.at("grid_index").get<int>();
+  sim::CompromiseSpec& c = r.spec.compromise;
+  c.type = check(sim::CompromiseTypeByName(j.at("type").get<std::string>()));
+  c.rate = j.at("rate").get<double>();
+  c.process = check(sim::CompromiseProcessByName(j.at("process").get<std::string>()));
+  c.mean_burst_length = j.at("mean_burst_length").get<double>();
+  c.faulty_agent = j.at("faulty_agent").get<bool>();
+  c.offset_m = j.at("offset_m").get<double>();
+  c.noise_position_m = j.at("noise_position_m").get<double>();
+  c.noise_velocity = j.at("noise_velocity").get<double>();
+  c.random_position_m = j.at("random_position_m").get<double>();
+  c.random_velocity = j.at("random_velocity").get<double>();
+  r.spec.detector = j.at("detector").get<std::string>();
+  r.spec.configuration = j.at("configuration").get<std::string>();
+  r.spec.recovery = check(RecoveryMethodByName(j.at("recovery").get<std::string>()));
+  for (const auto& ja : j.at("arms")) {
+    ArmResult a;
+    a.arm = ja.at("arm").get<std::string>();
+    a.episodes = ja.at("episodes").get<int>();
+    a.mean_formation_error = ja.at("mean_formation_error").get<double>();
+    a.steady_formation_error = ja.at("steady_formation_error").get<double>();
+    a.min_separation = ja.at("min_separation").get<double>();
+    a.collisions = ja.at("collisions").get<int>();
+    a.episode_errors = ja.at("episode_errors").get<std::vector<double>>();
+    if (ja.contains("detection")) {
+      const json& d = ja.at("detection");
+      a.has_detection = true;
+      a.detection.true_positives = d.at("true_positives").get<int64_t>();
+      a.detection.false_positives = d.at("false_positives").get<int64_t>();
+      a.detection.true_negatives = d.at("true_negatives").get<int64_t>();
+      a.detection.false_negatives = d.at("false_negatives").get<int64_t>();
+      a.detection.longest_false_alarm_run = d.at("longest_false_alarm_run").get<int64_t>();
+      a.detection.false_alarm_runs = d.at("false_alarm_runs").get<int64_t>();
+    }
+    r.arms.push_back(std::move(a));
+  }
+  return r;
+}
+
+}  // namespace
+
+std::string ResultsToJson(const EvaluationResults& results) {
+  json scenarios = json::array();
+  for (const auto& r : results.scenarios) scenarios.push_back(ScenarioToJson(r));
+  const json j = {{"format", kFormat},
+                  {"command_line", results.command_line},
+                  {"grid_size", results.grid_size},
+                  {"shard", {{"index", results.shard.index}, {"count", results.shard.count}}},
+                  {"scenarios", scenarios}};
+  return j.dump(1) + "\n";
+}
+
+absl::StatusOr<EvaluationResults> ResultsFromJson(const std::string& text,
+                                                  const std::string& source) {
+  try {
+    const json j = json::parse(text);
+    if (j.at("format").get<std::string>() != kFormat) {
+      return absl::InvalidArgumentError(absl::StrCat(source, ": format '",
+                                                     j.at("format").get<std::string>(),
+                                                     "' (expected '", kFormat, "')"));
+    }
+    EvaluationResults results;
+    results.command_line = j.at("command_line").get<std::string>();
+    results.grid_size = j.at("grid_size").get<int>();
+    results.shard.index = j.at("shard").at("index").get<int>();
+    results.shard.count = j.at("shard").at("count").get<int>();
+    for (const auto& s : j.at("scenarios")) results.scenarios.push_back(ScenarioFromJson(s));
+    return results;
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ": not an evaluation results file (", e.what(), ")"));
+  }
+}
+
+absl::StatusOr<EvaluationResults> MergeShards(const std::vector<EvaluationResults>& shards) {
+  if (shards.empty()) return absl::InvalidArgumentError("merge: no shard outputs given");
+  const EvaluationResults& first = shards.front();
+  EvaluationResults merged;
+  merged.command_line = first.command_line;
+  merged.grid_size = first.grid_size;
+  std::set<int> seen_shards;
+  std::map<int, const ScenarioResult*> by_index;
+  for (const auto& s : shards) {
+    if (s.command_line != first.command_line || s.grid_size != first.grid_size ||
+        s.shard.count != first.shard.count) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "merge: shard ", s.shard.index, "/", s.shard.count,
+          " comes from a different run (command line, grid size or shard count differ from shard ",
+          first.shard.index, "/", first.shard.count, ")"));
+    }
+    if (!seen_shards.insert(s.shard.index).second) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("merge: shard ", s.shard.index, "/", s.shard.count, " given twice"));
+    }
+    for (const auto& r : s.scenarios) {
+      if (!s.shard.Owns(r.grid_index) || !by_index.emplace(r.grid_index, &r).second) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "merge: scenario ", r.grid_index, " (", r.spec.Name(), ") does not belong to shard ",
+            s.shard.index, "/", s.shard.count, " or appears twice"));
+      }
+    }
+  }
+  for (int i = 0; i < first.shard.count; ++i) {
+    if (!seen_shards.count(i)) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("merge: shard ", i, "/", first.shard.count, " is missing"));
+    }
+  }
+  for (int i = 0; i < merged.grid_size; ++i) {
+    auto it = by_index.find(i);
+    if (it == by_index.end()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("merge: scenario ", i, " of ", merged.grid_size, " is in no shard"));
+    }
+    merged.scenarios.push_back(*it->second);
+  }
+  return merged;
+}
+
+}  // namespace tif::client

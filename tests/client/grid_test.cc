@@ -1,0 +1,209 @@
+// The grid, shards and their merge, the lossless results file and the report's figures.
+#include <filesystem>
+
+#include "client/grid.h"
+#include "client/plots.h"
+#include "client/report.h"
+#include "client/results_io.h"
+#include "client/run.h"
+#include "common/file_io.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace tif::client {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(GridTest, NestsTypesProcessesRatesDetectorsConfigurationsRecoveries) {
+  GridOptions o;
+  o.types = "noise,freeze";
+  o.processes = "independent,bursts";
+  o.rates = "0.1,0.3";
+  o.detectors = "lof";
+  o.configurations = "comprehensive,temporal_only";
+  o.recoveries = "historical_average";
+  o.compromise.offset_m = 3.0;
+  auto grid = BuildGrid(o);
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  ASSERT_EQ(grid->size(), 16u);
+  EXPECT_EQ((*grid)[0].Name(), "noise-0.10-independent/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[1].Name(), "noise-0.10-independent/lof/temporal_only/historical_average");
+  EXPECT_EQ((*grid)[2].Name(), "noise-0.30-independent/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[4].Name(), "noise-0.10-bursts/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[8].Name(), "freeze-0.10-independent/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[15].compromise.offset_m, 3.0);  // magnitudes carried to every scenario
+}
+
+TEST(GridTest, BadListsNameTheFlagAndTheEntry) {
+  const std::vector<std::pair<GridOptions, std::string>> cases = [] {
+    std::vector<std::pair<GridOptions, std::string>> c;
+    GridOptions o;
+    o.types = "noise,jam";
+    c.push_back({o, "types"});
+    o = {};
+    o.rates = "0.1,lots";
+    c.push_back({o, "'lots' is not a number"});
+    o = {};
+    o.rates = "1.5";
+    c.push_back({o, "rate"});
+    o = {};
+    o.detectors = "svm";
+    c.push_back({o, "detectors"});
+    o = {};
+    o.configurations = "everything";
+    c.push_back({o, "configurations"});
+    o = {};
+    o.recoveries = "";
+    c.push_back({o, "recoveries: empty list"});
+    o = {};
+    o.processes = "poisson";
+    c.push_back({o, "process"});
+    return c;
+  }();
+  for (const auto& [options, expected] : cases) {
+    auto grid = BuildGrid(options);
+    ASSERT_FALSE(grid.ok()) << expected;
+    EXPECT_EQ(grid.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(grid.status().message()), HasSubstr(expected));
+  }
+}
+
+TEST(GridTest, ShardsPartitionTheGrid) {
+  auto shard = ParseShard("1/3");
+  ASSERT_TRUE(shard.ok());
+  EXPECT_TRUE(shard->Owns(1));
+  EXPECT_TRUE(shard->Owns(4));
+  EXPECT_FALSE(shard->Owns(3));
+  EXPECT_EQ(ParseShard("")->count, 1);
+  for (const char* bad : {"3/3", "-1/2", "1", "a/b", "1/0", "0/2/3"}) {
+    EXPECT_EQ(ParseShard(bad).status().code(), absl::StatusCode::kInvalidArgument) << bad;
+  }
+}
+
+// A run of `n` fake scenarios for the given shard (results_io needs no simulation).
+EvaluationResults FakeShard(int grid_size, Shard shard) {
+  EvaluationResults run;
+  run.command_line = "tif-client --episodes 1";
+  run.grid_size = grid_size;
+  run.shard = shard;
+  for (int j = 0; j < grid_size; ++j) {
+    if (!shard.Owns(j)) continue;
+    ScenarioResult r;
+    r.grid_index = j;
+    r.spec.compromise.rate = 0.1 * (j + 1);
+    for (const auto& name : ArmNames()) {
+      ArmResult a;
+      a.arm = name;
+      a.episodes = 1;
+      a.mean_formation_error = 0.1 + 0.01 * j + (name == "no_filter" ? 0.05 : 0.0);
+      a.episode_errors = {a.mean_formation_error};
+      a.has_detection = name == "tif" || name == "tif_clean";
+      a.detection.true_positives = j;
+      a.detection.false_positives = 1;
+      r.arms.push_back(a);
+    }
+    run.scenarios.push_back(r);
+  }
+  return run;
+}
+
+TEST(ResultsIoTest, RoundTripsLosslesslyAndRejectsOtherFiles) {
+  EvaluationResults run = FakeShard(3, {});
+  run.scenarios[1].arms[2].mean_formation_error = 0.1 + 1e-15;  // needs all 17 digits
+  const std::string json = ResultsToJson(run);
+  auto back = ResultsFromJson(json, "run.json");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(ResultsToJson(*back), json);
+  EXPECT_EQ(back->scenarios[1].arms[2].mean_formation_error, 0.1 + 1e-15);
+  for (const char* bad : {"", "[]", "{\"format\": \"other/1\"}", "{\"format\": 3}"}) {
+    auto r = ResultsFromJson(bad, "bad.json");
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_THAT(std::string(r.status().message()), HasSubstr("bad.json"));
+  }
+}
+
+TEST(ResultsIoTest, MergeChecksThatShardsMakeOneWholeRun) {
+  const EvaluationResults s0 = FakeShard(5, {0, 2}), s1 = FakeShard(5, {1, 2});
+  auto merged = MergeShards({s1, s0});
+  ASSERT_TRUE(merged.ok()) << merged.status();
+  EXPECT_EQ(ResultsToJson(*merged), ResultsToJson(FakeShard(5, {})));
+  EXPECT_THAT(std::string(MergeShards({s0}).status().message()), HasSubstr("shard 1/2 is missing"));
+  EXPECT_THAT(std::string(MergeShards({s0, s0}).status().message()), HasSubstr("given twice"));
+  EvaluationResults other = s1;
+  other.command_line += " --episodes 2";
+  EXPECT_THAT(std::string(MergeShards({s0, other}).status().message()),
+              HasSubstr("different run"));
+  EvaluationResults short_shard = s1;
+  short_shard.scenarios.pop_back();
+  EXPECT_THAT(std::string(MergeShards({s0, short_shard}).status().message()),
+              HasSubstr("is in no shard"));
+}
+
+TEST(PlotsTest, BarsHangFromZeroAndEveryBarIsDrawn) {
+  BarChart chart{"t & <title>", "y", {"a", "b"}, {{"up", {2.0, 3.0}}, {"down", {-1.0, NAN}}}};
+  const std::string svg = RenderSvg(chart);
+  EXPECT_THAT(svg, HasSubstr("<svg xmlns=\"http://www.w3.org/2000/svg\""));
+  EXPECT_THAT(svg, HasSubstr("t &amp; &lt;title&gt;"));  // escaped
+  EXPECT_THAT(svg, HasSubstr("<title>down, a: -1</title>"));
+  EXPECT_THAT(svg, ::testing::Not(HasSubstr("down, b")));  // missing values draw nothing
+  EXPECT_THAT(svg, HasSubstr(">-1</text>"));               // the axis covers the negative bar
+  EXPECT_THAT(svg, HasSubstr("</svg>"));
+}
+
+// The acceptance check of sharding: running a tiny grid in two shards and merging gives the same
+// report files, byte for byte, as running it whole.
+TEST(ShardMergeTest, MergedShardsEqualTheUnshardedRun) {
+  auto policy =
+      sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) + "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok());
+  GridOptions o;
+  o.types = "offset,noise";
+  o.rates = "0.2";
+  o.configurations = "comprehensive";
+  o.recoveries = "historical_average,trend_extrapolation";
+  auto grid = BuildGrid(o);
+  ASSERT_TRUE(grid.ok());
+  ASSERT_EQ(grid->size(), 4u);
+  EvaluationOptions options;
+  options.baseline_episodes = 6;
+  options.episodes = 2;
+  // Each run gets its own service, as parallel jobs would.
+  auto run = [&](Shard shard) -> absl::StatusOr<EvaluationResults> {
+    EmbeddedServer server;
+    TrustClient client(server.address());
+    Evaluator evaluator(sim::SwarmConfig{}, &*policy, &client, options);
+    return RunGrid(evaluator, *grid, shard, "tif-client (test)");
+  };
+  const std::string dir = ::testing::TempDir() + "/shard_merge";
+  std::filesystem::remove_all(dir);
+  auto whole = run({});
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  ASSERT_TRUE(WriteReport(dir + "/whole", *whole).ok());
+  std::vector<EvaluationResults> shards;
+  for (int i = 0; i < 2; ++i) {
+    auto s = run({i, 2});
+    ASSERT_TRUE(s.ok()) << s.status();
+    ASSERT_EQ(s->scenarios.size(), 2u);
+    ASSERT_TRUE(WriteReport(dir + "/shard" + std::to_string(i), *s).ok());
+    // Read back from disk, as the merge step does.
+    auto text = ReadFile(dir + "/shard" + std::to_string(i) + "/scenarios.json");
+    ASSERT_TRUE(text.ok());
+    auto parsed = ResultsFromJson(*text, "shard");
+    ASSERT_TRUE(parsed.ok()) << parsed.status();
+    shards.push_back(*parsed);
+  }
+  auto merged = MergeShards(shards);
+  ASSERT_TRUE(merged.ok()) << merged.status();
+  ASSERT_TRUE(WriteReport(dir + "/merged", *merged).ok());
+  for (const char* file : {"report.md", "scenarios.csv", "scenarios.json", "fig1_error_by_type.svg",
+                           "fig2_improvement_by_type_and_rate.svg", "fig3_f1_by_configuration.svg"}) {
+    auto a = ReadFile(dir + "/whole/" + file);
+    auto b = ReadFile(dir + "/merged/" + file);
+    ASSERT_TRUE(a.ok() && b.ok()) << file;
+    EXPECT_EQ(*a, *b) << file;
+  }
+}
+
+}  // namespace
+}  // namespace tif::client
