@@ -35,6 +35,13 @@ struct Stat {
 
 using Key = std::function<std::string(const ScenarioResult&)>;
 
+// TIF's share of the oracle's improvement over a group: the ratio of the mean improvements (a
+// mean of per-scenario ratios explodes where the oracle barely improves anything, e.g. freezes).
+double Share(const Stat& tif_improvement, const Stat& oracle_improvement) {
+  const double oracle = oracle_improvement.mean();
+  return std::abs(oracle) < 1e-9 ? 0.0 : tif_improvement.mean() / oracle;
+}
+
 std::string TypeKey(const ScenarioResult& r) { return sim::CompromiseTypeName(r.spec.compromise.type); }
 std::string RateKey(const ScenarioResult& r) { return absl::StrFormat("%.2f", r.spec.compromise.rate); }
 std::string ProcessKey(const ScenarioResult& r) {
@@ -51,14 +58,13 @@ std::string GroupTable(const std::vector<ScenarioResult>& results, const std::st
     for (const auto& arm : r.arms) g[arm.arm].Add(arm.mean_formation_error);
     g["tif_improvement"].Add(r.ImprovementPercent("tif"));
     g["oracle_improvement"].Add(r.ImprovementPercent("oracle"));
-    g["oracle_share"].Add(r.OracleShare());
     g["tif_f1"].Add(r.Arm("tif")->detection.f1());
     g["tif_fpr"].Add(r.Arm("tif")->detection.false_positive_rate());
   }
   std::string out = absl::StrCat(
       "| ", title,
       " | clean | no filter | TIF | oracle | median gate | Kalman | TIF clean | TIF impr. % | "
-      "oracle impr. % | TIF share of oracle | TIF F1 | TIF FPR |\n"
+      "oracle impr. % | TIF share of oracle (ratio of means) | TIF F1 | TIF FPR |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& [name, g] : groups) {
     absl::StrAppendFormat(
@@ -66,7 +72,8 @@ std::string GroupTable(const std::vector<ScenarioResult>& results, const std::st
         name, g.at("clean").mean(), g.at("no_filter").mean(), g.at("tif").mean(),
         g.at("oracle").mean(), g.at("median_gate").mean(), g.at("kalman").mean(),
         g.at("tif_clean").mean(), g.at("tif_improvement").mean(),
-        g.at("oracle_improvement").mean(), g.at("oracle_share").mean(), g.at("tif_f1").mean(),
+        g.at("oracle_improvement").mean(), Share(g.at("tif_improvement"), g.at("oracle_improvement")),
+        g.at("tif_f1").mean(),
         g.at("tif_fpr").mean());
   }
   return out;

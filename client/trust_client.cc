@@ -30,8 +30,9 @@ TrustClient::TrustClient(const std::string& address, std::string token)
       stub_(tif::v1::TrustService::NewStub(channel_)),
       token_(std::move(token)) {}
 
-void TrustClient::Authorize(grpc::ClientContext& context) const {
+void TrustClient::Prepare(grpc::ClientContext& context, const std::string& swarm) const {
   if (!token_.empty()) context.AddMetadata("authorization", "Bearer " + token_);
+  context.AddMetadata(kSwarmRoutingHeader, swarm);
 }
 
 absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
@@ -39,7 +40,7 @@ absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
                                                    const tif::v1::DetectorSpec& spec,
                                                    const std::vector<Episode>& baseline) {
   grpc::ClientContext context;
-  Authorize(context);
+  Prepare(context, swarm);
   tif::v1::Detector detector;
   auto writer = stub_->Fit(&context, &detector);
   tif::v1::FitRequest header;
@@ -63,9 +64,9 @@ absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
   return detector;
 }
 
-std::unique_ptr<TrustClient::Stream> TrustClient::OpenStream() {
+std::unique_ptr<TrustClient::Stream> TrustClient::OpenStream(const std::string& swarm) {
   auto stream = std::make_unique<Stream>();
-  Authorize(stream->context_);
+  Prepare(stream->context_, swarm);
   stream->stream_ = stub_->StreamFilter(&stream->context_);
   return stream;
 }
@@ -104,7 +105,7 @@ EmbeddedServer::~EmbeddedServer() {
 }
 
 absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
-  if (stream_ == nullptr || step == 0) stream_ = client_->OpenStream();
+  if (stream_ == nullptr || step == 0) stream_ = client_->OpenStream(swarm_);
   tif::v1::StreamFilterRequest request;
   request.set_swarm(swarm_);
   request.set_reset(step == 0);

@@ -23,6 +23,10 @@ namespace tif::client {
 // every other field left to the service's defaults.
 tif::v1::DetectorSpec SwarmDetectorSpec(double dt = 0.1);
 
+// Every call carries its swarm in this metadata header, so an L7 proxy in front of several
+// replicas (Envoy with ring-hash routing, docker/k8s/) keeps a swarm's agents on one replica.
+inline constexpr char kSwarmRoutingHeader[] = "x-tif-swarm";
+
 class TrustClient {
  public:
   // `token` is sent as a bearer token when non-empty.
@@ -47,10 +51,12 @@ class TrustClient {
         stream_;
     bool closed_ = false;
   };
-  std::unique_ptr<Stream> OpenStream();
+  // A filter stream for the agents of `swarm` (the routing header is per call).
+  std::unique_ptr<Stream> OpenStream(const std::string& swarm);
 
  private:
-  void Authorize(grpc::ClientContext& context) const;
+  // Adds the bearer token and the swarm routing header.
+  void Prepare(grpc::ClientContext& context, const std::string& swarm) const;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<tif::v1::TrustService::Stub> stub_;
   std::string token_;

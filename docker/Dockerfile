@@ -8,7 +8,7 @@ COPY . .
 RUN scripts/setup && scripts/build \
     && mkdir -p /out/bin && cp build/bin/tif-server build/bin/tif-client build/bin/tif-sim \
        build/bin/tif-detect build/bin/tif-health /out/bin/ \
-    && cp models/policy_3drones.tifp /out/
+    && cp models/policy_3drones.tifp /out/ && cp -r client/configs /out/configs
 
 FROM debian:bookworm-slim
 RUN apt-get update \
@@ -19,6 +19,7 @@ RUN apt-get update \
     && useradd --system --uid 10001 --home-dir /var/lib/tif --create-home tif
 COPY --from=build /out/bin/ /usr/local/bin/
 COPY --from=build /out/policy_3drones.tifp /usr/share/tif/policy_3drones.tifp
+COPY --from=build /out/configs/ /usr/share/tif/configs/
 USER tif
 VOLUME /var/lib/tif
 EXPOSE 50051 8080 9464
