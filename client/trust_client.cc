@@ -1,6 +1,10 @@
 #include "client/trust_client.h"
 
+#include <algorithm>
+#include <cstdio>
+
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "sim/baseline_recorder.h"
 
 namespace tif::client {
@@ -25,10 +29,39 @@ tif::v1::DetectorSpec SwarmDetectorSpec(double dt) {
   return spec;
 }
 
-TrustClient::TrustClient(const std::string& address, std::string token)
-    : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
+namespace {
+
+// Reconnect quickly after a restart: gRPC's default reconnect backoff grows to two minutes.
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address) {
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+
+}  // namespace
+
+TrustClient::TrustClient(const std::string& address, std::string token, RetryPolicy retry)
+    : channel_(MakeChannel(address)),
       stub_(tif::v1::TrustService::NewStub(channel_)),
-      token_(std::move(token)) {}
+      token_(std::move(token)),
+      retry_(retry) {}
+
+absl::Status TrustClient::WithRetries(const std::string& what,
+                                      const std::function<absl::Status()>& call) const {
+  absl::Duration pause = retry_.initial_backoff;
+  for (int attempt = 1;; ++attempt) {
+    absl::Status s = call();
+    if (s.code() != absl::StatusCode::kUnavailable || attempt >= retry_.max_attempts) return s;
+    ++retries_;
+    std::fprintf(stderr, "tif-client: %s: the service is unavailable (%s); retrying in %s "
+                 "(attempt %d of %d)\n", what.c_str(), std::string(s.message()).c_str(),
+                 absl::FormatDuration(pause).c_str(), attempt + 1, retry_.max_attempts);
+    absl::SleepFor(pause);
+    pause = std::min(retry_.max_backoff, pause * retry_.multiplier);
+  }
+}
 
 void TrustClient::Prepare(grpc::ClientContext& context, const std::string& swarm) const {
   if (!token_.empty()) context.AddMetadata("authorization", "Bearer " + token_);
@@ -39,6 +72,20 @@ absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
                                                    const std::string& agent,
                                                    const tif::v1::DetectorSpec& spec,
                                                    const std::vector<Episode>& baseline) {
+  tif::v1::Detector detector;
+  absl::Status s = WithRetries(absl::StrCat("Fit of ", swarm, "/", agent), [&] {
+    auto d = FitOnce(swarm, agent, spec, baseline);
+    if (d.ok()) detector = *std::move(d);
+    return d.status();
+  });
+  if (!s.ok()) return s;
+  return detector;
+}
+
+absl::StatusOr<tif::v1::Detector> TrustClient::FitOnce(const std::string& swarm,
+                                                       const std::string& agent,
+                                                       const tif::v1::DetectorSpec& spec,
+                                                       const std::vector<Episode>& baseline) {
   grpc::ClientContext context;
   Prepare(context, swarm);
   tif::v1::Detector detector;
@@ -105,7 +152,7 @@ EmbeddedServer::~EmbeddedServer() {
 }
 
 absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
-  if (stream_ == nullptr || step == 0) stream_ = client_->OpenStream(swarm_);
+  if (step == 0) stream_.reset();  // one stream per episode
   tif::v1::StreamFilterRequest request;
   request.set_swarm(swarm_);
   request.set_reset(step == 0);
@@ -115,8 +162,19 @@ absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
     af->set_agent(absl::StrCat("drone_", i));
     *af->mutable_frame() = FrameToProto(sim::FrameFromInbox(step, i, inboxes[i]));
   }
-  auto response = stream_->Step(request);
-  if (!response.ok()) return response.status();
+  tif::v1::StreamFilterResponse response_value;
+  absl::Status sent = client_->WithRetries(absl::StrCat("filter stream of ", swarm_), [&] {
+    if (stream_ == nullptr) stream_ = client_->OpenStream(swarm_);
+    auto r = stream_->Step(request);
+    if (!r.ok()) {
+      stream_.reset();  // a failed stream is finished; the next attempt opens a new one
+      return r.status();
+    }
+    response_value = *std::move(r);
+    return absl::OkStatus();
+  });
+  if (!sent.ok()) return sent;
+  const tif::v1::StreamFilterResponse* response = &response_value;
   if (response->results_size() != n) {
     return absl::InternalError(absl::StrCat("the service answered for ", response->results_size(),
                                             " agents, ", n, " were sent"));

@@ -4,11 +4,14 @@
 #ifndef TIF_CLIENT_TRUST_CLIENT_H_
 #define TIF_CLIENT_TRUST_CLIENT_H_
 
+#include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
 #include "client/baseline_filters.h"
 #include "grpcpp/grpcpp.h"
 #include "models/agent_filter.h"
@@ -27,10 +30,28 @@ tif::v1::DetectorSpec SwarmDetectorSpec(double dt = 0.1);
 // replicas (Envoy with ring-hash routing, docker/k8s/) keeps a swarm's agents on one replica.
 inline constexpr char kSwarmRoutingHeader[] = "x-tif-swarm";
 
+// How the client rides out a service that went away (a restart, a replica rescheduled): calls
+// that fail with UNAVAILABLE are retried after exponentially growing pauses, up to
+// `max_attempts` in all. Fit is safe to repeat (a refit gives the same detector); a filter
+// stream is reopened and the step resent, and the restarted server treats it as the first step
+// of that agent's history (recovery state lives only in memory, README "Scaling").
+struct RetryPolicy {
+  int max_attempts = 10;
+  absl::Duration initial_backoff = absl::Milliseconds(100);
+  double multiplier = 2.0;
+  absl::Duration max_backoff = absl::Seconds(3);
+};
+
 class TrustClient {
  public:
   // `token` is sent as a bearer token when non-empty.
-  TrustClient(const std::string& address, std::string token = "");
+  TrustClient(const std::string& address, std::string token = "", RetryPolicy retry = {});
+
+  // Runs `call` until it returns anything but UNAVAILABLE or the attempts run out, sleeping
+  // with backoff in between; `what` names the call in the retry messages on stderr.
+  absl::Status WithRetries(const std::string& what, const std::function<absl::Status()>& call) const;
+  // Retries so far (for tests and reports).
+  int retries() const { return retries_.load(); }
 
   // Streams the baseline of one agent to Fit.
   absl::StatusOr<tif::v1::Detector> Fit(const std::string& swarm, const std::string& agent,
@@ -57,9 +78,15 @@ class TrustClient {
  private:
   // Adds the bearer token and the swarm routing header.
   void Prepare(grpc::ClientContext& context, const std::string& swarm) const;
+  // One attempt of Fit.
+  absl::StatusOr<tif::v1::Detector> FitOnce(const std::string& swarm, const std::string& agent,
+                                            const tif::v1::DetectorSpec& spec,
+                                            const std::vector<Episode>& baseline);
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<tif::v1::TrustService::Stub> stub_;
   std::string token_;
+  RetryPolicy retry_;
+  mutable std::atomic<int> retries_{0};
 };
 
 // The service in this process on 127.0.0.1 (a free port): the embedded default of tif-client.

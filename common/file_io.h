@@ -19,6 +19,10 @@ absl::StatusOr<std::string> ReadFile(const std::string& path);
 // On failure the old file is untouched and the temporary is removed.
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents);
 
+// Removes `path` and fsyncs its directory, so the removal survives a crash. OK when the file
+// does not exist.
+absl::Status RemoveFileDurably(const std::string& path);
+
 }  // namespace tif
 
 #endif  // TIF_COMMON_FILE_IO_H_

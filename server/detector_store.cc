@@ -42,10 +42,9 @@ absl::Status DetectorStore::Save(const tif::v1::Detector& detector,
 }
 
 absl::Status DetectorStore::Remove(const std::string& swarm, const std::string& agent) const {
-  std::error_code ec;
-  std::filesystem::remove(PathFor(swarm, agent), ec);
-  if (ec) return absl::UnavailableError(absl::StrCat("cannot remove: ", ec.message()));
-  return absl::OkStatus();
+  if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
+  if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
+  return RemoveFileDurably(PathFor(swarm, agent));
 }
 
 RestoreReport DetectorStore::LoadAll() const {
@@ -55,7 +54,14 @@ RestoreReport DetectorStore::LoadAll() const {
   if (!std::filesystem::exists(root, ec)) return report;
   for (auto it = std::filesystem::recursive_directory_iterator(root, ec);
        !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
-    if (!it->is_regular_file() || it->path().extension() != kSuffix) continue;
+    if (!it->is_regular_file()) continue;
+    if (it->path().filename().string().find(std::string(kSuffix) + ".tmp.") != std::string::npos) {
+      // A temporary of a write that a crash interrupted: the old file (if any) is intact.
+      std::error_code ignored;
+      std::filesystem::remove(it->path(), ignored);
+      continue;
+    }
+    if (it->path().extension() != kSuffix) continue;
     const std::string path = it->path().string();
     auto fail = [&](const absl::Status& s) {
       report.skipped.push_back(absl::StrCat(path, ": ", s.ToString()));

@@ -12,6 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "models/agent_filter.h"
+#include "server/grpc_service.h"
 #include "tif/v1/trust_service.pb.h"
 
 namespace tif::server {
@@ -28,12 +29,13 @@ struct RestoreReport {
   std::vector<std::string> skipped;  // "path: reason" for every unreadable or corrupt file
 };
 
-class DetectorStore {
+class DetectorStore final : public DetectorPersistence {
  public:
   explicit DetectorStore(std::string data_dir) : data_dir_(std::move(data_dir)) {}
 
-  absl::Status Save(const tif::v1::Detector& detector, const FilterModel& model) const;
-  absl::Status Remove(const std::string& swarm, const std::string& agent) const;
+  absl::Status Save(const tif::v1::Detector& detector, const FilterModel& model) const override;
+  // OK when there is no file.
+  absl::Status Remove(const std::string& swarm, const std::string& agent) const override;
   // Reads every stored detector; a corrupt file is reported in `skipped`, never half-loaded.
   RestoreReport LoadAll() const;
 

@@ -124,25 +124,37 @@ class StreamReactor final
 }  // namespace
 
 absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& session) {
-  auto previous = core_->Model(session.header().swarm(), session.header().agent());
-  auto detector = core_->Fit(session);
-  if (!detector.ok() || !on_fitted_) return detector;
-  auto model = core_->Model(detector->swarm(), detector->agent());
-  if (!model.ok()) return model.status();
-  if (auto s = on_fitted_(*detector, *model); !s.ok()) {
-    // Keep what was serving before: the new model was never made durable.
-    if (previous.ok()) {
-      core_->Install(detector->swarm(), detector->agent(), *previous, 0.0).IgnoreError();
-    } else {
-      tif::v1::DeleteDetectorRequest del;
-      del.set_swarm(detector->swarm());
-      del.set_agent(detector->agent());
-      core_->DeleteDetector(del).IgnoreError();
+  auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
+  if (!fitted.ok()) return fitted.status();
+  absl::MutexLock lock(&commit_mu_);
+  if (persistence_ != nullptr) {
+    const tif::v1::Detector described =
+        DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds);
+    if (auto s = persistence_->Save(described, *fitted->model); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("the detector was fitted but could not be "
+                                                 "stored, so the previous one (if any) keeps "
+                                                 "serving: ", s.message()));
     }
-    return absl::Status(s.code(), absl::StrCat("the detector was fitted but not persisted, so it "
-                                               "is not served: ", s.message()));
   }
-  return detector;
+  return core_->Install(fitted->swarm, fitted->agent, std::move(fitted->model),
+                        fitted->fit_seconds);
+}
+
+absl::Status TrustGrpcService::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {
+  absl::MutexLock lock(&commit_mu_);
+  // Only a detector that exists is deleted; the NOT_FOUND / FAILED_PRECONDITION answers are the
+  // core's.
+  tif::v1::GetDetectorRequest get;
+  get.set_swarm(request.swarm());
+  get.set_agent(request.agent());
+  if (auto d = core_->GetDetector(get); !d.ok()) return d.status();
+  if (persistence_ != nullptr) {
+    if (auto s = persistence_->Remove(request.swarm(), request.agent()); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("the stored detector could not be removed, so "
+                                                 "it keeps serving: ", s.message()));
+    }
+  }
+  return core_->DeleteDetector(request);
 }
 
 grpc::ServerReadReactor<tif::v1::FitRequest>* TrustGrpcService::Fit(
@@ -197,7 +209,7 @@ grpc::ServerUnaryReactor* TrustGrpcService::DeleteDetector(
   if (auto s = auth_.Check(request->swarm(), Authorization(context)); !s.ok()) {
     return FinishStatus(context, s);
   }
-  return FinishStatus(context, core_->DeleteDetector(*request));
+  return FinishStatus(context, DeleteAndCommit(*request));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ResetAgent(grpc::CallbackServerContext* context,

@@ -7,6 +7,8 @@
 #include <functional>
 #include <memory>
 
+#include "absl/synchronization/mutex.h"
+
 #include "server/auth.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
@@ -14,17 +16,23 @@
 
 namespace tif::server {
 
-// Called after a successful fit, before Fit returns (persistence). A non-OK status fails the Fit
-// call; the detector is then removed again unless an older one existed, which is restored.
-using FitCommitHook = std::function<absl::Status(const tif::v1::Detector&,
-                                                 const std::shared_ptr<const FilterModel>&)>;
+// Where fitted detectors are made durable (server/detector_store.h). The service saves a fitted
+// model before it installs it, so a Fit that returns OK survives a crash and a model that could
+// not be saved is never served; it removes the file before it deletes the detector, so a deleted
+// detector does not come back at the next start.
+class DetectorPersistence {
+ public:
+  virtual ~DetectorPersistence() = default;
+  virtual absl::Status Save(const tif::v1::Detector& detector, const FilterModel& model) const = 0;
+  virtual absl::Status Remove(const std::string& swarm, const std::string& agent) const = 0;
+};
 
 class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
  public:
-  // Not owned; both must outlive the service.
-  TrustGrpcService(TrustCore* core, WorkPool* fit_pool, FitCommitHook on_fitted = {},
-                   AuthGate auth = {})
-      : core_(core), fit_pool_(fit_pool), on_fitted_(std::move(on_fitted)), auth_(std::move(auth)) {}
+  // Not owned; all must outlive the service. `persistence` may be null (in memory only).
+  TrustGrpcService(TrustCore* core, WorkPool* fit_pool,
+                   const DetectorPersistence* persistence = nullptr, AuthGate auth = {})
+      : core_(core), fit_pool_(fit_pool), persistence_(persistence), auth_(std::move(auth)) {}
 
   const AuthGate& auth() const { return auth_; }
 
@@ -51,14 +59,19 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
                                        const tif::v1::ResetAgentRequest* request,
                                        tif::v1::ResetAgentResponse* response) override;
 
-  // Runs a whole fit: the core's fit, then the commit hook. Used by the Fit reactor and REST.
+  // Runs a whole fit: the core's fit, saving, then installing. Used by the Fit reactor and REST.
   absl::StatusOr<tif::v1::Detector> FitAndCommit(FitSession& session);
+  // Removes the stored file, then the detector. Used by DeleteDetector and REST.
+  absl::Status DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request);
 
  private:
   TrustCore* core_;
   WorkPool* fit_pool_;
-  FitCommitHook on_fitted_;
+  const DetectorPersistence* persistence_;
   AuthGate auth_;
+  // Save + install (and remove + delete) of one agent must not interleave with another's on the
+  // same agent, or the file and the served model could come from different fits.
+  absl::Mutex commit_mu_;
 };
 
 }  // namespace tif::server

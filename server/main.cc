@@ -87,15 +87,12 @@ int main(int argc, char** argv) {
   }
   WorkPool fit_pool(absl::GetFlag(FLAGS_fit_threads), absl::GetFlag(FLAGS_max_queued_fits));
 
+  // A write past a file-size limit (or a full quota) must fail with EFBIG and be reported by
+  // Fit, not kill the server.
+  std::signal(SIGXFSZ, SIG_IGN);
   std::unique_ptr<DetectorStore> store;
   const std::string data_dir = absl::GetFlag(FLAGS_data_dir);
   if (!data_dir.empty()) store = std::make_unique<DetectorStore>(data_dir);
-  FitCommitHook commit;
-  if (store) {
-    commit = [&store](const tif::v1::Detector& d, const std::shared_ptr<const tif::FilterModel>& m) {
-      return store->Save(d, *m);
-    };
-  }
   AuthGate auth;
   std::unique_ptr<AuthPolicy> policy;
   if (!absl::GetFlag(FLAGS_auth_token_file).empty()) {
@@ -115,7 +112,7 @@ int main(int argc, char** argv) {
     auth.on_failure = [&metrics](const absl::Status& s) { metrics.AuthFailed(s); };
     std::printf("tif-server: bearer-token auth on, %d tokens\n", policy->num_tokens());
   }
-  TrustGrpcService service(&core, &fit_pool, commit, auth);
+  TrustGrpcService service(&core, &fit_pool, store.get(), auth);
 
   grpc::EnableDefaultHealthCheckService(true);
   if (absl::GetFlag(FLAGS_enable_reflection)) grpc::reflection::InitProtoReflectionServerBuilderPlugin();

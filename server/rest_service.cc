@@ -143,7 +143,7 @@ void RestServer::Route() {
     tif::v1::DeleteDetectorRequest r;
     r.set_swarm(req.matches[1]);
     r.set_agent(req.matches[2]);
-    Reply(res, core_->DeleteDetector(r), nullptr);
+    Reply(res, fits_->DeleteAndCommit(r), nullptr);
   });
   http_->Get(R"(/v1/swarms/([^/:]+)/agents)",
              [this](const httplib::Request& req, httplib::Response& res) {

@@ -207,7 +207,7 @@ void TrustCore::ObserveCount() const {
   if (observer_ != nullptr) observer_->OnDetectorCount(num_agents());
 }
 
-absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
+absl::StatusOr<TrustCore::FittedModel> TrustCore::FitModel(FitSession& session) const {
   if (auto s = session.Finish(); !s.ok()) return s;
   const auto started = std::chrono::steady_clock::now();
   auto model = FilterModel::Fit(session.baseline(), session.spec());
@@ -215,7 +215,30 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (observer_ != nullptr) observer_->OnFit(seconds);
-  return Install(session.header().swarm(), session.header().agent(), *std::move(model), seconds);
+  return FittedModel{session.header().swarm(), session.header().agent(), *std::move(model),
+                     seconds};
+}
+
+absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
+  auto fitted = FitModel(session);
+  if (!fitted.ok()) return fitted.status();
+  return Install(fitted->swarm, fitted->agent, std::move(fitted->model), fitted->fit_seconds);
+}
+
+tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& agent,
+                                const FilterModel& model, double fit_seconds) {
+  tif::v1::Detector d;
+  d.set_name(Name(swarm, agent));
+  d.set_swarm(swarm);
+  d.set_agent(agent);
+  *d.mutable_spec() = SpecToProto(model.spec());
+  d.set_baseline_vectors(model.trust_model().fit_rows());
+  d.set_calibration_vectors(model.trust_model().calibration_rows());
+  d.set_feature_dimension(model.extractor().dimension());
+  d.set_threshold(model.trust_model().threshold());
+  d.set_fit_seconds(fit_seconds);
+  d.set_senders_per_frame(model.num_senders());
+  return d;
 }
 
 absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
@@ -224,17 +247,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
                                                      double fit_seconds) {
   if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
-  tif::v1::Detector d;
-  d.set_name(Name(swarm, agent));
-  d.set_swarm(swarm);
-  d.set_agent(agent);
-  *d.mutable_spec() = SpecToProto(model->spec());
-  d.set_baseline_vectors(model->trust_model().fit_rows());
-  d.set_calibration_vectors(model->trust_model().calibration_rows());
-  d.set_feature_dimension(model->extractor().dimension());
-  d.set_threshold(model->trust_model().threshold());
-  d.set_fit_seconds(fit_seconds);
-  d.set_senders_per_frame(model->num_senders());
+  tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds);
   std::shared_ptr<Slot> slot;
   {
     absl::MutexLock lock(&mu_);

@@ -81,8 +81,18 @@ class TrustCore {
 
   const Limits& limits() const { return limits_; }
 
-  // Fits a filter from a finished session (CPU-heavy: call it off the RPC threads) and installs
-  // it, replacing the agent's previous model atomically. RESOURCE_EXHAUSTED past max_agents.
+  // A fitted model not yet installed (so it can be made durable first).
+  struct FittedModel {
+    std::string swarm;
+    std::string agent;
+    std::shared_ptr<const FilterModel> model;
+    double fit_seconds = 0;
+  };
+  // Fits a filter from a finished session (CPU-heavy: call it off the RPC threads) without
+  // installing it.
+  absl::StatusOr<FittedModel> FitModel(FitSession& session) const;
+  // FitModel, then Install: replaces the agent's previous model atomically.
+  // RESOURCE_EXHAUSTED past max_agents.
   absl::StatusOr<tif::v1::Detector> Fit(FitSession& session);
   // Installs an already fitted model (restore from disk). Same checks as Fit.
   absl::StatusOr<tif::v1::Detector> Install(const std::string& swarm, const std::string& agent,
@@ -132,6 +142,10 @@ class TrustCore {
 // INVALID_ARGUMENT unless `id` is 1..128 characters of [A-Za-z0-9_.-] (no path separators, so
 // ids are safe as file names). `field` names it in the message.
 absl::Status ValidateId(const std::string& id, const std::string& field);
+
+// The description of a fitted model (generation unset: Install assigns it).
+tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& agent,
+                                const FilterModel& model, double fit_seconds);
 
 // Conversions between the contract and the engine, with every default filled in.
 absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& spec);

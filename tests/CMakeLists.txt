@@ -48,3 +48,9 @@ add_test(NAME monitoring
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/monitoring_test.py
           ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/python)
 set_tests_properties(monitoring PROPERTIES TIMEOUT 300)
+
+tif_test(fault_test
+  SOURCES integration/crash_restart_test.cc
+  LIBS tif_client tif_server tif_proto tif_sim tif_models tif_common)
+target_compile_definitions(fault_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
+add_dependencies(fault_test tif-server)

@@ -66,7 +66,7 @@ class TrustServiceTest : public ::testing::Test {
     limits.max_baseline_vectors = 50'000;
     core_ = std::make_unique<TrustCore>(limits);
     pool_ = std::make_unique<WorkPool>(2, 8);
-    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get(), FitCommitHook{}, auth_);
+    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get(), nullptr, auth_);
     registry_ = std::make_shared<prometheus::Registry>();
     metrics_ = std::make_unique<ServiceMetrics>(registry_);
     core_->set_observer(metrics_.get());

@@ -34,9 +34,11 @@ class ServerProcess {
     posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_adddup2(&actions, out[1], STDERR_FILENO);
     posix_spawn_file_actions_addclose(&actions, out[0]);
+    // A short grace: with an idle client connection open, gRPC's shutdown waits for the whole
+    // grace period, which would make every Terminate() in the tests take 5 s.
     std::vector<std::string> args = {TIF_SERVER_BIN, "--host=127.0.0.1", "--grpc_port=0",
                                       "--http_port=0", "--metrics_port=0",
-                                      "--data_dir=" + data_dir};
+                                      "--data_dir=" + data_dir, "--shutdown_grace_s=1"};
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());

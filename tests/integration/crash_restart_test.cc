@@ -1,0 +1,360 @@
+// Faults of the tif-server process: kill -9 at random moments (also in the middle of fits), then
+// a restart on the same data dir; a data dir that stops accepting writes; a deleted detector
+// across restarts; a client riding out a restart.
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "common/file_io.h"
+#include "sim/compromise.h"
+#include "sim/swarm_env.h"
+#include "client/evaluation.h"
+#include "client/trust_client.h"
+#include "gmock/gmock.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "server/trust_core.h"
+#include "sim/baseline_recorder.h"
+#include "sim/mappo_policy.h"
+#include "tests/testing/server_process.h"
+#include "tif/v1/trust_service.grpc.pb.h"
+
+namespace tif {
+namespace {
+
+using ::testing::HasSubstr;
+using ::tif::testing::ServerProcess;
+
+// Shared recordings: a small baseline and a probe episode, from the committed policy.
+struct Recordings {
+  sim::SwarmBaseline baseline;
+  sim::SwarmBaseline probe;
+};
+
+const Recordings& GetRecordings() {
+  static const Recordings* r = [] {
+    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                             "/models/policy_3drones.tifp");
+    EXPECT_TRUE(policy.ok());
+    auto* out = new Recordings;
+    out->baseline = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 4100);
+    out->probe = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 1, 4200);
+    return out;
+  }();
+  return *r;
+}
+
+// Detector variants, so agents differ: the contamination sets the threshold.
+tif::v1::DetectorSpec Variant(int v) {
+  tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
+  spec.set_contamination(0.03 + 0.01 * v);
+  return spec;
+}
+constexpr int kVariants = 4;
+
+// Scores of the first 30 probe frames of drone 0, serialised: equal strings are bit-identical
+// scores. Empty when a call fails.
+std::string ProbeScores(tif::v1::TrustService::Stub& stub, const std::string& swarm,
+                        const std::string& agent) {
+  std::string out;
+  for (int t = 0; t < 30; ++t) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    tif::v1::ScoreRequest r;
+    r.set_swarm(swarm);
+    r.set_agent(agent);
+    *r.mutable_frame() = server::FrameToProto(GetRecordings().probe[0][0][t]);
+    tif::v1::ScoreResponse response;
+    if (!stub.Score(&ctx, r, &response).ok()) return "";
+    out += response.SerializeAsString();
+  }
+  return out;
+}
+
+std::unique_ptr<tif::v1::TrustService::Stub> StubFor(const ServerProcess& server) {
+  return tif::v1::TrustService::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+}
+
+// What each variant scores, from an in-process reference service (fitting is deterministic).
+const std::map<int, std::string>& ReferenceScores() {
+  static const auto* ref = [] {
+    auto* out = new std::map<int, std::string>;
+    client::EmbeddedServer embedded;
+    client::TrustClient c(embedded.address());
+    auto stub = tif::v1::TrustService::NewStub(
+        grpc::CreateChannel(embedded.address(), grpc::InsecureChannelCredentials()));
+    for (int v = 0; v < kVariants; ++v) {
+      EXPECT_TRUE(c.Fit("ref", "drone_0", Variant(v), GetRecordings().baseline[0]).ok());
+      (*out)[v] = ProbeScores(*stub, "ref", "drone_0");
+    }
+    return out;
+  }();
+  return *ref;
+}
+
+std::string TempDir(const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "/" + name + "_" + std::to_string(getpid());
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+// 24 cycles of: start the server on the data dir, check every detector whose Fit ever returned
+// OK is back with bit-identical scores, start fits of new and existing agents on 3 threads, and
+// kill -9 the server after a random delay (often while fits are in flight). A detector is lost
+// when its last OK fit is not served after the restart (or is served with other scores).
+TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
+  const std::string dir = TempDir("tif_crash");
+  const auto& reference = ReferenceScores();
+  std::mt19937 rng(7);
+  // agent -> variant of its last acknowledged fit; in-flight fits: agent -> variant attempted.
+  std::map<std::string, int> acknowledged;
+  std::map<std::string, int> unknown;  // agents whose last fit was cut: outcome not known
+  int cycles = 0, fits_ok = 0, fits_cut = 0, lost = 0, half_written = 0, checked = 0;
+  for (int cycle = 0; cycle < 24; ++cycle) {
+    ServerProcess server(dir);
+    ASSERT_GT(server.port(), 0) << server.output();
+    EXPECT_THAT(server.output(), HasSubstr("(0 skipped)")) << "a file was half-written";
+    if (server.output().find("(0 skipped)") == std::string::npos) ++half_written;
+    auto stub = StubFor(server);
+    for (const auto& [agent, variant] : acknowledged) {
+      ++checked;
+      if (ProbeScores(*stub, "crash", agent) != reference.at(variant)) {
+        ++lost;
+        ADD_FAILURE() << "cycle " << cycle << ": " << agent << " (variant " << variant
+                      << ") is not served as acknowledged";
+      }
+    }
+    // Fits on three threads; agents 0..7 so refits of existing agents happen too.
+    std::mutex mu;
+    std::map<std::string, int> attempted;
+    std::atomic<bool> stop{false};
+    std::vector<std::thread> fitters;
+    for (int t = 0; t < 3; ++t) {
+      const uint32_t seed = rng();
+      fitters.emplace_back([&, seed] {
+        std::mt19937 local(seed);
+        // No retries: a fit cut by the kill must report failure, not wait for the restart.
+        client::TrustClient c(server.address(), "", client::RetryPolicy{1});
+        while (!stop.load()) {
+          const std::string agent = absl::StrCat("drone_", local() % 8);
+          const int variant = static_cast<int>(local() % kVariants);
+          {
+            std::lock_guard<std::mutex> lock(mu);
+            if (attempted.count(agent)) continue;  // one fit per agent at a time
+            attempted[agent] = variant;
+          }
+          auto d = c.Fit("crash", agent, Variant(variant), GetRecordings().baseline[0]);
+          std::lock_guard<std::mutex> lock(mu);
+          attempted.erase(agent);
+          if (d.ok()) {
+            acknowledged[agent] = variant;
+            unknown.erase(agent);
+            ++fits_ok;
+          } else {
+            ++fits_cut;
+            // The outcome of a cut fit is unknown: the old or the new detector may serve.
+            acknowledged.erase(agent);
+            unknown[agent] = variant;
+          }
+        }
+      });
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50 + rng() % 400));
+    server.Kill();
+    stop = true;
+    for (auto& f : fitters) f.join();
+    ++cycles;
+    // Resolve unknown outcomes right away on a restart: the agent must be served with one of
+    // the variants it was ever fitted with or be absent, and its file must not be corrupt.
+    ServerProcess check(dir);
+    ASSERT_GT(check.port(), 0) << check.output();
+    auto check_stub = StubFor(check);
+    for (const auto& [agent, variant] : unknown) {
+      const std::string scores = ProbeScores(*check_stub, "crash", agent);
+      bool known = scores.empty();  // absent: never acknowledged, fine
+      for (const auto& [v, ref] : reference) known = known || scores == ref;
+      EXPECT_TRUE(known) << agent << " is served with scores of no fit";
+      // Whatever it is now is what a restart serves: adopt it as acknowledged.
+      if (!scores.empty()) {
+        for (const auto& [v, ref] : reference) {
+          if (scores == ref) acknowledged[agent] = v;
+        }
+      }
+    }
+    unknown.clear();
+    check.Kill();
+  }
+  std::printf("crash-restart: %d kill -9 cycles, %d fits acknowledged, %d cut by the kill, "
+              "%d detector checks after restarts, %d lost, %d half-written files\n",
+              cycles, fits_ok, fits_cut, checked, lost, half_written);
+  EXPECT_GE(cycles, 20);
+  EXPECT_GT(fits_ok, 20);
+  EXPECT_GT(fits_cut, 0) << "no fit was ever in flight at a kill: the test did not test that";
+  EXPECT_EQ(lost, 0);
+  std::filesystem::remove_all(dir);
+}
+
+// Starts a server whose writes to files fail with EFBIG, as on a full disk: RLIMIT_FSIZE is
+// inherited at spawn, so it is lowered around the spawn only.
+std::unique_ptr<ServerProcess> StartWithFullDisk(const std::string& dir) {
+  rlimit saved;
+  getrlimit(RLIMIT_FSIZE, &saved);
+  rlimit full = saved;
+  full.rlim_cur = 0;
+  setrlimit(RLIMIT_FSIZE, &full);
+  auto server = std::make_unique<ServerProcess>(dir);
+  setrlimit(RLIMIT_FSIZE, &saved);
+  return server;
+}
+
+// A Fit that cannot be stored fails, and the previous detector keeps serving (and is what a
+// restart restores); a new agent that cannot be stored is not served at all.
+TEST(StorageFaultTest, FullDiskOrUnwritableDirFailsTheFitAndKeepsTheOldDetector) {
+  const std::string dir = TempDir("tif_full_disk");
+  const auto& reference = ReferenceScores();
+  const auto& baseline = GetRecordings().baseline[0];
+  {
+    ServerProcess server(dir);
+    client::TrustClient c(server.address());
+    ASSERT_TRUE(c.Fit("disk", "drone_0", Variant(0), baseline).ok());
+    EXPECT_EQ(server.Terminate(), 0);
+  }
+  {
+    auto server = StartWithFullDisk(dir);
+    ASSERT_GT(server->port(), 0) << server->output();
+    client::TrustClient c(server->address(), "", client::RetryPolicy{1});
+    auto refit = c.Fit("disk", "drone_0", Variant(1), baseline);
+    ASSERT_FALSE(refit.ok());
+    EXPECT_EQ(refit.status().code(), absl::StatusCode::kResourceExhausted) << refit.status();
+    EXPECT_THAT(std::string(refit.status().message()), HasSubstr("previous one"));
+    auto fresh = c.Fit("disk", "drone_1", Variant(1), baseline);
+    ASSERT_FALSE(fresh.ok());
+    auto stub = StubFor(*server);
+    EXPECT_EQ(ProbeScores(*stub, "disk", "drone_0"), reference.at(0));  // the old one serves
+    EXPECT_EQ(ProbeScores(*stub, "disk", "drone_1"), "");               // never served
+    EXPECT_EQ(server->Terminate(), 0);
+  }
+  // The swarm's directory cannot hold files (a file is where the directory should be).
+  {
+    ServerProcess server(dir);
+    client::TrustClient c(server.address(), "", client::RetryPolicy{1});
+    ASSERT_TRUE(WriteFileAtomically(dir + "/swarms/blocked", "not a directory").ok());
+    auto blocked = c.Fit("blocked", "drone_0", Variant(0), baseline);
+    EXPECT_FALSE(blocked.ok());
+    auto stub = StubFor(server);
+    EXPECT_EQ(ProbeScores(*stub, "blocked", "drone_0"), "");
+    EXPECT_EQ(ProbeScores(*stub, "disk", "drone_0"), reference.at(0));
+    server.Kill();
+  }
+  {
+    ServerProcess server(dir);
+    EXPECT_THAT(server.output(), HasSubstr("restored 1 detectors"));
+    auto stub = StubFor(server);
+    EXPECT_EQ(ProbeScores(*stub, "disk", "drone_0"), reference.at(0));
+    EXPECT_EQ(server.Terminate(), 0);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// A deleted detector stays deleted across a restart (its file goes before it does).
+TEST(StorageFaultTest, DeletedDetectorsDoNotComeBack) {
+  const std::string dir = TempDir("tif_delete");
+  {
+    ServerProcess server(dir);
+    client::TrustClient c(server.address());
+    ASSERT_TRUE(c.Fit("del", "drone_0", Variant(0), GetRecordings().baseline[0]).ok());
+    ASSERT_TRUE(c.Fit("del", "drone_1", Variant(0), GetRecordings().baseline[1]).ok());
+    auto stub = StubFor(server);
+    grpc::ClientContext ctx;
+    tif::v1::DeleteDetectorRequest del;
+    del.set_swarm("del");
+    del.set_agent("drone_0");
+    tif::v1::DeleteDetectorResponse out;
+    ASSERT_TRUE(stub->DeleteDetector(&ctx, del, &out).ok());
+    server.Kill();
+  }
+  ServerProcess server(dir);
+  EXPECT_THAT(server.output(), HasSubstr("restored 1 detectors"));
+  auto stub = StubFor(server);
+  EXPECT_EQ(ProbeScores(*stub, "del", "drone_0"), "");
+  EXPECT_NE(ProbeScores(*stub, "del", "drone_1"), "");
+  std::filesystem::remove_all(dir);
+}
+
+// Kills the server at the 250th filter step of a closed-loop run and restarts it on the same
+// port 700 ms later; the client retries with backoff and the run finishes.
+class KillAtStep final : public sim::InboxFilter {
+ public:
+  KillAtStep(sim::InboxFilter* inner, int at, std::function<void()> kill)
+      : inner_(inner), at_(at), kill_(std::move(kill)) {}
+  absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override {
+    if (++calls_ == at_) kill_();
+    return inner_->Filter(step, inboxes);
+  }
+
+ private:
+  sim::InboxFilter* inner_;
+  int at_;
+  std::function<void()> kill_;
+  int calls_ = 0;
+};
+
+TEST(ReconnectTest, ClientRidesOutAServerRestart) {
+  const std::string dir = TempDir("tif_reconnect");
+  auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                           "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok());
+  auto server = std::make_unique<ServerProcess>(dir);
+  ASSERT_GT(server->port(), 0);
+  const int port = server->port();
+  client::TrustClient c(server->address());
+  const sim::SwarmConfig config;
+  for (int i = 0; i < config.num_agents; ++i) {
+    ASSERT_TRUE(c.Fit("rc", absl::StrCat("drone_", i), Variant(0), GetRecordings().baseline[i]).ok());
+  }
+  client::ServiceFilter service(&c, "rc");
+  std::thread restarter;
+  KillAtStep killer(&service, 250, [&] {
+    server->Kill();
+    restarter = std::thread([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(700));
+      server = std::make_unique<ServerProcess>(dir, std::vector<std::string>{
+                                                        absl::StrCat("--grpc_port=", port)});
+    });
+  });
+  sim::CompromiseSpec noise;
+  auto env = sim::SwarmEnv::Create(config, std::make_unique<sim::CompromisedChannel>(noise));
+  ASSERT_TRUE(env.ok());
+  (*env)->set_inbox_filter(&killer);
+  std::vector<Eigen::VectorXd> actions(config.num_agents);
+  int steps = 0;
+  for (int e = 0; e < 3; ++e) {
+    service.Reset();
+    auto obs = (*env)->Reset(900 + e);
+    ASSERT_TRUE(obs.ok());
+    for (int t = 0; t < config.max_steps; ++t) {
+      for (int i = 0; i < config.num_agents; ++i) actions[i] = (*policy).Act(i, (*obs)[i]);
+      auto step = (*env)->Step(actions);
+      ASSERT_TRUE(step.ok()) << "episode " << e << " step " << t << ": " << step.status();
+      *obs = std::move(step->observations);
+      ++steps;
+    }
+  }
+  if (restarter.joinable()) restarter.join();
+  EXPECT_EQ(steps, 3 * config.max_steps);
+  EXPECT_GT(c.retries(), 0);
+  std::printf("reconnect: the run finished after %d retries across the restart\n", c.retries());
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace tif
