@@ -30,6 +30,39 @@ void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageV
 
 }  // namespace
 
+namespace {
+
+// The configured limits on one frame (RESOURCE_EXHAUSTED) and sender ids that cannot be agent
+// indices (INVALID_ARGUMENT); the engine checks everything else about a frame.
+absl::Status CheckFrameLimits(const tif::v1::Frame& frame, const Limits& limits,
+                              const char* what) {
+  if (frame.messages_size() > limits.max_senders) {
+    return absl::ResourceExhaustedError(absl::StrCat(what, " has ", frame.messages_size(),
+                                                     " messages, the server's limit is ",
+                                                     limits.max_senders));
+  }
+  for (const auto& m : frame.messages()) {
+    if (m.sender() < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(what, " has a message from sender ", m.sender(),
+                       "; sender ids are agent indices, 0 or more"));
+    }
+    if (m.values_size() > limits.max_message_values) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          what, ": the message from sender ", m.sender(), " has ", m.values_size(),
+          " values, the server's limit is ", limits.max_message_values));
+    }
+  }
+  if (frame.own_size() > limits.max_message_values) {
+    return absl::ResourceExhaustedError(absl::StrCat(what, ": the own state has ",
+                                                     frame.own_size(), " values, the server's "
+                                                     "limit is ", limits.max_message_values));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status ValidateId(const std::string& id, const std::string& field) {
   if (id.empty() || id.size() > 128) {
     return absl::InvalidArgumentError(
@@ -139,13 +172,13 @@ absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
     const auto& h = request.header();
     if (auto s = ValidateId(h.swarm(), "header.swarm"); !s.ok()) return s;
     if (auto s = ValidateId(h.agent(), "header.agent"); !s.ok()) return s;
+    if (h.spec().schema().message_size() > limits_.max_message_values) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "spec.schema.message_size is ", h.spec().schema().message_size(),
+          ", the server's limit is ", limits_.max_message_values));
+    }
     auto spec = SpecFromProto(h.spec());
     if (!spec.ok()) return spec.status();
-    if (spec->schema.message_size > limits_.max_message_values) {
-      return absl::InvalidArgumentError(absl::StrCat("spec.schema.message_size is ",
-                                                     spec->schema.message_size, ", the limit is ",
-                                                     limits_.max_message_values));
-    }
     header_ = h;
     spec_ = *spec;
     has_header_ = true;
@@ -158,11 +191,7 @@ absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
     return absl::InvalidArgumentError("Fit stream must start with a header, got a frame first");
   }
   const auto& bf = request.frame();
-  if (bf.frame().messages_size() > limits_.max_senders) {
-    return absl::InvalidArgumentError(absl::StrCat("baseline frame has ",
-                                                   bf.frame().messages_size(),
-                                                   " messages, the limit is ", limits_.max_senders));
-  }
+  if (auto s = CheckFrameLimits(bf.frame(), limits_, "baseline frame"); !s.ok()) return s;
   vectors_ += bf.frame().messages_size();
   if (vectors_ > limits_.max_baseline_vectors) {
     return absl::ResourceExhaustedError(absl::StrCat(
@@ -294,18 +323,7 @@ absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::stri
 }
 
 absl::Status TrustCore::CheckFrame(const tif::v1::Frame& frame) const {
-  if (frame.messages_size() > limits_.max_senders) {
-    return absl::InvalidArgumentError(absl::StrCat("frame has ", frame.messages_size(),
-                                                   " messages, the limit is ", limits_.max_senders));
-  }
-  for (const auto& m : frame.messages()) {
-    if (m.values_size() > limits_.max_message_values) {
-      return absl::InvalidArgumentError(absl::StrCat("message from sender ", m.sender(), " has ",
-                                                     m.values_size(), " values, the limit is ",
-                                                     limits_.max_message_values));
-    }
-  }
-  return absl::OkStatus();
+  return CheckFrameLimits(frame, limits_, "frame");
 }
 
 absl::StatusOr<tif::v1::ScoreResponse> TrustCore::Score(const tif::v1::ScoreRequest& r) const {
@@ -343,7 +361,7 @@ absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterR
 absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
     const tif::v1::StreamFilterRequest& r) {
   if (r.frames_size() > limits_.max_frames_per_request) {
-    return absl::InvalidArgumentError(absl::StrCat("stream request has ", r.frames_size(),
+    return absl::ResourceExhaustedError(absl::StrCat("stream request has ", r.frames_size(),
                                                    " agent frames, the limit is ",
                                                    limits_.max_frames_per_request));
   }

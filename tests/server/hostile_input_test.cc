@@ -1,0 +1,489 @@
+// Malformed and hostile requests, table-driven, over gRPC and REST against one in-process server
+// with tight limits: every request gets its documented status, the server stays up, and a
+// control request gives byte for byte the answer it gave before the first hostile one.
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/trust_client.h"
+#include "gmock/gmock.h"
+#include "google/protobuf/util/json_util.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "server/grpc_service.h"
+#include "server/rest_service.h"
+#include "server/trust_core.h"
+#include "sim/baseline_recorder.h"
+#include "sim/mappo_policy.h"
+#include "tif/v1/trust_service.grpc.pb.h"
+// Last: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen headers included after it.
+#include "httplib.h"
+
+namespace tif::server {
+namespace {
+
+using Code = grpc::StatusCode;
+using tif::v1::FitRequest;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr int kMaxReceiveBytes = 1 << 20;
+
+const sim::SwarmBaseline& Baseline() {
+  static const auto* b = [] {
+    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                             "/models/policy_3drones.tifp");
+    EXPECT_TRUE(policy.ok());
+    return new sim::SwarmBaseline(*sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 5100));
+  }();
+  return *b;
+}
+
+tif::v1::Frame GoodFrame(int agent = 0, int episode = 0, int step = 0) {
+  return FrameToProto(Baseline()[agent][episode][step]);
+}
+
+FitRequest Header(const std::string& swarm, const std::string& agent,
+                  const tif::v1::DetectorSpec& spec = client::SwarmDetectorSpec()) {
+  FitRequest r;
+  r.mutable_header()->set_swarm(swarm);
+  r.mutable_header()->set_agent(agent);
+  *r.mutable_header()->mutable_spec() = spec;
+  return r;
+}
+
+FitRequest FrameRequest(uint32_t episode, const tif::v1::Frame& frame) {
+  FitRequest r;
+  r.mutable_frame()->set_episode(episode);
+  *r.mutable_frame()->mutable_frame() = frame;
+  return r;
+}
+
+// A whole valid baseline for agent 0, after `header`.
+std::vector<FitRequest> ValidFit(FitRequest header) {
+  std::vector<FitRequest> requests = {std::move(header)};
+  for (int e = 0; e < static_cast<int>(Baseline()[0].size()); ++e) {
+    for (const Frame& f : Baseline()[0][e]) requests.push_back(FrameRequest(e, FrameToProto(f)));
+  }
+  return requests;
+}
+
+tif::v1::DetectorSpec SpecWith(const std::function<void(tif::v1::DetectorSpec&)>& change) {
+  tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
+  change(spec);
+  return spec;
+}
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out);
+  return out;
+}
+
+class HostileInputTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    Limits limits;
+    limits.max_agents = 3;
+    limits.max_baseline_vectors = 20'000;
+    limits.max_message_values = 64;
+    limits.max_senders = 16;
+    limits.max_frames_per_request = 64;
+    core_ = new TrustCore(limits);
+    pool_ = new WorkPool(2, 8);
+    service_ = new TrustGrpcService(core_, pool_);
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_);
+    builder.SetMaxReceiveMessageSize(kMaxReceiveBytes);
+    server_ = builder.BuildAndStart().release();
+    channel_ = new std::shared_ptr<grpc::Channel>(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+    stub_ = tif::v1::TrustService::NewStub(*channel_).release();
+    RestOptions rest_options;
+    rest_options.max_body_bytes = kMaxReceiveBytes;
+    rest_ = new RestServer(core_, service_, rest_options);
+    auto rest_port = rest_->Start("127.0.0.1", 0);
+    ASSERT_TRUE(rest_port.ok());
+    rest_->set_serving(true);
+    http_ = new httplib::Client("127.0.0.1", *rest_port);
+    // Two fitted agents: drone_0 for the control request (Score never changes state), drone_1
+    // for stateful cases.
+    ASSERT_EQ(FitStream(ValidFit(Header("alpha", "drone_0"))).error_code(), Code::OK);
+    ASSERT_EQ(FitStream(ValidFit(Header("alpha", "drone_1"))).error_code(), Code::OK);
+    tif::v1::FilterResponse out;
+    ASSERT_EQ(FilterAt("drone_1", 0, &out).error_code(), Code::OK);
+    ASSERT_EQ(FilterAt("drone_1", 1, &out).error_code(), Code::OK);
+    control_ = new std::string(Control());
+    ASSERT_FALSE(control_->empty());
+  }
+  static void TearDownTestSuite() {
+    rest_->Stop();
+    server_->Shutdown();
+  }
+
+  static grpc::Status FitStream(const std::vector<FitRequest>& requests) {
+    grpc::ClientContext ctx;
+    tif::v1::Detector out;
+    auto writer = stub_->Fit(&ctx, &out);
+    for (const auto& r : requests) {
+      if (!writer->Write(r)) break;
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  }
+  static grpc::Status FilterAt(const std::string& agent, int step, tif::v1::FilterResponse* out) {
+    grpc::ClientContext ctx;
+    tif::v1::FilterRequest r;
+    r.set_swarm("alpha");
+    r.set_agent(agent);
+    *r.mutable_frame() = GoodFrame(1, 0, step);
+    r.mutable_frame()->set_step(step);
+    return stub_->Filter(&ctx, r, out);
+  }
+  static grpc::Status ScoreFrame(const std::string& swarm, const std::string& agent,
+                                 const tif::v1::Frame& frame) {
+    grpc::ClientContext ctx;
+    tif::v1::ScoreRequest r;
+    r.set_swarm(swarm);
+    r.set_agent(agent);
+    *r.mutable_frame() = frame;
+    tif::v1::ScoreResponse out;
+    return stub_->Score(&ctx, r, &out);
+  }
+  // The control answer: drone_0's scores of three fixed frames, serialised.
+  static std::string Control() {
+    std::string out;
+    for (int t = 0; t < 3; ++t) {
+      grpc::ClientContext ctx;
+      tif::v1::ScoreRequest r;
+      r.set_swarm("alpha");
+      r.set_agent("drone_0");
+      *r.mutable_frame() = GoodFrame(0, 1, t);
+      tif::v1::ScoreResponse response;
+      if (!stub_->Score(&ctx, r, &response).ok()) return "";
+      out += response.SerializeAsString();
+    }
+    return out;
+  }
+
+  static TrustCore* core_;
+  static WorkPool* pool_;
+  static TrustGrpcService* service_;
+  static grpc::Server* server_;
+  static std::shared_ptr<grpc::Channel>* channel_;
+  static tif::v1::TrustService::Stub* stub_;
+  static RestServer* rest_;
+  static httplib::Client* http_;
+  static std::string* control_;
+};
+
+TrustCore* HostileInputTest::core_;
+WorkPool* HostileInputTest::pool_;
+TrustGrpcService* HostileInputTest::service_;
+grpc::Server* HostileInputTest::server_;
+std::shared_ptr<grpc::Channel>* HostileInputTest::channel_;
+tif::v1::TrustService::Stub* HostileInputTest::stub_;
+RestServer* HostileInputTest::rest_;
+httplib::Client* HostileInputTest::http_;
+std::string* HostileInputTest::control_;
+
+struct GrpcCase {
+  std::string name;
+  Code expected;
+  std::function<grpc::Status()> call;
+};
+
+TEST_F(HostileInputTest, GrpcRequestsGetTheirDocumentedCodes) {
+  auto fit_with = [](std::vector<FitRequest> r) { return [r] { return FitStream(r); }; };
+  auto bad_spec = [&](std::function<void(tif::v1::DetectorSpec&)> change) {
+    return fit_with(ValidFit(Header("alpha", "drone_9", SpecWith(change))));
+  };
+  auto bad_frame = [&](std::function<void(tif::v1::Frame&)> change) {
+    std::vector<FitRequest> r = ValidFit(Header("alpha", "drone_9"));
+    change(*r[5].mutable_frame()->mutable_frame());
+    return fit_with(r);
+  };
+  auto score_with = [](std::function<void(tif::v1::Frame&)> change) {
+    return [change] {
+      tif::v1::Frame f = GoodFrame();
+      change(f);
+      return ScoreFrame("alpha", "drone_0", f);
+    };
+  };
+  const std::string long_id(10'000, 'a');
+  const std::vector<GrpcCase> cases = {
+      {"fit: a frame before the header", Code::INVALID_ARGUMENT,
+       fit_with({FrameRequest(0, GoodFrame()), Header("alpha", "drone_9")})},
+      {"fit: two headers", Code::INVALID_ARGUMENT,
+       fit_with({Header("alpha", "drone_9"), Header("alpha", "drone_9")})},
+      {"fit: a header and no baseline", Code::INVALID_ARGUMENT, fit_with({Header("alpha", "drone_9")})},
+      {"fit: empty stream", Code::INVALID_ARGUMENT, fit_with({})},
+      {"fit: empty swarm id", Code::INVALID_ARGUMENT, fit_with(ValidFit(Header("", "drone_9")))},
+      {"fit: path traversal in the swarm", Code::INVALID_ARGUMENT,
+       fit_with(ValidFit(Header("../../etc", "drone_9")))},
+      {"fit: swarm '..'", Code::INVALID_ARGUMENT, fit_with(ValidFit(Header("..", "drone_9")))},
+      {"fit: a slash in the agent", Code::INVALID_ARGUMENT,
+       fit_with(ValidFit(Header("alpha", "a/b")))},
+      {"fit: a 10,000-character agent id", Code::INVALID_ARGUMENT,
+       fit_with(ValidFit(Header("alpha", long_id)))},
+      {"fit: unknown detector kind", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_kind("svm"); })},
+      {"fit: unknown feature configuration", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_feature_configuration("everything"); })},
+      {"fit: contamination 0.9", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_contamination(0.9); })},
+      {"fit: contamination NaN", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_contamination(kNaN); })},
+      {"fit: negative n_neighbors", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_n_neighbors(-3); })},
+      {"fit: message_size 0", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.mutable_schema()->set_message_size(0); })},
+      {"fit: a huge message dimension", Code::RESOURCE_EXHAUSTED,
+       bad_spec([](auto& s) { s.mutable_schema()->set_message_size(1'000'000); })},
+      {"fit: velocity block past the message", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.mutable_schema()->set_velocity_offset(3); })},
+      {"fit: negative time step", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.mutable_schema()->set_dt(-0.1); })},
+      {"fit: unknown temporal reference", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_temporal_reference("future"); })},
+      {"fit: unknown recovery", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_recovery("magic"); })},
+      {"fit: calibration fraction 1", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_calibration_fraction(1.0); })},
+      {"fit: NaN in a baseline message", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { f.mutable_messages(0)->set_values(0, kNaN); })},
+      {"fit: Inf in the own state", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { f.set_own(1, kInf); })},
+      {"fit: a message of the wrong size", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { f.mutable_messages(0)->add_values(1.0); })},
+      {"fit: a duplicate step", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { f.set_step(f.step() - 1); })},
+      {"fit: steps out of order", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { f.set_step(1); })},
+      {"fit: a duplicate sender in a frame", Code::INVALID_ARGUMENT,
+       bad_frame([](auto& f) { *f.add_messages() = f.messages(0); })},
+      {"fit: more senders than max_senders", Code::RESOURCE_EXHAUSTED,
+       bad_frame([](auto& f) {
+         for (int s = 10; s < 30; ++s) {
+           auto* m = f.add_messages();
+           *m = f.messages(0);
+           m->set_sender(s);
+         }
+       })},
+      {"fit: a baseline past max_baseline_vectors", Code::RESOURCE_EXHAUSTED, [] {
+         std::vector<FitRequest> r = {Header("alpha", "drone_9")};
+         for (int e = 0; e < 60; ++e) {
+           for (const Frame& f : Baseline()[0][e % 6]) r.push_back(FrameRequest(e, FrameToProto(f)));
+         }
+         return FitStream(r);
+       }},
+      {"fit: one frame, fewer vectors than neighbours", Code::INVALID_ARGUMENT,
+       fit_with({Header("alpha", "drone_9"), FrameRequest(0, GoodFrame())})},
+      {"fit: a request past the message size limit", Code::RESOURCE_EXHAUSTED, [] {
+         FitRequest big = Header("alpha", "drone_9");
+         big.mutable_header()->set_agent(std::string(kMaxReceiveBytes + 10, 'x'));
+         return FitStream({big});
+       }},
+      {"fit: past max_agents", Code::RESOURCE_EXHAUSTED, [] {
+         // The third agent fits (limit 3); the fourth does not.
+         if (FitStream(ValidFit(Header("alpha", "drone_2"))).error_code() != Code::OK) {
+           return grpc::Status(Code::INTERNAL, "the setup fit failed");
+         }
+         return FitStream(ValidFit(Header("alpha", "drone_3")));
+       }},
+      {"score: unknown agent", Code::NOT_FOUND,
+       [] { return ScoreFrame("alpha", "nobody", GoodFrame()); }},
+      {"score: unknown swarm", Code::NOT_FOUND,
+       [] { return ScoreFrame("beta", "drone_0", GoodFrame()); }},
+      {"score: an invalid swarm id", Code::INVALID_ARGUMENT,
+       [] { return ScoreFrame("bad id!", "drone_0", GoodFrame()); }},
+      {"score: NaN in a message", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.mutable_messages(0)->set_values(2, kNaN); })},
+      {"score: -Inf in a message", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.mutable_messages(1)->set_values(0, -kInf); })},
+      {"score: a message of the wrong size", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.mutable_messages(0)->clear_values(); })},
+      {"score: a duplicate sender", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.mutable_messages(1)->set_sender(f.messages(0).sender()); })},
+      {"score: a negative sender", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.mutable_messages(0)->set_sender(-1); })},
+      {"score: own state of the wrong size", Code::INVALID_ARGUMENT,
+       score_with([](auto& f) { f.add_own(0.0); })},
+      {"score: more senders than max_senders", Code::RESOURCE_EXHAUSTED, score_with([](auto& f) {
+         for (int s = 10; s < 30; ++s) {
+           auto* m = f.add_messages();
+           *m = f.messages(0);
+           m->set_sender(s);
+         }
+       })},
+      {"filter: the same step again", Code::FAILED_PRECONDITION,
+       [] {
+         tif::v1::FilterResponse out;
+         return FilterAt("drone_1", 1, &out);
+       }},
+      {"filter: an earlier step", Code::FAILED_PRECONDITION,
+       [] {
+         tif::v1::FilterResponse out;
+         return FilterAt("drone_1", 0, &out);
+       }},
+      {"stream: no swarm", Code::INVALID_ARGUMENT,
+       [] {
+         grpc::ClientContext ctx;
+         auto stream = stub_->StreamFilter(&ctx);
+         tif::v1::StreamFilterRequest r;
+         auto* f = r.add_frames();
+         f->set_agent("drone_0");
+         *f->mutable_frame() = GoodFrame();
+         stream->Write(r);
+         stream->WritesDone();
+         tif::v1::StreamFilterResponse out;
+         while (stream->Read(&out)) {
+         }
+         return stream->Finish();
+       }},
+      {"stream: more agent frames than max_frames_per_request", Code::RESOURCE_EXHAUSTED,
+       [] {
+         grpc::ClientContext ctx;
+         auto stream = stub_->StreamFilter(&ctx);
+         tif::v1::StreamFilterRequest r;
+         r.set_swarm("alpha");
+         for (int i = 0; i < 100; ++i) {
+           auto* f = r.add_frames();
+           f->set_agent("drone_0");
+           *f->mutable_frame() = GoodFrame();
+         }
+         r.set_score_only(true);
+         stream->Write(r);
+         stream->WritesDone();
+         tif::v1::StreamFilterResponse out;
+         while (stream->Read(&out)) {
+         }
+         return stream->Finish();
+       }},
+      {"get: a slash in the agent", Code::INVALID_ARGUMENT,
+       [] {
+         grpc::ClientContext ctx;
+         tif::v1::GetDetectorRequest r;
+         r.set_swarm("alpha");
+         r.set_agent("../drone_0");
+         tif::v1::Detector out;
+         return stub_->GetDetector(&ctx, r, &out);
+       }},
+      {"delete: unknown agent", Code::NOT_FOUND,
+       [] {
+         grpc::ClientContext ctx;
+         tif::v1::DeleteDetectorRequest r;
+         r.set_swarm("alpha");
+         r.set_agent("nobody");
+         tif::v1::DeleteDetectorResponse out;
+         return stub_->DeleteDetector(&ctx, r, &out);
+       }},
+      {"list: an invalid swarm id", Code::INVALID_ARGUMENT,
+       [] {
+         grpc::ClientContext ctx;
+         tif::v1::ListDetectorsRequest r;
+         r.set_swarm(std::string(300, 'z'));
+         tif::v1::ListDetectorsResponse out;
+         return stub_->ListDetectors(&ctx, r, &out);
+       }},
+  };
+  ASSERT_GE(cases.size(), 30u);
+  for (const auto& c : cases) {
+    const grpc::Status s = c.call();
+    EXPECT_EQ(s.error_code(), c.expected) << c.name << ": " << s.error_message();
+    EXPECT_FALSE(s.error_message().empty()) << c.name << ": an error must say what was wrong";
+    EXPECT_LT(s.error_message().size(), 2000u) << c.name << ": echoes the hostile input back";
+    EXPECT_EQ(Control(), *control_) << "after " << c.name;
+  }
+  std::printf("%zu hostile gRPC requests, each with its code; the control answer never changed\n",
+              cases.size());
+}
+
+struct RestCase {
+  std::string name;
+  int expected;
+  std::function<httplib::Result()> call;
+};
+
+TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
+  auto post = [](std::string path, std::string body) {
+    return [path, body] { return http_->Post(path, body, "application/json"); };
+  };
+  const std::string score = "/v1/swarms/alpha/agents/drone_0:score";
+  tif::v1::ScoreRequest good;
+  *good.mutable_frame() = GoodFrame();
+  const std::string good_json = Json(good);
+  std::string nested(20'000, '[');
+  nested += std::string(20'000, ']');
+  const std::vector<RestCase> cases = {
+      {"not JSON", 400, post(score, "{not json")},
+      {"empty body", 400, post(score, "")},
+      {"a JSON array", 400, post(score, "[1, 2, 3]")},
+      {"deeply nested arrays", 400, post(score, nested)},
+      {"an unknown field", 400, post(score, R"({"frame": {"step": 1}, "bogus": 3})")},
+      {"a string where a number goes", 400, post(score, R"({"frame": {"step": "soon"}})")},
+      {"an object where a list goes", 400, post(score, R"({"frame": {"own": {"x": 1}}})")},
+      {"a number too large for a double", 400,
+       post(score, R"({"frame": {"step": 1, "own": [1e400, 0, 0, 0]}})")},
+      {"NaN spelled as a JSON string", 400,
+       post(score, R"({"frame": {"step": 1, "own": ["NaN", 0, 0, 0]}})")},
+      {"a step past int64", 400, post(score, R"({"frame": {"step": "99999999999999999999"}})")},
+      {"a body naming another swarm", 400, post(score, R"({"swarm": "beta", "frame": {}})")},
+      {"unknown agent", 404, post("/v1/swarms/alpha/agents/nobody:score", good_json)},
+      // httplib decodes %2F before routing, so the path matches no route.
+      {"path traversal, encoded", 404,
+       post("/v1/swarms/..%2F..%2Fetc/agents/drone_0:score", good_json)},
+      {"swarm '..' in the path", 400, post("/v1/swarms/../agents/drone_0:score", good_json)},
+      {"a 10,000-character agent id", 414,
+       post("/v1/swarms/alpha/agents/" + std::string(10'000, 'a') + ":score", good_json)},
+      {"a body past the size limit", 413,
+       post(score, "{\"frame\": {\"own\": [" + std::string(kMaxReceiveBytes, '1') + "]}}")},
+      {"unknown route", 404, [] { return http_->Get("/v2/nothing"); }},
+      {"unknown verb", 404, post("/v1/swarms/alpha/agents/drone_0:explode", good_json)},
+      {"GET on a POST route", 404, [] { return http_->Get("/v1/swarms/alpha/agents/drone_0:score"); }},
+      {"fit: no frames", 400,
+       post("/v1/swarms/alpha/agents/drone_8:fit",
+            Json([] {
+              tif::v1::FitBatch b;
+              *b.mutable_spec() = client::SwarmDetectorSpec();
+              return b;
+            }()))},
+      {"fit: wrong type in the spec", 400,
+       post("/v1/swarms/alpha/agents/drone_8:fit", R"({"spec": {"contamination": "high"}})")},
+      {"fit: NaN contamination", 400,
+       post("/v1/swarms/alpha/agents/drone_8:fit", R"({"spec": {"contamination": "NaN"}})")},
+      {"streamStep: frames of the wrong type", 400,
+       post("/v1/swarms/alpha:streamStep", R"({"frames": "drone_0"})")},
+      {"streamStep: an unknown agent", 404,
+       post("/v1/swarms/alpha:streamStep",
+            R"({"scoreOnly": true, "frames": [{"agent": "nobody", "frame": {"step": 0}}]})")},
+      {"delete: unknown agent", 404, [] { return http_->Delete("/v1/swarms/alpha/agents/nobody"); }},
+      // FAILED_PRECONDITION maps to 400, as in Google's HTTP mapping of gRPC codes.
+      {"filter: the same step again", 400,
+       post("/v1/swarms/alpha/agents/drone_1:filter", [] {
+         tif::v1::FilterRequest r;
+         *r.mutable_frame() = GoodFrame(1, 0, 1);
+         return Json(r);
+       }())},
+  };
+  ASSERT_GE(cases.size(), 20u);
+  for (const auto& c : cases) {
+    auto res = c.call();
+    ASSERT_TRUE(res) << c.name << ": no answer (" << httplib::to_string(res.error()) << ")";
+    EXPECT_EQ(res->status, c.expected) << c.name << ": " << res->body.substr(0, 300);
+    EXPECT_LT(res->body.size(), 2000u) << c.name << ": echoes the hostile input back";
+    EXPECT_EQ(Control(), *control_) << "after " << c.name;
+    auto health = http_->Get("/healthz");
+    ASSERT_TRUE(health) << "after " << c.name;
+    EXPECT_EQ(health->status, 200) << "after " << c.name;
+  }
+  std::printf("%zu hostile REST requests, each with its status; the control answer never changed\n",
+              cases.size());
+}
+
+}  // namespace
+}  // namespace tif::server
