@@ -12,6 +12,30 @@ std::string Authorization(const grpc::CallbackServerContext* context) {
   return it == md.end() ? std::string() : std::string(it->second.data(), it->second.size());
 }
 
+// Who a stream belongs to, for the per-client quota: the credential if any, else the IP.
+std::string ClientOf(const grpc::CallbackServerContext* context) {
+  const std::string authorization = Authorization(context);
+  if (!authorization.empty()) return "token:" + authorization;
+  std::string peer = context->peer();  // "ipv4:127.0.0.1:5555", "ipv6:[::1]:5555"
+  const size_t colon = peer.rfind(':');
+  return colon == std::string::npos ? peer : peer.substr(0, colon);
+}
+
+// Refuses a stream past the client's quota: a reactor that finishes at once.
+template <typename Reactor>
+Reactor* Refused(int limit) {
+  class Refusal final : public Reactor {
+   public:
+    explicit Refusal(int limit) {
+      this->Finish(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                absl::StrCat("this client already has ", limit,
+                                             " open streams (the server's limit); close one first")));
+    }
+    void OnDone() override { delete this; }
+  };
+  return new Refusal(limit);
+}
+
 template <typename Response, typename Result>
 grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
                                       absl::StatusOr<Result> result, Response* response) {
@@ -31,8 +55,11 @@ grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
 class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
  public:
   FitReactor(TrustGrpcService* service, TrustCore* core, WorkPool* pool,
-             tif::v1::Detector* response, std::string authorization)
-      : service_(service),
+             tif::v1::Detector* response, std::string authorization, StreamQuota* quota,
+             std::string client)
+      : quota_(quota),
+        client_(std::move(client)),
+        service_(service),
         session_(core->limits()),
         pool_(pool),
         response_(response),
@@ -66,9 +93,14 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
     StartRead(&request_);
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    quota_->Release(client_);
+    delete this;
+  }
 
  private:
+  StreamQuota* quota_;
+  std::string client_;
   TrustGrpcService* service_;
   FitSession session_;
   WorkPool* pool_;
@@ -80,8 +112,13 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
 class StreamReactor final
     : public grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse> {
  public:
-  StreamReactor(TrustCore* core, const AuthGate* auth, std::string authorization)
-      : core_(core), auth_(auth), authorization_(std::move(authorization)) {
+  StreamReactor(TrustCore* core, const AuthGate* auth, std::string authorization,
+                StreamQuota* quota, std::string client)
+      : quota_(quota),
+        client_(std::move(client)),
+        core_(core),
+        auth_(auth),
+        authorization_(std::move(authorization)) {
     StartRead(&request_);
   }
 
@@ -111,9 +148,14 @@ class StreamReactor final
     StartRead(&request_);
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    quota_->Release(client_);
+    delete this;
+  }
 
  private:
+  StreamQuota* quota_;
+  std::string client_;
   TrustCore* core_;
   const AuthGate* auth_;
   std::string authorization_;
@@ -122,6 +164,23 @@ class StreamReactor final
 };
 
 }  // namespace
+
+bool StreamQuota::Acquire(const std::string& client) {
+  absl::MutexLock lock(&mu_);
+  int& open = open_[client];
+  if (max_ > 0 && open >= max_) {
+    if (open == 0) open_.erase(client);
+    return false;
+  }
+  ++open;
+  return true;
+}
+
+void StreamQuota::Release(const std::string& client) {
+  absl::MutexLock lock(&mu_);
+  auto it = open_.find(client);
+  if (it != open_.end() && --it->second <= 0) open_.erase(it);
+}
 
 absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& session) {
   auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
@@ -159,7 +218,12 @@ absl::Status TrustGrpcService::DeleteAndCommit(const tif::v1::DeleteDetectorRequ
 
 grpc::ServerReadReactor<tif::v1::FitRequest>* TrustGrpcService::Fit(
     grpc::CallbackServerContext* context, tif::v1::Detector* response) {
-  return new FitReactor(this, core_, fit_pool_, response, Authorization(context));
+  std::string client = ClientOf(context);
+  if (!streams_.Acquire(client)) {
+    return Refused<grpc::ServerReadReactor<tif::v1::FitRequest>>(streams_.max_per_client());
+  }
+  return new FitReactor(this, core_, fit_pool_, response, Authorization(context), &streams_,
+                        std::move(client));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Score(grpc::CallbackServerContext* context,
@@ -182,7 +246,13 @@ grpc::ServerUnaryReactor* TrustGrpcService::Filter(grpc::CallbackServerContext* 
 
 grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse>*
 TrustGrpcService::StreamFilter(grpc::CallbackServerContext* context) {
-  return new StreamReactor(core_, &auth_, Authorization(context));
+  std::string client = ClientOf(context);
+  if (!streams_.Acquire(client)) {
+    return Refused<grpc::ServerBidiReactor<tif::v1::StreamFilterRequest,
+                                           tif::v1::StreamFilterResponse>>(
+        streams_.max_per_client());
+  }
+  return new StreamReactor(core_, &auth_, Authorization(context), &streams_, std::move(client));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::GetDetector(

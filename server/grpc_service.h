@@ -5,7 +5,9 @@
 #define TIF_SERVER_GRPC_SERVICE_H_
 
 #include <functional>
+#include <map>
 #include <memory>
+#include <string>
 
 #include "absl/synchronization/mutex.h"
 
@@ -27,12 +29,34 @@ class DetectorPersistence {
   virtual absl::Status Remove(const std::string& swarm, const std::string& agent) const = 0;
 };
 
+// Open streams (Fit and StreamFilter) per client, so one client cannot hold every reactor. A
+// client is its bearer token when it sends one (behind a proxy every client has the proxy's
+// address), else its IP address. Thread-safe.
+class StreamQuota {
+ public:
+  explicit StreamQuota(int max_per_client) : max_(max_per_client) {}
+  // False when the client already has max_per_client open streams (0: no limit).
+  bool Acquire(const std::string& client);
+  void Release(const std::string& client);
+  int max_per_client() const { return max_; }
+
+ private:
+  const int max_;
+  absl::Mutex mu_;
+  std::map<std::string, int> open_ ABSL_GUARDED_BY(mu_);
+};
+
 class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
  public:
   // Not owned; all must outlive the service. `persistence` may be null (in memory only).
   TrustGrpcService(TrustCore* core, WorkPool* fit_pool,
-                   const DetectorPersistence* persistence = nullptr, AuthGate auth = {})
-      : core_(core), fit_pool_(fit_pool), persistence_(persistence), auth_(std::move(auth)) {}
+                   const DetectorPersistence* persistence = nullptr, AuthGate auth = {},
+                   int max_streams_per_client = 64)
+      : core_(core),
+        fit_pool_(fit_pool),
+        persistence_(persistence),
+        auth_(std::move(auth)),
+        streams_(max_streams_per_client) {}
 
   const AuthGate& auth() const { return auth_; }
 
@@ -69,6 +93,7 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
   WorkPool* fit_pool_;
   const DetectorPersistence* persistence_;
   AuthGate auth_;
+  StreamQuota streams_;
   // Save + install (and remove + delete) of one agent must not interleave with another's on the
   // same agent, or the file and the served model could come from different fits.
   absl::Mutex commit_mu_;

@@ -49,6 +49,8 @@ ABSL_FLAG(std::string, auth_token_file, "",
 ABSL_FLAG(std::string, tls_cert, "", "PEM server certificate: gRPC and REST speak TLS only");
 ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert");
 ABSL_FLAG(std::string, tls_client_ca, "", "PEM CA: require client certificates (mutual TLS)");
+ABSL_FLAG(int, max_streams_per_client, 64,
+          "open Fit and StreamFilter streams per client (bearer token, else IP); 0: no limit");
 ABSL_FLAG(bool, enable_reflection, false, "serve gRPC server reflection");
 ABSL_FLAG(double, shutdown_grace_s, 5.0, "seconds in-flight calls get on shutdown");
 
@@ -112,7 +114,8 @@ int main(int argc, char** argv) {
     auth.on_failure = [&metrics](const absl::Status& s) { metrics.AuthFailed(s); };
     std::printf("tif-server: bearer-token auth on, %d tokens\n", policy->num_tokens());
   }
-  TrustGrpcService service(&core, &fit_pool, store.get(), auth);
+  TrustGrpcService service(&core, &fit_pool, store.get(), auth,
+                           absl::GetFlag(FLAGS_max_streams_per_client));
 
   grpc::EnableDefaultHealthCheckService(true);
   if (absl::GetFlag(FLAGS_enable_reflection)) grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -4,6 +4,7 @@
 #include <functional>
 #include <limits>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -483,6 +484,59 @@ TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
   }
   std::printf("%zu hostile REST requests, each with its status; the control answer never changed\n",
               cases.size());
+}
+
+// One client may hold at most max_streams_per_client open streams; closing one frees a place,
+// and other clients (another token) are not affected.
+TEST(StreamQuotaTest, StreamsPerClientAreLimited) {
+  TrustCore core;
+  WorkPool pool(1, 4);
+  TrustGrpcService service(&core, &pool, nullptr, AuthGate{}, /*max_streams_per_client=*/2);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  auto server = builder.BuildAndStart();
+  auto stub = tif::v1::TrustService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  struct Open {
+    grpc::ClientContext ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<tif::v1::StreamFilterRequest,
+                                             tif::v1::StreamFilterResponse>> stream;
+  };
+  // A stream is open on the server once it answered a request (an empty one: no frames).
+  auto open = [&](const std::string& token) {
+    auto o = std::make_unique<Open>();
+    if (!token.empty()) o->ctx.AddMetadata("authorization", "Bearer " + token);
+    o->stream = stub->StreamFilter(&o->ctx);
+    tif::v1::StreamFilterRequest r;
+    r.set_swarm("alpha");
+    tif::v1::StreamFilterResponse out;
+    const bool answered = o->stream->Write(r) && o->stream->Read(&out);
+    return std::make_pair(std::move(o), answered);
+  };
+  auto first = open("");
+  auto second = open("");
+  ASSERT_TRUE(first.second && second.second);
+  auto third = open("");
+  EXPECT_FALSE(third.second);
+  const grpc::Status refused = third.first->stream->Finish();
+  EXPECT_EQ(refused.error_code(), Code::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(refused.error_message(), ::testing::HasSubstr("2 open streams"));
+  // Nothing to do with another client's streams (no auth here, so tokens only name clients).
+  auto other = open("another-client-token-123");
+  EXPECT_TRUE(other.second);
+  // Closing one frees its place.
+  first.first->stream->WritesDone();
+  EXPECT_TRUE(first.first->stream->Finish().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // OnDone runs after Finish
+  auto again = open("");
+  EXPECT_TRUE(again.second);
+  for (auto* o : {second.first.get(), other.first.get(), again.first.get()}) {
+    o->stream->WritesDone();
+    o->stream->Finish();
+  }
+  server->Shutdown();
 }
 
 }  // namespace
