@@ -9,3 +9,7 @@ target_link_libraries(detector_bench PRIVATE tif_models tif_common benchmark::be
 add_executable(service_bench service_bench.cc)
 target_link_libraries(service_bench PRIVATE tif_client tif_server tif_sim tif_health_proto absl::flags
   absl::flags_parse)
+
+add_executable(load_tool load_tool.cc)
+target_link_libraries(load_tool PRIVATE tif_client tif_server tif_sim tif_common absl::flags
+  absl::flags_parse)

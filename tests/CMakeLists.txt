@@ -54,3 +54,11 @@ tif_test(fault_test
   LIBS tif_client tif_server tif_proto tif_sim tif_models tif_common)
 target_compile_definitions(fault_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
 add_dependencies(fault_test tif-server)
+
+# The soak: 16 concurrent clients (a filter stream and a unary caller each) for 50 s after a
+# 10 s warm-up against a spawned tif-server; fails on any error or on memory growth past 10%.
+add_test(NAME soak
+  COMMAND $<TARGET_FILE:load_tool> --spawn $<TARGET_FILE:tif-server> --clients 16
+          --agents_per_client 4 --warmup_s 10 --duration_s 50 --max_rss_growth 0.10
+          --policy ${PROJECT_SOURCE_DIR}/models/policy_3drones.tifp)
+set_tests_properties(soak PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
