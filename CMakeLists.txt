@@ -29,3 +29,8 @@ add_subdirectory(server)
 add_subdirectory(client)
 add_subdirectory(bench)
 add_subdirectory(tests)
+
+option(TIF_FUZZ "build the libFuzzer targets (clang; see scripts/fuzz)" OFF)
+if(TIF_FUZZ)
+  add_subdirectory(fuzz)
+endif()

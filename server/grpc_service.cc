@@ -166,7 +166,7 @@ class StreamReactor final
 }  // namespace
 
 bool StreamQuota::Acquire(const std::string& client) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard<std::mutex> lock(mu_);
   int& open = open_[client];
   if (max_ > 0 && open >= max_) {
     if (open == 0) open_.erase(client);
@@ -177,7 +177,7 @@ bool StreamQuota::Acquire(const std::string& client) {
 }
 
 void StreamQuota::Release(const std::string& client) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard<std::mutex> lock(mu_);
   auto it = open_.find(client);
   if (it != open_.end() && --it->second <= 0) open_.erase(it);
 }
@@ -185,7 +185,7 @@ void StreamQuota::Release(const std::string& client) {
 absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& session) {
   auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
   if (!fitted.ok()) return fitted.status();
-  absl::MutexLock lock(&commit_mu_);
+  std::lock_guard<std::mutex> lock(commit_mu_);
   if (persistence_ != nullptr) {
     const tif::v1::Detector described =
         DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds);
@@ -200,7 +200,7 @@ absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& ses
 }
 
 absl::Status TrustGrpcService::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {
-  absl::MutexLock lock(&commit_mu_);
+  std::lock_guard<std::mutex> lock(commit_mu_);
   // Only a detector that exists is deleted; the NOT_FOUND / FAILED_PRECONDITION answers are the
   // core's.
   tif::v1::GetDetectorRequest get;

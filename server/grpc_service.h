@@ -7,9 +7,8 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
-
-#include "absl/synchronization/mutex.h"
 
 #include "server/auth.h"
 #include "server/trust_core.h"
@@ -42,7 +41,7 @@ class StreamQuota {
 
  private:
   const int max_;
-  absl::Mutex mu_;
+  std::mutex mu_;
   std::map<std::string, int> open_ ABSL_GUARDED_BY(mu_);
 };
 
@@ -96,7 +95,7 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
   StreamQuota streams_;
   // Save + install (and remove + delete) of one agent must not interleave with another's on the
   // same agent, or the file and the served model could come from different fits.
-  absl::Mutex commit_mu_;
+  std::mutex commit_mu_;
 };
 
 }  // namespace tif::server

@@ -149,7 +149,7 @@ void ServiceMetrics::RpcHandled(const std::string& type, const std::string& serv
 }
 
 std::string ServiceMetrics::SwarmLabel(const std::string& swarm) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard<std::mutex> lock(mu_);
   if (swarms_.count(swarm)) return swarm;
   if (static_cast<int>(swarms_.size()) < max_swarm_labels_) {
     swarms_.insert(swarm);

@@ -10,11 +10,11 @@
 #define TIF_SERVER_METRICS_H_
 
 #include <memory>
+#include <mutex>
 #include <set>
 #include <string>
 
 #include "absl/base/thread_annotations.h"
-#include "absl/synchronization/mutex.h"
 #include "grpcpp/support/server_interceptor.h"
 #include "prometheus/counter.h"
 #include "prometheus/family.h"
@@ -61,7 +61,7 @@ class ServiceMetrics final : public CoreObserver {
   prometheus::Histogram& fit_duration_;
   prometheus::Histogram& score_latency_;
   const int max_swarm_labels_;
-  absl::Mutex mu_;
+  std::mutex mu_;
   std::set<std::string> swarms_ ABSL_GUARDED_BY(mu_);
 };
 

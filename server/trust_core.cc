@@ -279,7 +279,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
   tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds);
   std::shared_ptr<Slot> slot;
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard<std::mutex> lock(mu_);
     auto it = slots_.find({swarm, agent});
     if (it == slots_.end()) {
       if (static_cast<int>(slots_.size()) >= limits_.max_agents) {
@@ -293,7 +293,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
     d.set_generation(next_generation_++);
   }
   {
-    absl::MutexLock lock(&slot->mu);
+    std::unique_lock<std::shared_mutex> lock(slot->mu);
     if (slot->filter == nullptr) {
       slot->filter = std::make_unique<AgentFilter>(std::move(model));
     } else {
@@ -309,7 +309,7 @@ absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::stri
                                                                  const std::string& agent) const {
   if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
-  absl::MutexLock lock(&mu_);
+  std::lock_guard<std::mutex> lock(mu_);
   auto it = slots_.find({swarm, agent});
   if (it == slots_.end()) {
     if (deleted_.count({swarm, agent})) {
@@ -332,7 +332,7 @@ absl::StatusOr<tif::v1::ScoreResponse> TrustCore::Score(const tif::v1::ScoreRequ
   if (!slot.ok()) return slot.status();
   const auto started = std::chrono::steady_clock::now();
   const Frame frame = FrameFromProto(r.frame());
-  absl::ReaderMutexLock lock(&(*slot)->mu);
+  std::shared_lock<std::shared_mutex> lock((*slot)->mu);
   auto verdict = (*slot)->filter->Score(frame);
   if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
   Observe(r.swarm(), *verdict, (*slot)->filter->recovery(), started);
@@ -348,7 +348,7 @@ absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterR
   if (!slot.ok()) return slot.status();
   const auto started = std::chrono::steady_clock::now();
   const Frame frame = FrameFromProto(r.frame());
-  absl::MutexLock lock(&(*slot)->mu);
+  std::unique_lock<std::shared_mutex> lock((*slot)->mu);
   auto verdict = (*slot)->filter->Filter(frame);
   if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), r.agent()));
   Observe(r.swarm(), *verdict, (*slot)->filter->recovery(), started);
@@ -376,7 +376,7 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
     slots.push_back(*std::move(slot));
   }
   for (size_t i = 0; i < slots.size(); ++i) {
-    absl::ReaderMutexLock lock(&slots[i]->mu);
+    std::shared_lock<std::shared_mutex> lock(slots[i]->mu);
     const std::string name = Name(r.swarm(), r.frames(static_cast<int>(i)).agent());
     if (auto s = slots[i]->filter->model()->ValidateFrame(frames[i]); !s.ok()) {
       return WithContext(s, name);
@@ -391,7 +391,7 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
   for (size_t i = 0; i < slots.size(); ++i) {
     const std::string& agent = r.frames(static_cast<int>(i)).agent();
     const auto started = std::chrono::steady_clock::now();
-    absl::MutexLock lock(&slots[i]->mu);
+    std::unique_lock<std::shared_mutex> lock(slots[i]->mu);
     if (r.reset()) slots[i]->filter->Reset();
     auto verdict = r.score_only() ? slots[i]->filter->Score(frames[i])
                                   : slots[i]->filter->Filter(frames[i]);
@@ -411,7 +411,7 @@ absl::StatusOr<tif::v1::Detector> TrustCore::GetDetector(
     const tif::v1::GetDetectorRequest& r) const {
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
-  absl::ReaderMutexLock lock(&(*slot)->mu);
+  std::shared_lock<std::shared_mutex> lock((*slot)->mu);
   return (*slot)->detector;
 }
 
@@ -422,14 +422,14 @@ absl::StatusOr<tif::v1::ListDetectorsResponse> TrustCore::ListDetectors(
   }
   std::vector<std::shared_ptr<Slot>> slots;
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard<std::mutex> lock(mu_);
     for (const auto& [key, slot] : slots_) {
       if (r.swarm().empty() || key.first == r.swarm()) slots.push_back(slot);
     }
   }
   tif::v1::ListDetectorsResponse out;
   for (const auto& slot : slots) {
-    absl::ReaderMutexLock lock(&slot->mu);
+    std::shared_lock<std::shared_mutex> lock(slot->mu);
     *out.add_detectors() = slot->detector;
   }
   return out;
@@ -439,7 +439,7 @@ absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) 
   if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(r.agent(), "agent"); !s.ok()) return s;
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard<std::mutex> lock(mu_);
     if (slots_.erase({r.swarm(), r.agent()}) == 0) {
       return absl::NotFoundError(
           absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
@@ -453,7 +453,7 @@ absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) 
 absl::Status TrustCore::ResetAgent(const tif::v1::ResetAgentRequest& r) {
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
-  absl::MutexLock lock(&(*slot)->mu);
+  std::unique_lock<std::shared_mutex> lock((*slot)->mu);
   (*slot)->filter->Reset();
   return absl::OkStatus();
 }
@@ -462,12 +462,12 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> TrustCore::Model(
     const std::string& swarm, const std::string& agent) const {
   auto slot = Find(swarm, agent);
   if (!slot.ok()) return slot.status();
-  absl::ReaderMutexLock lock(&(*slot)->mu);
+  std::shared_lock<std::shared_mutex> lock((*slot)->mu);
   return (*slot)->filter->model();
 }
 
 int TrustCore::num_agents() const {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard<std::mutex> lock(mu_);
   return static_cast<int>(slots_.size());
 }
 

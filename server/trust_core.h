@@ -2,7 +2,8 @@
 // every operation of tif.v1.TrustService on protobuf messages. The gRPC and REST adapters are thin
 // layers over it, so both give the same answers.
 //
-// Concurrency: the registry map is guarded by one mutex held only to look up, insert or remove
+// Concurrency (std::mutex and std::shared_mutex, which ThreadSanitizer can follow; Debian's
+// Abseil is not instrumented): the registry map is guarded by one mutex held only to look up, insert or remove
 // an agent's slot; each slot has its own mutex (shared for Score, exclusive for Filter and for
 // swapping the model), so calls on different agents never wait for each other. Fitting happens
 // outside every lock; a refit swaps the slot's model under its lock, so calls already inside
@@ -15,13 +16,14 @@
 #include <map>
 #include <set>
 #include <memory>
+#include <mutex>
+#include <shared_mutex>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "models/agent_filter.h"
 #include "tif/v1/trust_service.pb.h"
 
@@ -116,7 +118,7 @@ class TrustCore {
 
  private:
   struct Slot {
-    mutable absl::Mutex mu;
+    mutable std::shared_mutex mu;
     std::unique_ptr<AgentFilter> filter ABSL_GUARDED_BY(mu);
     tif::v1::Detector detector ABSL_GUARDED_BY(mu);
   };
@@ -131,7 +133,7 @@ class TrustCore {
 
   CoreObserver* observer_ = nullptr;
   Limits limits_;
-  mutable absl::Mutex mu_;
+  mutable std::mutex mu_;
   std::map<Key, std::shared_ptr<Slot>> slots_ ABSL_GUARDED_BY(mu_);
   // Agents whose detector was deleted: calls on them are FAILED_PRECONDITION (known agent, no
   // detector) rather than NOT_FOUND (never fitted). A refit removes the entry.

@@ -4,13 +4,14 @@
 #ifndef TIF_SERVER_WORK_POOL_H_
 #define TIF_SERVER_WORK_POOL_H_
 
+#include <condition_variable>
 #include <deque>
 #include <functional>
+#include <mutex>
 #include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
-#include "absl/synchronization/mutex.h"
 
 namespace tif::server {
 
@@ -30,7 +31,8 @@ class WorkPool {
   void Run();
 
   const int max_queued_;
-  mutable absl::Mutex mu_;
+  mutable std::mutex mu_;
+  std::condition_variable wake_;
   std::deque<std::function<void()>> queue_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> threads_;

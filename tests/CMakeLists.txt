@@ -62,3 +62,8 @@ add_test(NAME soak
           --agents_per_client 4 --warmup_s 10 --duration_s 50 --max_rss_growth 0.10
           --policy ${PROJECT_SOURCE_DIR}/models/policy_3drones.tifp)
 set_tests_properties(soak PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
+
+# Concurrency without the transport: the binary scripts/sanitize runs under ThreadSanitizer.
+tif_test(concurrency_test
+  SOURCES server/concurrency_test.cc
+  LIBS tif_client tif_server tif_sim tif_models tif_common)

@@ -168,7 +168,21 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
         }
       });
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50 + rng() % 400));
+    // Kill at a random moment after this cycle acknowledged a fit (so slow builds, e.g. under
+    // ASan, still make progress); the other fitters are usually mid-fit then.
+    int acknowledged_before;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      acknowledged_before = fits_ok;
+    }
+    for (int waited = 0; waited < 3000; ++waited) {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (fits_ok > acknowledged_before) break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(rng() % 300));
     server.Kill();
     stop = true;
     for (auto& f : fitters) f.join();
@@ -197,7 +211,7 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
               "%d detector checks after restarts, %d lost, %d half-written files\n",
               cycles, fits_ok, fits_cut, checked, lost, half_written);
   EXPECT_GE(cycles, 20);
-  EXPECT_GT(fits_ok, 20);
+  EXPECT_GE(fits_ok, cycles);
   EXPECT_GT(fits_cut, 0) << "no fit was ever in flight at a kill: the test did not test that";
   EXPECT_EQ(lost, 0);
   std::filesystem::remove_all(dir);
