@@ -12,7 +12,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const std::vector<tif::Episode>* probe =
       new std::vector<tif::Episode>(tif::fuzz::StraightFlights(1, 5));
   auto model = tif::FilterModel::FromBytes(
-      std::string_view(reinterpret_cast<const char*>(data), size));
+      absl::string_view(reinterpret_cast<const char*>(data), size));
   if (!model.ok()) return 0;
   tif::AgentFilter filter(*model);
   for (const tif::Frame& f : (*probe)[0]) (void)filter.Filter(f);

@@ -4,6 +4,8 @@
 // leak, whatever the bytes; a Fit that validates is fitted (the limits keep it small).
 #include <cstddef>
 #include <cstdint>
+
+#include "google/protobuf/stubs/logging.h"
 #include <memory>
 
 #include "fuzz/fuzz_common.h"
@@ -30,6 +32,13 @@ tif::server::TrustCore& Core() {
 }
 
 }  // namespace
+
+// Protobuf logs every string field with invalid UTF-8 it refuses; at fuzzing rates that is most
+// of the time spent. The refusal itself is what is tested.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  google::protobuf::SetLogHandler(nullptr);
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   tif::server::TrustCore& core = Core();

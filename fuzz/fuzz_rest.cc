@@ -4,10 +4,14 @@
 // every request (no crash, no hang) with a status it documents.
 #include <cstddef>
 #include <cstdint>
+
+#include "google/protobuf/stubs/logging.h"
 #include <cstdlib>
 #include <string>
 
 #include "fuzz/fuzz_common.h"
+#include "google/protobuf/struct.pb.h"
+#include "google/protobuf/util/json_util.h"
 #include "server/grpc_service.h"
 #include "server/rest_service.h"
 #include "server/trust_core.h"
@@ -39,6 +43,7 @@ Service& GetService() {
     service->rest.set_serving(true);
     service->client = std::make_unique<httplib::Client>("127.0.0.1", *port);
     service->client->set_keep_alive(true);
+    service->client->set_tcp_nodelay(true);
     return service;
   }();
   return *s;
@@ -56,6 +61,13 @@ bool Documented(int status) {
 
 }  // namespace
 
+// Protobuf logs every string field with invalid UTF-8 it refuses; at fuzzing rates that is most
+// of the time spent. The refusal itself is what is tested.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  google::protobuf::SetLogHandler(nullptr);
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
   Service& s = GetService();
@@ -67,14 +79,21 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   for (char& c : path) {
     if (c == ' ' || c == '\r' || c == '\n' || c == '\0' || c == '#' || c == '?') c = '_';
   }
-  httplib::Result res;
-  switch (data[0] % 4) {
-    case 0: res = s.client->Post(path, body, "application/json"); break;
-    case 1: res = s.client->Get(path); break;
-    case 2: res = s.client->Delete(path); break;
-    case 3: res = s.client->Put(path, body, "application/json"); break;
-  }
+  auto send = [&]() -> httplib::Result {
+    switch (data[0] % 4) {
+      case 0: return s.client->Post(path, body, "application/json");
+      case 1: return s.client->Get(path);
+      case 2: return s.client->Delete(path);
+      default: return s.client->Put(path, body, "application/json");
+    }
+  };
+  const httplib::Result res = send();
   if (!res) return 0;  // e.g. the server closed a connection on a malformed request: no crash
   if (!Documented(res->status)) abort();
+  // Every answer of the adapter is JSON (errors too, whatever bytes the request quoted). httplib
+  // answers some transport errors (414, 431, ...) itself, in plain text.
+  const bool from_adapter = res->get_header_value("Content-Type") == "application/json";
+  google::protobuf::Value parsed;
+  if (from_adapter && !google::protobuf::util::JsonStringToMessage(res->body, &parsed).ok()) abort();
   return 0;
 }

@@ -24,6 +24,52 @@ absl::Status ParseJson(const std::string& body, pb::Message* message) {
   return absl::OkStatus();
 }
 
+// The length of the valid UTF-8 sequence at the start of `text` (RFC 3629: no overlong forms,
+// no surrogates, nothing past U+10FFFF), or 0.
+int Utf8SequenceLength(absl::string_view text) {
+  const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
+  const unsigned char c = byte(0);
+  if (c < 0x80) return 1;
+  int length;
+  unsigned char low = 0x80, high = 0xbf;  // allowed range of the second byte
+  if (c >= 0xc2 && c <= 0xdf) {
+    length = 2;
+  } else if (c >= 0xe0 && c <= 0xef) {
+    length = 3;
+    if (c == 0xe0) low = 0xa0;   // overlong
+    if (c == 0xed) high = 0x9f;  // surrogates
+  } else if (c >= 0xf0 && c <= 0xf4) {
+    length = 4;
+    if (c == 0xf0) low = 0x90;   // overlong
+    if (c == 0xf4) high = 0x8f;  // past U+10FFFF
+  } else {
+    return 0;
+  }
+  if (text.size() < static_cast<size_t>(length) || byte(1) < low || byte(1) > high) return 0;
+  for (int k = 2; k < length; ++k) {
+    if ((byte(k) & 0xc0) != 0x80) return 0;
+  }
+  return length;
+}
+
+// `text` with every byte that is not part of valid UTF-8 replaced by '?': error messages can
+// quote request bytes (a path is arbitrary bytes), and JSON must be UTF-8.
+std::string ValidUtf8(absl::string_view text) {
+  std::string out;
+  out.reserve(text.size());
+  while (!text.empty()) {
+    const int length = Utf8SequenceLength(text);
+    if (length > 0) {
+      out.append(text.data(), length);
+      text.remove_prefix(length);
+    } else {
+      out.push_back('?');
+      text.remove_prefix(1);
+    }
+  }
+  return out;
+}
+
 void Reply(httplib::Response& res, const absl::Status& status, const pb::Message* body) {
   if (!status.ok()) {
     res.status = ToHttpStatus(status.code());
@@ -32,7 +78,7 @@ void Reply(httplib::Response& res, const absl::Status& status, const pb::Message
     // Build {"code": ..., "message": ...} with a Struct so the message is escaped correctly.
     pb::Struct error;
     (*error.mutable_fields())["code"].set_string_value(absl::StatusCodeToString(status.code()));
-    (*error.mutable_fields())["message"].set_string_value(std::string(status.message()));
+    (*error.mutable_fields())["message"].set_string_value(ValidUtf8(status.message()));
     (void)pb::util::MessageToJsonString(error, &message, o);
     res.set_content(message, "application/json");
     return;
@@ -83,6 +129,8 @@ RestServer::~RestServer() { Stop(); }
 
 void RestServer::Route() {
   http_->set_payload_max_length(options_.max_body_bytes);
+  // Without it, keep-alive request/response pairs stall on delayed ACKs (40 ms each).
+  http_->set_tcp_nodelay(true);
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
 
   http_->Post(agent_path + ":fit", [this](const httplib::Request& req, httplib::Response& res) {

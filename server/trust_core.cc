@@ -2,6 +2,7 @@
 
 #include <chrono>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 
 namespace tif::server {
@@ -73,7 +74,9 @@ absl::Status ValidateId(const std::string& id, const std::string& field) {
                     c == '_' || c == '-' || c == '.';
     if (!ok) {
       return absl::InvalidArgumentError(
-          absl::StrCat(field, " '", id.substr(0, 64), "' has a character outside [A-Za-z0-9_.-]"));
+          // Escaped: the id may be arbitrary bytes, and errors must stay valid UTF-8 text.
+          absl::StrCat(field, " '", absl::CHexEscape(id.substr(0, 64)),
+                       "' has a character outside [A-Za-z0-9_.-]"));
     }
   }
   if (id == "." || id == "..") {

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/trust_client.h"
 #include "gmock/gmock.h"
+#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
@@ -439,6 +440,10 @@ TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
       {"path traversal, encoded", 404,
        post("/v1/swarms/..%2F..%2Fetc/agents/drone_0:score", good_json)},
       {"swarm '..' in the path", 400, post("/v1/swarms/../agents/drone_0:score", good_json)},
+      // Found by fuzz_rest: an overlong UTF-8 form in the path was quoted into a JSON error.
+      {"invalid UTF-8 in the path", 404, [] { return http_->Get("/v1/\xc1\xbe\xb5/x"); }},
+      {"invalid UTF-8 in an id", 400,
+       post("/v1/swarms/\xc1\xbe/agents/drone_0:score", good_json)},
       {"a 10,000-character agent id", 414,
        post("/v1/swarms/alpha/agents/" + std::string(10'000, 'a') + ":score", good_json)},
       {"a body past the size limit", 413,
@@ -477,6 +482,11 @@ TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
     ASSERT_TRUE(res) << c.name << ": no answer (" << httplib::to_string(res.error()) << ")";
     EXPECT_EQ(res->status, c.expected) << c.name << ": " << res->body.substr(0, 300);
     EXPECT_LT(res->body.size(), 2000u) << c.name << ": echoes the hostile input back";
+    if (res->get_header_value("Content-Type") == "application/json") {
+      google::protobuf::Value parsed;
+      EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(res->body, &parsed).ok())
+          << c.name << ": the answer is not valid JSON: " << res->body.substr(0, 300);
+    }
     EXPECT_EQ(Control(), *control_) << "after " << c.name;
     auto health = http_->Get("/healthz");
     ASSERT_TRUE(health) << "after " << c.name;
