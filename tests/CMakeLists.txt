@@ -23,7 +23,7 @@ add_test(NAME tif_detect_parity
           $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
 
 tif_test(server_test
-  SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc
+  SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
 
 tif_test(integration_test
