@@ -24,6 +24,7 @@
 #include "server/trust_core.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
+#include "tests/testing/recordings.h"
 #include "tests/testing/server_process.h"
 #include "tif/v1/trust_service.grpc.pb.h"
 
@@ -35,20 +36,12 @@ using ::tif::testing::ServerProcess;
 
 // Shared recordings: a small baseline and a probe episode, from the committed policy.
 struct Recordings {
-  sim::SwarmBaseline baseline;
-  sim::SwarmBaseline probe;
+  const sim::SwarmBaseline& baseline = tif::testing::PolicyFlights(6, 4100);
+  const sim::SwarmBaseline& probe = tif::testing::PolicyFlights(1, 4200);
 };
 
 const Recordings& GetRecordings() {
-  static const Recordings* r = [] {
-    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
-                                             "/models/policy_3drones.tifp");
-    EXPECT_TRUE(policy.ok());
-    auto* out = new Recordings;
-    out->baseline = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 4100);
-    out->probe = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 1, 4200);
-    return out;
-  }();
+  static const Recordings* r = new Recordings;
   return *r;
 }
 

@@ -12,22 +12,13 @@
 #include "server/grpc_service.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
-#include "sim/baseline_recorder.h"
-#include "sim/mappo_policy.h"
+#include "tests/testing/recordings.h"
 #include "tif/v1/trust_service.grpc.pb.h"
 
 namespace tif::server {
 namespace {
 
-const sim::SwarmBaseline& Baseline() {
-  static const auto* b = [] {
-    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
-                                             "/models/policy_3drones.tifp");
-    EXPECT_TRUE(policy.ok());
-    return new sim::SwarmBaseline(*sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 5500));
-  }();
-  return *b;
-}
+const sim::SwarmBaseline& Baseline() { return tif::testing::PolicyFlights(6, 5500); }
 
 class CallLifecycleTest : public ::testing::Test {
  protected:

@@ -16,21 +16,12 @@
 #include "server/grpc_service.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
-#include "sim/baseline_recorder.h"
-#include "sim/mappo_policy.h"
+#include "tests/testing/recordings.h"
 
 namespace tif::server {
 namespace {
 
-const sim::SwarmBaseline& Baseline() {
-  static const auto* b = [] {
-    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
-                                             "/models/policy_3drones.tifp");
-    EXPECT_TRUE(policy.ok());
-    return new sim::SwarmBaseline(*sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 5300));
-  }();
-  return *b;
-}
+const sim::SwarmBaseline& Baseline() { return tif::testing::PolicyFlights(6, 5300); }
 
 FitSession SessionFor(const Limits& limits, const std::string& agent, int drone) {
   FitSession session(limits);

@@ -17,8 +17,7 @@
 #include "server/grpc_service.h"
 #include "server/rest_service.h"
 #include "server/trust_core.h"
-#include "sim/baseline_recorder.h"
-#include "sim/mappo_policy.h"
+#include "tests/testing/recordings.h"
 #include "tif/v1/trust_service.grpc.pb.h"
 // Last: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen headers included after it.
 #include "httplib.h"
@@ -33,15 +32,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxReceiveBytes = 1 << 20;
 
-const sim::SwarmBaseline& Baseline() {
-  static const auto* b = [] {
-    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
-                                             "/models/policy_3drones.tifp");
-    EXPECT_TRUE(policy.ok());
-    return new sim::SwarmBaseline(*sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 5100));
-  }();
-  return *b;
-}
+const sim::SwarmBaseline& Baseline() { return tif::testing::PolicyFlights(6, 5100); }
 
 tif::v1::Frame GoodFrame(int agent = 0, int episode = 0, int step = 0) {
   return FrameToProto(Baseline()[agent][episode][step]);
