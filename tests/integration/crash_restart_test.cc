@@ -176,8 +176,8 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(rng() % 300));
+    stop = true;  // no new fits: the ones in flight now are the ones the kill cuts
     server.Kill();
-    stop = true;
     for (auto& f : fitters) f.join();
     ++cycles;
     // Resolve unknown outcomes right away on a restart: the agent must be served with one of
