@@ -280,7 +280,11 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
   if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
   tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds);
-  std::shared_ptr<Slot> slot;
+  // A new slot is complete before it is published in the map: a call that finds it must find
+  // its filter. (Publishing an empty slot and filling it afterwards let a concurrent call on a
+  // freshly fitted agent dereference a null filter; the concurrency test under TSan found it.)
+  auto fresh = std::make_shared<Slot>();
+  std::shared_ptr<Slot> existing;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = slots_.find({swarm, agent});
@@ -289,20 +293,23 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
         return absl::ResourceExhaustedError(absl::StrCat(
             "the server already hosts ", slots_.size(), " agents (its limit); delete one first"));
       }
-      it = slots_.emplace(Key{swarm, agent}, std::make_shared<Slot>()).first;
+      d.set_generation(next_generation_++);
+      {
+        std::unique_lock<std::shared_mutex> slot_lock(fresh->mu);
+        fresh->filter = std::make_unique<AgentFilter>(model);
+        fresh->detector = d;
+      }
+      slots_.emplace(Key{swarm, agent}, fresh);
       deleted_.erase(Key{swarm, agent});
-    }
-    slot = it->second;
-    d.set_generation(next_generation_++);
-  }
-  {
-    std::unique_lock<std::shared_mutex> lock(slot->mu);
-    if (slot->filter == nullptr) {
-      slot->filter = std::make_unique<AgentFilter>(std::move(model));
     } else {
-      slot->filter->set_model(std::move(model));
+      existing = it->second;
+      d.set_generation(next_generation_++);
     }
-    slot->detector = d;
+  }
+  if (existing != nullptr) {
+    std::unique_lock<std::shared_mutex> lock(existing->mu);
+    existing->filter->set_model(std::move(model));
+    existing->detector = d;
   }
   ObserveCount();
   return d;
