@@ -69,10 +69,11 @@ int Fail(const absl::Status& s) {
 std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& options) {
   const sim::CompromiseSpec& c = grid.compromise;
   return absl::StrFormat(
-      "tif-client --types %s --rates %s --process %s --detectors %s --configurations %s "
+      "tif-client --policy %s --types %s --rates %s --process %s --detectors %s --configurations %s "
       "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
       "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g%s",
-      grid.types, grid.rates, grid.processes, grid.detectors, grid.configurations,
+      absl::GetFlag(FLAGS_policy), grid.types, grid.rates, grid.processes, grid.detectors,
+      grid.configurations,
       grid.recoveries, options.episodes, options.baseline_episodes, options.first_seed,
       options.baseline_seed, c.offset_m, c.noise_position_m, c.noise_velocity,
       c.mean_burst_length, c.faulty_agent ? " --faulty_agent" : "");
