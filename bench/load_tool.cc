@@ -15,7 +15,6 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <mutex>
 #include <regex>
@@ -247,15 +246,6 @@ class UnaryDriver {
   std::condition_variable cv_;
   bool done_ = false;
 };
-
-int64_t ResidentBytesOf(int pid) {
-  std::ifstream status(absl::StrCat("/proc/", pid, "/status"));
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
-  }
-  return 0;
-}
 
 int Main() {
   std::optional<ChildProcess> spawned;

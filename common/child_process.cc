@@ -115,9 +115,10 @@ int ChildProcess::Terminate(std::chrono::milliseconds timeout) {
   return -1;
 }
 
-int64_t ChildProcess::ResidentBytes() const {
-  if (pid_ <= 0) return 0;
-  std::ifstream status(absl::StrCat("/proc/", pid_, "/status"));
+int64_t ChildProcess::ResidentBytes() const { return pid_ > 0 ? ResidentBytesOf(pid_) : 0; }
+
+int64_t ResidentBytesOf(pid_t pid) {
+  std::ifstream status(absl::StrCat("/proc/", pid, "/status"));
   std::string line;
   while (std::getline(status, line)) {
     if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;  // "... kB"

@@ -13,6 +13,9 @@
 
 namespace tif {
 
+// Resident memory of process `pid` in bytes, from /proc; 0 when it is not running.
+int64_t ResidentBytesOf(pid_t pid);
+
 class ChildProcess {
  public:
   // Starts argv[0] with the arguments; UNAVAILABLE when it cannot be started.
