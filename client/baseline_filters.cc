@@ -4,16 +4,35 @@
 #include <cmath>
 
 #include "Eigen/Dense"
+#include "absl/strings/str_cat.h"
 #include "models/message_schema.h"
 
 namespace tif::client {
 
 absl::Status OracleFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
   const MessageSchema schema = SwarmMessageSchema();
+  const bool model = method_ == RecoveryMethod::kModel;
+  if (model && dynamics_.size() != inboxes.size()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the oracle with model recovery needs one dynamics model per drone, has ",
+        dynamics_.size(), " for ", inboxes.size()));
+  }
   for (int i = 0; i < static_cast<int>(inboxes.size()); ++i) {
     for (int j = 0; j < static_cast<int>(inboxes[i].messages.size()); ++j) {
       if (j == i) continue;
       sim::ReceivedMessage& m = inboxes[i].messages[j];
+      if (model) {
+        SenderTrack& track = tracks_[{i, j}];
+        const TrackAssessment a =
+            track.Assess(*dynamics_[i], step, m.payload, inboxes[i].messages[i].payload);
+        const Eigen::VectorXd received = m.payload;
+        if (m.compromised) {
+          m.flagged = true;
+          if (a.prediction.size() > 0) m.payload = a.prediction;
+        }
+        track.Commit(*dynamics_[i], step, received, a, !m.compromised);
+        continue;
+      }
       auto [it, inserted] = histories_.try_emplace({i, j}, window_);
       if (!m.compromised) {
         it->second.AddTrusted(step, m.payload);

@@ -15,10 +15,12 @@
 
 #include <deque>
 #include <map>
+#include <memory>
 #include <utility>
 #include <vector>
 
 #include "Eigen/Core"
+#include "models/dynamics_model.h"
 #include "models/recovery.h"
 #include "sim/swarm_env.h"
 
@@ -31,14 +33,23 @@ class ResettableFilter : public sim::InboxFilter {
 
 class OracleFilter final : public ResettableFilter {
  public:
-  OracleFilter(RecoveryMethod method, int window = 5) : method_(method), window_(window) {}
+  // With RecoveryMethod::kModel, `dynamics[i]` is receiver i's dynamics model (fitted on the
+  // same baseline as the service's); its tracks are updated with the ground truth.
+  OracleFilter(RecoveryMethod method, int window = 5,
+               std::vector<std::shared_ptr<const DynamicsModel>> dynamics = {})
+      : method_(method), window_(window), dynamics_(std::move(dynamics)) {}
   absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override;
-  void Reset() override { histories_.clear(); }
+  void Reset() override {
+    histories_.clear();
+    tracks_.clear();
+  }
 
  private:
   RecoveryMethod method_;
   int window_;
+  std::vector<std::shared_ptr<const DynamicsModel>> dynamics_;
   std::map<std::pair<int, int>, SenderHistory> histories_;
+  std::map<std::pair<int, int>, SenderTrack> tracks_;
 };
 
 class MedianGateFilter final : public ResettableFilter {

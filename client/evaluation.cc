@@ -63,6 +63,62 @@ absl::Status Evaluator::RecordBaseline() {
   return absl::OkStatus();
 }
 
+absl::StatusOr<sim::SwarmBaseline> Evaluator::FlyCalibration(ResettableFilter* filter) {
+  auto env = sim::SwarmEnv::Create(config_, nullptr);
+  if (!env.ok()) return env.status();
+  // Records what each drone received before the filter rewrote it.
+  class Recorder final : public sim::InboxFilter {
+   public:
+    Recorder(ResettableFilter* inner, sim::SwarmBaseline* out) : inner_(inner), out_(out) {}
+    absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override {
+      for (size_t i = 0; i < inboxes.size(); ++i) {
+        (*out_)[i].back().push_back(sim::FrameFromInbox(step, static_cast<int>(i), inboxes[i]));
+      }
+      return inner_->Filter(step, inboxes);
+    }
+
+   private:
+    ResettableFilter* inner_;
+    sim::SwarmBaseline* out_;
+  };
+  sim::SwarmBaseline flights(config_.num_agents);
+  Recorder recorder(filter, &flights);
+  (*env)->set_inbox_filter(&recorder);
+  std::vector<Eigen::VectorXd> actions(config_.num_agents);
+  for (int e = 0; e < options_.calibration_episodes; ++e) {
+    filter->Reset();
+    for (auto& receiver : flights) receiver.emplace_back();
+    auto obs = (*env)->Reset(options_.calibration_seed + e);
+    if (!obs.ok()) return obs.status();
+    for (int t = 0; t < config_.max_steps; ++t) {
+      for (int i = 0; i < config_.num_agents; ++i) actions[i] = policy_->Act(i, (*obs)[i]);
+      auto step = (*env)->Step(actions);
+      if (!step.ok()) return step.status();
+      *obs = std::move(step->observations);
+    }
+    // The frame after the last step was received but never acted on; it is still clean flight.
+  }
+  return flights;
+}
+
+absl::StatusOr<std::vector<std::shared_ptr<const DynamicsModel>>> Evaluator::OracleDynamics() {
+  if (!oracle_dynamics_.empty()) return oracle_dynamics_;
+  if (auto s = RecordBaseline(); !s.ok()) return s;
+  FilterSpec spec;
+  spec.configuration = kDynamicsConfiguration;
+  spec.schema = SwarmMessageSchema();
+  spec.schema.dt = config_.dt;
+  spec.detector.kind = DetectorKind::kDynamics;
+  spec.recovery = RecoveryMethod::kModel;
+  spec.resync_after = 0;  // the oracle knows the truth: no re-acquisition on bad messages
+  for (int i = 0; i < config_.num_agents; ++i) {
+    auto model = FilterModel::Fit(baseline_[i], spec);
+    if (!model.ok()) return model.status();
+    oracle_dynamics_.push_back((*model)->shared_dynamics());
+  }
+  return oracle_dynamics_;
+}
+
 absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
   const std::string swarm = absl::StrReplaceAll(
       absl::StrCat(options_.swarm_prefix, "-", spec.detector, "-", spec.configuration, "-",
@@ -72,11 +128,22 @@ absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
   if (auto s = RecordBaseline(); !s.ok()) return s;
   tif::v1::DetectorSpec p = SwarmDetectorSpec(config_.dt);
   p.set_kind(spec.detector);
-  p.set_feature_configuration(spec.configuration);
+  if (!spec.uses_dynamics()) p.set_feature_configuration(spec.configuration);
   p.set_recovery(RecoveryMethodName(spec.recovery));
   for (int i = 0; i < config_.num_agents; ++i) {
     auto d = client_->Fit(swarm, absl::StrCat("drone_", i), p, baseline_[i]);
     if (!d.ok()) return d.status();
+  }
+  if (spec.uses_dynamics() && options_.calibration_episodes > 0) {
+    // Closed-loop calibration: the provisional filter flies clean flights, whose received
+    // messages then set the threshold (three rounds of the track in the service's Fit).
+    ServiceFilter provisional(client_, swarm);
+    auto flights = FlyCalibration(&provisional);
+    if (!flights.ok()) return flights.status();
+    for (int i = 0; i < config_.num_agents; ++i) {
+      auto d = client_->Fit(swarm, absl::StrCat("drone_", i), p, baseline_[i], (*flights)[i]);
+      if (!d.ok()) return d.status();
+    }
   }
   fitted_[swarm] = true;
   return swarm;
@@ -140,10 +207,20 @@ absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
   auto none = cached(compromise_key + "/no_filter",
                      [&] { return RunArm("no_filter", &spec.compromise, nullptr); });
   if (!none.ok()) return none.status();
-  ServiceFilter tif_filter(client_, *swarm);
+  // The paper's protocol passes an unrecoverable message on; the default holds what was shown.
+  const ServiceFilter::Withheld withheld = spec.uses_dynamics()
+                                               ? ServiceFilter::Withheld::kHoldLastShown
+                                               : ServiceFilter::Withheld::kPassReceived;
+  ServiceFilter tif_filter(client_, *swarm, withheld);
   auto tif = RunArm("tif", &spec.compromise, &tif_filter);
   if (!tif.ok()) return tif.status();
-  OracleFilter oracle_filter(spec.recovery);
+  std::vector<std::shared_ptr<const DynamicsModel>> oracle_models;
+  if (spec.recovery == RecoveryMethod::kModel) {
+    auto models = OracleDynamics();
+    if (!models.ok()) return models.status();
+    oracle_models = *models;
+  }
+  OracleFilter oracle_filter(spec.recovery, 5, oracle_models);
   auto oracle = cached(compromise_key + "/oracle/" + RecoveryMethodName(spec.recovery),
                        [&] { return RunArm("oracle", &spec.compromise, &oracle_filter); });
   if (!oracle.ok()) return oracle.status();
@@ -155,7 +232,7 @@ absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
   auto kalman = cached(compromise_key + "/kalman",
                        [&] { return RunArm("kalman", &spec.compromise, &kalman_filter); });
   if (!kalman.ok()) return kalman.status();
-  ServiceFilter tif_clean_filter(client_, *swarm);
+  ServiceFilter tif_clean_filter(client_, *swarm, withheld);
   auto tif_clean = cached(*swarm + "/tif_clean",
                           [&] { return RunArm("tif_clean", nullptr, &tif_clean_filter); });
   if (!tif_clean.ok()) return tif_clean.status();

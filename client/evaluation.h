@@ -26,9 +26,10 @@ namespace tif::client {
 
 struct ScenarioSpec {
   sim::CompromiseSpec compromise;
-  std::string detector = "lof";
-  std::string configuration = "comprehensive";
-  RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
+  std::string detector = "dynamics";
+  std::string configuration = "dynamics";
+  RecoveryMethod recovery = RecoveryMethod::kModel;
+  bool uses_dynamics() const { return detector == "dynamics"; }
   std::string Name() const;  // e.g. "noise-0.10-independent/lof/comprehensive/historical_average"
 };
 
@@ -66,6 +67,11 @@ struct EvaluationOptions {
   uint64_t baseline_seed = 200000;
   int episodes = 20;            // per arm and scenario
   uint64_t first_seed = 700000;  // of the evaluation episodes
+  // The dynamics detector's threshold is set on clean flights flown with the filter in the loop
+  // (fresh seeds, never evaluated on): fit on the baseline, fly these, refit with them as
+  // calibration episodes. 0: the held-out baseline episodes set it.
+  int calibration_episodes = 20;
+  uint64_t calibration_seed = 400000;
   std::string swarm_prefix = "eval";
 };
 
@@ -82,6 +88,10 @@ class Evaluator {
 
  private:
   absl::StatusOr<std::string> EnsureFitted(const ScenarioSpec& spec);
+  // Clean flights with `filter` in the loop; per receiver, the frames it received.
+  absl::StatusOr<sim::SwarmBaseline> FlyCalibration(ResettableFilter* filter);
+  // Receiver i's dynamics model fitted in-process on the same baseline (the oracle's recovery).
+  absl::StatusOr<std::vector<std::shared_ptr<const DynamicsModel>>> OracleDynamics();
   absl::StatusOr<ArmResult> RunArm(const std::string& arm, const sim::CompromiseSpec* compromise,
                                    ResettableFilter* filter);
 
@@ -90,6 +100,7 @@ class Evaluator {
   TrustClient* client_;
   EvaluationOptions options_;
   sim::SwarmBaseline baseline_;
+  std::vector<std::shared_ptr<const DynamicsModel>> oracle_dynamics_;
   std::map<std::string, bool> fitted_;  // swarm id -> fitted
   std::map<std::string, ArmResult> cached_;  // arms that do not depend on the whole scenario
 };

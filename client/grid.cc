@@ -46,14 +46,20 @@ absl::StatusOr<std::vector<ScenarioSpec>> BuildGrid(const GridOptions& options) 
               absl::StrCat("rates: '", rate_text, "' is not a number (expected e.g. 0.1,0.2)"));
         }
         for (const auto& detector : *detectors) {
-          if (auto k = DetectorKindByName(detector); !k.ok()) return InList("detectors", k.status());
-          for (const auto& configuration : *configurations) {
-            if (auto c = ConfigurationByName(configuration); !c.ok()) {
+          auto kind = DetectorKindByName(detector);
+          if (!kind.ok()) return InList("detectors", kind.status());
+          const bool dynamics = *kind == DetectorKind::kDynamics;
+          // The dynamics detector has one configuration of its own; the feature detectors
+          // cannot recover with "model" (the dynamics detector's state).
+          const std::vector<std::string> own = {kDynamicsConfiguration};
+          for (const auto& configuration : dynamics ? own : *configurations) {
+            if (auto c = ConfigurationByName(configuration); !c.ok() && !dynamics) {
               return InList("configurations", c.status());
             }
             for (const auto& recovery_name : *recoveries) {
               auto recovery = RecoveryMethodByName(recovery_name);
               if (!recovery.ok()) return InList("recoveries", recovery.status());
+              if (*recovery == RecoveryMethod::kModel && !dynamics) continue;
               ScenarioSpec spec;
               spec.compromise = options.compromise;
               spec.compromise.type = *type;

@@ -17,9 +17,11 @@ struct GridOptions {
   std::string types = "noise,offset,freeze,random";
   std::string processes = "independent";
   std::string rates = "0.1,0.2,0.3";
-  std::string detectors = "lof";
-  std::string configurations = "comprehensive,temporal_only";
-  std::string recoveries = "historical_average,trend_extrapolation";
+  // The recommended default: the dynamics detector with its own recovery. The dynamics detector
+  // ignores `configurations`; feature detectors skip the "model" recovery.
+  std::string detectors = "dynamics";
+  std::string configurations = "comprehensive";
+  std::string recoveries = "model";
   // Magnitudes, burst length and the faulty-agent mode shared by every scenario; type, rate and
   // process are overwritten per scenario.
   sim::CompromiseSpec compromise;

@@ -45,9 +45,16 @@ ABSL_FLAG(double, offset_m, 4.0, "offset compromise: bias on the position, m (tw
 ABSL_FLAG(double, noise_m, 2.0, "noise compromise: position noise std, m (one spacing)");
 ABSL_FLAG(double, noise_velocity, 1.0, "noise compromise: velocity noise std, m/s");
 ABSL_FLAG(bool, faulty_agent, false, "a bad sender sends the same corruption to every receiver");
-ABSL_FLAG(std::string, detectors, "lof", "detector kinds");
-ABSL_FLAG(std::string, configurations, "comprehensive,temporal_only", "feature configurations");
-ABSL_FLAG(std::string, recoveries, "historical_average,trend_extrapolation", "recovery methods");
+ABSL_FLAG(std::string, detectors, "dynamics",
+          "detector kinds: dynamics (the default), lof, iforest, autoencoder");
+ABSL_FLAG(std::string, configurations, "comprehensive",
+          "feature configurations of the feature detectors (the dynamics detector has its own)");
+ABSL_FLAG(std::string, recoveries, "model",
+          "recovery methods (model: the dynamics detector's track; feature detectors skip it)");
+ABSL_FLAG(bool, realism, false,
+          "sensor noise (0.05 m, 0.05 m/s) and accelerations up to 4 m/s^2 (sim/swarm_env.h)");
+ABSL_FLAG(int, calibration_episodes, 20,
+          "dynamics detector: clean flights with the filter in the loop that set its threshold");
 ABSL_FLAG(int, baseline_episodes, 100, "clean episodes recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "seed of the first baseline episode");
 ABSL_FLAG(int, episodes, 20, "evaluation episodes per arm and scenario");
@@ -71,12 +78,14 @@ std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& opti
   return absl::StrFormat(
       "tif-client --policy %s --types %s --rates %s --process %s --detectors %s --configurations %s "
       "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
-      "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g%s",
+      "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g "
+      "--calibration_episodes %d%s%s",
       absl::GetFlag(FLAGS_policy), grid.types, grid.rates, grid.processes, grid.detectors,
       grid.configurations,
       grid.recoveries, options.episodes, options.baseline_episodes, options.first_seed,
       options.baseline_seed, c.offset_m, c.noise_position_m, c.noise_velocity,
-      c.mean_burst_length, c.faulty_agent ? " --faulty_agent" : "");
+      c.mean_burst_length, options.calibration_episodes, c.faulty_agent ? " --faulty_agent" : "",
+      absl::GetFlag(FLAGS_realism) ? " --realism" : "");
 }
 
 int Merge(const std::string& dirs, const std::string& out) {
@@ -106,6 +115,7 @@ int Main() {
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) return Fail(policy.status());
   sim::SwarmConfig config;
+  if (absl::GetFlag(FLAGS_realism)) config = sim::Realistic(config);
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 
   GridOptions grid_options;
@@ -130,6 +140,7 @@ int Main() {
   options.baseline_seed = absl::GetFlag(FLAGS_baseline_seed);
   options.episodes = absl::GetFlag(FLAGS_episodes);
   options.first_seed = absl::GetFlag(FLAGS_first_seed);
+  options.calibration_episodes = absl::GetFlag(FLAGS_calibration_episodes);
   if (options.episodes < 1 || options.baseline_episodes < 2) {
     return Fail(absl::InvalidArgumentError(absl::StrFormat(
         "--episodes %d, --baseline_episodes %d (expected at least 1 and 2)", options.episodes,

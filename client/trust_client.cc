@@ -71,10 +71,11 @@ void TrustClient::Prepare(grpc::ClientContext& context, const std::string& swarm
 absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
                                                    const std::string& agent,
                                                    const tif::v1::DetectorSpec& spec,
-                                                   const std::vector<Episode>& baseline) {
+                                                   const std::vector<Episode>& baseline,
+                                                   const std::vector<Episode>& calibration) {
   tif::v1::Detector detector;
   absl::Status s = WithRetries(absl::StrCat("Fit of ", swarm, "/", agent), [&] {
-    auto d = FitOnce(swarm, agent, spec, baseline);
+    auto d = FitOnce(swarm, agent, spec, baseline, calibration);
     if (d.ok()) detector = *std::move(d);
     return d.status();
   });
@@ -85,7 +86,8 @@ absl::StatusOr<tif::v1::Detector> TrustClient::Fit(const std::string& swarm,
 absl::StatusOr<tif::v1::Detector> TrustClient::FitOnce(const std::string& swarm,
                                                        const std::string& agent,
                                                        const tif::v1::DetectorSpec& spec,
-                                                       const std::vector<Episode>& baseline) {
+                                                       const std::vector<Episode>& baseline,
+                                                       const std::vector<Episode>& calibration) {
   grpc::ClientContext context;
   Prepare(context, swarm);
   tif::v1::Detector detector;
@@ -95,12 +97,16 @@ absl::StatusOr<tif::v1::Detector> TrustClient::FitOnce(const std::string& swarm,
   header.mutable_header()->set_agent(agent);
   *header.mutable_header()->mutable_spec() = spec;
   bool open = writer->Write(header);
-  for (size_t e = 0; open && e < baseline.size(); ++e) {
-    for (const Frame& f : baseline[e]) {
-      tif::v1::FitRequest r;
-      r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
-      *r.mutable_frame()->mutable_frame() = FrameToProto(f);
-      if (!(open = writer->Write(r))) break;
+  for (int part = 0; part < 2; ++part) {
+    const std::vector<Episode>& episodes = part == 0 ? baseline : calibration;
+    for (size_t e = 0; open && e < episodes.size(); ++e) {
+      for (const Frame& f : episodes[e]) {
+        tif::v1::FitRequest r;
+        r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
+        r.mutable_frame()->set_calibration(part == 1);
+        *r.mutable_frame()->mutable_frame() = FrameToProto(f);
+        if (!(open = writer->Write(r))) break;
+      }
     }
   }
   writer->WritesDone();
@@ -179,14 +185,23 @@ absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
     return absl::InternalError(absl::StrCat("the service answered for ", response->results_size(),
                                             " agents, ", n, " were sent"));
   }
+  if (step == 0) last_shown_.clear();
   for (int i = 0; i < n; ++i) {
     for (const auto& v : response->results(i).verdicts()) {
-      if (v.sender() < 0 || v.sender() >= n || v.values_size() != 4) {
+      const int size = static_cast<int>(inboxes[i].messages[0].payload.size());
+      if (v.sender() < 0 || v.sender() >= n || (v.withheld() ? v.values_size() != 0
+                                                             : v.values_size() != size)) {
         return absl::InternalError("the service returned a malformed verdict");
       }
       sim::ReceivedMessage& m = inboxes[i].messages[v.sender()];
       m.flagged = !v.trusted();
-      m.payload = Eigen::Map<const Eigen::VectorXd>(v.values().data(), v.values_size());
+      Eigen::VectorXd& shown = last_shown_[{i, v.sender()}];
+      if (!v.withheld()) {
+        m.payload = Eigen::Map<const Eigen::VectorXd>(v.values().data(), v.values_size());
+      } else if (withheld_ == Withheld::kHoldLastShown && shown.size() > 0) {
+        m.payload = shown;
+      }  // else the received message stays (kPassReceived, or nothing shown yet)
+      shown = m.payload;
     }
   }
   return absl::OkStatus();

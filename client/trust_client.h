@@ -6,6 +6,8 @@
 
 #include <atomic>
 #include <functional>
+#include <map>
+#include <utility>
 #include <memory>
 #include <string>
 #include <vector>
@@ -54,9 +56,11 @@ class TrustClient {
   int retries() const { return retries_.load(); }
 
   // Streams the baseline of one agent to Fit.
+  // `calibration`: clean episodes that only set the threshold (BaselineFrame.calibration).
   absl::StatusOr<tif::v1::Detector> Fit(const std::string& swarm, const std::string& agent,
                                         const tif::v1::DetectorSpec& spec,
-                                        const std::vector<Episode>& baseline);
+                                        const std::vector<Episode>& baseline,
+                                        const std::vector<Episode>& calibration = {});
 
   class Stream {
    public:
@@ -81,7 +85,8 @@ class TrustClient {
   // One attempt of Fit.
   absl::StatusOr<tif::v1::Detector> FitOnce(const std::string& swarm, const std::string& agent,
                                             const tif::v1::DetectorSpec& spec,
-                                            const std::vector<Episode>& baseline);
+                                            const std::vector<Episode>& baseline,
+                                            const std::vector<Episode>& calibration);
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<tif::v1::TrustService::Stub> stub_;
   std::string token_;
@@ -106,16 +111,25 @@ class EmbeddedServer {
 
 // The TIF arm: agent i of `swarm` is "drone_<i>"; every step is one StreamFilter request with
 // every drone's frame (reset at step 0). Verdicts replace payloads and set `flagged`.
+// A withheld verdict (untrusted, nothing to recover from) shows the policy, with kHoldLastShown,
+// what it was shown for that sender the step before; at a sender's first step there is nothing
+// before, and the received message stays. kPassReceived keeps the received message (the paper's
+// protocol: an unrecoverable message passes).
 class ServiceFilter final : public ResettableFilter {
  public:
-  ServiceFilter(TrustClient* client, std::string swarm) : client_(client), swarm_(std::move(swarm)) {}
+  enum class Withheld { kHoldLastShown, kPassReceived };
+  ServiceFilter(TrustClient* client, std::string swarm,
+                Withheld withheld = Withheld::kHoldLastShown)
+      : client_(client), swarm_(std::move(swarm)), withheld_(withheld) {}
   absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override;
   void Reset() override { stream_.reset(); }
 
  private:
   TrustClient* client_;
   std::string swarm_;
+  Withheld withheld_;
   std::unique_ptr<TrustClient::Stream> stream_;
+  std::map<std::pair<int, int>, Eigen::VectorXd> last_shown_;  // (receiver, sender)
 };
 
 }  // namespace tif::client

@@ -4,6 +4,7 @@ add_library(tif_models
   autoencoder.cc
   byte_io.cc
   detector.cc
+  dynamics_model.cc
   features.cc
   isolation_forest.cc
   knn_index.cc

@@ -100,9 +100,22 @@ void FeatureTracker::Commit(const Frame& frame, const std::vector<bool>& becomes
 }
 
 absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
-    const std::vector<Episode>& baseline, const FilterSpec& spec) {
-  auto configuration = ConfigurationByName(spec.configuration);
+    const std::vector<Episode>& baseline, const FilterSpec& spec,
+    const std::vector<Episode>& calibration) {
+  const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
+  absl::StatusOr<FeatureConfiguration> configuration =
+      dynamics ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
+               : ConfigurationByName(spec.configuration);
   if (!configuration.ok()) return configuration.status();
+  if (dynamics && spec.configuration != kDynamicsConfiguration) {
+    return absl::InvalidArgumentError(absl::StrCat("the dynamics detector uses no feature "
+                                                   "configuration; got '", spec.configuration,
+                                                   "', expected '", kDynamicsConfiguration, "'"));
+  }
+  if (spec.recovery == RecoveryMethod::kModel && !dynamics) {
+    return absl::InvalidArgumentError(
+        "recovery 'model' needs the dynamics detector (it recovers from the detector's state)");
+  }
   if (auto s = ValidateSchema(spec.schema); !s.ok()) return s;
   if (!(spec.calibration_fraction >= 0 && spec.calibration_fraction < 1)) {
     return absl::InvalidArgumentError(absl::StrCat("calibration_fraction is ",
@@ -131,63 +144,154 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   if (first == nullptr) return absl::InvalidArgumentError("baseline is empty: no frames to fit on");
   const int num_senders = static_cast<int>(first->senders.size());
   const bool has_own = first->own.size() > 0;
+  // Every episode, baseline and calibration, must have the first frame's shape.
+  for (int part = 0; part < 2; ++part) {
+    const std::vector<Episode>& episodes = part == 0 ? baseline : calibration;
+    for (size_t e = 0; e < episodes.size(); ++e) {
+      for (size_t t = 0; t < episodes[e].size(); ++t) {
+        const Frame& frame = episodes[e][t];
+        const std::string where = absl::StrCat(part == 0 ? "baseline" : "calibration",
+                                               " episode ", e, " frame ", t, ": ");
+        if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
+        if (static_cast<int>(frame.senders.size()) != num_senders ||
+            (frame.own.size() > 0) != has_own) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              where, "has ", frame.senders.size(), " senders",
+              frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
+              num_senders, has_own ? " and" : " and no", " own state"));
+        }
+        if (t > 0 && frame.step <= episodes[e][t - 1].step) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
+        }
+      }
+    }
+  }
+
+  // Without calibration episodes, episodes at the end are held out for the threshold.
+  const int episodes = static_cast<int>(baseline.size());
+  int held_out = 0;
+  if (calibration.empty() && spec.calibration_fraction > 0 && episodes >= 2) {
+    held_out = std::clamp(static_cast<int>(std::lround(episodes * spec.calibration_fraction)), 1,
+                          episodes - 1);
+  }
+  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
   auto extractor =
       FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
   if (!extractor.ok()) return extractor.status();
 
-  // Episodes at the end are held out for the threshold.
-  const int episodes = static_cast<int>(baseline.size());
-  int held_out = 0;
-  if (spec.calibration_fraction > 0 && episodes >= 2) {
-    held_out = std::clamp(static_cast<int>(std::lround(episodes * spec.calibration_fraction)), 1,
-                          episodes - 1);
-  }
   std::vector<Eigen::MatrixXd> blocks[2];  // [0] fit, [1] calibration
   int64_t rows[2] = {0, 0};
   FeatureTracker tracker(&*extractor);
-  for (int e = 0; e < episodes; ++e) {
+  const int total = episodes + static_cast<int>(calibration.size());
+  for (int e = 0; e < total; ++e) {
     tracker.Reset();
+    const Episode& episode = e < episodes ? baseline[e] : calibration[e - episodes];
     const int part = e >= episodes - held_out ? 1 : 0;
-    for (size_t t = 0; t < baseline[e].size(); ++t) {
-      const Frame& frame = baseline[e][t];
-      const std::string where = absl::StrCat("baseline episode ", e, " frame ", t, ": ");
-      if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
-      if (static_cast<int>(frame.senders.size()) != num_senders ||
-          (frame.own.size() > 0) != has_own) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            where, "has ", frame.senders.size(), " senders", frame.own.size() > 0 ? " and" : " and no",
-            " own state; the first frame had ", num_senders, has_own ? " and" : " and no",
-            " own state"));
-      }
-      if (t > 0 && frame.step <= baseline[e][t - 1].step) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(where, "step ", frame.step, " does not follow step ",
-                         baseline[e][t - 1].step));
-      }
+    for (size_t t = 0; t < episode.size(); ++t) {
+      const Frame& frame = episode[t];
       blocks[part].push_back(tracker.Extract(frame));
       rows[part] += blocks[part].back().rows();
       tracker.Commit(frame, std::vector<bool>(frame.messages.size(), true));
     }
   }
   Eigen::MatrixXd fit(rows[0], extractor->dimension());
-  Eigen::MatrixXd calibration(rows[1], extractor->dimension());
+  Eigen::MatrixXd held(rows[1], extractor->dimension());
   for (int part = 0; part < 2; ++part) {
-    Eigen::MatrixXd& target = part == 0 ? fit : calibration;
+    Eigen::MatrixXd& target = part == 0 ? fit : held;
     int64_t at = 0;
     for (const auto& b : blocks[part]) {
       target.middleRows(at, b.rows()) = b;
       at += b.rows();
     }
   }
-  auto trust = TrustModel::Fit(fit, calibration, spec.detector);
+  auto trust = TrustModel::Fit(fit, held, spec.detector);
   if (!trust.ok()) {
     return absl::Status(trust.status().code(),
                         absl::StrCat("fitting on ", fit.rows(), " baseline vectors from ",
                                      episodes - held_out, " of ", episodes,
                                      " episodes: ", trust.status().message()));
   }
-  return std::shared_ptr<const FilterModel>(
-      new FilterModel(spec, *std::move(extractor), num_senders, has_own, *std::move(trust)));
+  return std::shared_ptr<const FilterModel>(new FilterModel(
+      spec, *std::move(extractor), num_senders, has_own, *std::move(trust), nullptr));
+}
+
+namespace {
+
+// Each sender's messages in one episode as one link sequence (with the receiver's own state).
+void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
+  if (episode.empty()) return;
+  const size_t first = out.size();
+  for (size_t k = 0; k < episode.front().senders.size(); ++k) out.emplace_back();
+  std::map<int, size_t> index;
+  for (size_t k = 0; k < episode.front().senders.size(); ++k) {
+    index[episode.front().senders[k]] = first + k;
+  }
+  for (const Frame& frame : episode) {
+    for (size_t k = 0; k < frame.senders.size(); ++k) {
+      auto it = index.find(frame.senders[k]);
+      if (it == index.end()) {  // a sender that joined later gets a sequence of its own
+        it = index.emplace(frame.senders[k], out.size()).first;
+        out.emplace_back();
+      }
+      LinkSequence& s = out[it->second];
+      s.steps.push_back(frame.step);
+      s.messages.push_back(frame.messages[k]);
+      s.own.push_back(frame.own);
+    }
+  }
+}
+
+// The receiver's own states of one episode: they obey the same physics as its peers' messages.
+LinkSequence OwnSequence(const Episode& episode) {
+  LinkSequence s;
+  for (const Frame& frame : episode) {
+    s.steps.push_back(frame.step);
+    s.messages.push_back(frame.own);
+  }
+  return s;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
+    const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
+    const FilterSpec& spec, int num_senders, bool has_own) {
+  std::vector<LinkSequence> fit, held;
+  const int episodes = static_cast<int>(baseline.size());
+  for (int e = 0; e < episodes; ++e) {
+    const bool is_held = e >= episodes - held_out;
+    AppendLinks(baseline[e], is_held ? held : fit);
+    if (!is_held && has_own) fit.push_back(OwnSequence(baseline[e]));
+  }
+  for (const Episode& e : calibration) AppendLinks(e, held);
+  DynamicsOptions options;
+  options.false_alarm_budget = spec.detector.false_alarm_budget;
+  options.resync_after = spec.resync_after;
+  auto dynamics = DynamicsModel::Fit(fit, held, spec.schema, options);
+  if (!dynamics.ok()) return dynamics.status();
+  return std::shared_ptr<const FilterModel>(new FilterModel(
+      spec, std::nullopt, num_senders, has_own, nullptr, *std::move(dynamics)));
+}
+
+int FilterModel::feature_dimension() const {
+  return dynamics_ ? spec_.schema.message_size : extractor_->dimension();
+}
+
+double FilterModel::threshold() const {
+  return dynamics_ ? dynamics_->score_threshold() : trust_->threshold();
+}
+
+int64_t FilterModel::fit_vectors() const {
+  return dynamics_ ? dynamics_->fit_pairs() : trust_->fit_rows();
+}
+
+int64_t FilterModel::calibration_vectors() const {
+  return dynamics_ ? dynamics_->calibration_messages() : trust_->calibration_rows();
+}
+
+size_t FilterModel::MemoryBytes() const {
+  return sizeof(*this) + (dynamics_ ? dynamics_->MemoryBytes() : trust_->MemoryBytes());
 }
 
 absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
@@ -217,7 +321,12 @@ std::string FilterModel::ToBytes() const {
   w.U32(static_cast<uint32_t>(spec_.resync_after));
   w.U32(static_cast<uint32_t>(num_senders_));
   w.U32(has_own_ ? 1 : 0);
-  trust_->Serialize(w);
+  w.U32(dynamics_ ? 1 : 0);
+  if (dynamics_) {
+    dynamics_->Serialize(w);
+  } else {
+    trust_->Serialize(w);
+  }
   return SealWithChecksum(std::string(kMagic) + w.data());
 }
 
@@ -228,9 +337,9 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
   if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
   auto version = r.U32();
   if (!version.ok()) return version.status();
-  if (*version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "filter model has format version ", *version, ", this build reads ", kFormatVersion));
+  if (*version != 1 && *version != kFormatVersion) {
+    return absl::FailedPreconditionError(absl::StrCat("filter model has format version ", *version,
+                                                      ", this build reads 1 to ", kFormatVersion));
   }
   FilterSpec spec;
   auto configuration = r.Bytes();
@@ -253,10 +362,26 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
   if (!senders.ok()) return senders.status();
   auto has_own = r.U32();
   if (!has_own.ok()) return has_own.status();
-  auto trust = TrustModel::Deserialize(r);
-  if (!trust.ok()) return trust.status();
+  uint32_t uses_dynamics = 0;
+  if (*version >= 2) {
+    auto flag = r.U32();
+    if (!flag.ok()) return flag.status();
+    if (*flag > 1) return r.Error("detector family is out of range");
+    uses_dynamics = *flag;
+  }
+  std::shared_ptr<const TrustModel> trust;
+  std::shared_ptr<const DynamicsModel> dynamics;
+  if (uses_dynamics) {
+    auto d = DynamicsModel::Deserialize(r);
+    if (!d.ok()) return d.status();
+    dynamics = *std::move(d);
+  } else {
+    auto t = TrustModel::Deserialize(r);
+    if (!t.ok()) return t.status();
+    trust = *std::move(t);
+  }
   if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  if (*reference > 1 || *recovery > static_cast<uint32_t>(RecoveryMethod::kMotionModel) ||
+  if (*reference > 1 || *recovery > static_cast<uint32_t>(RecoveryMethod::kModel) ||
       *window < 2 || *resync > 1000000 || *senders < 1 || *senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }
@@ -265,48 +390,77 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
   spec.recovery = static_cast<RecoveryMethod>(*recovery);
   spec.history_window = static_cast<int>(*window);
   spec.resync_after = static_cast<int>(*resync);
-  spec.detector = (*trust)->spec();
+  if (dynamics) {
+    if (spec.configuration != kDynamicsConfiguration ||
+        !(dynamics->schema().message_size == spec.schema.message_size)) {
+      return r.Error("dynamics detector does not match its filter spec");
+    }
+    spec.detector.kind = DetectorKind::kDynamics;
+    spec.detector.false_alarm_budget = dynamics->options().false_alarm_budget;
+    return std::shared_ptr<const FilterModel>(
+        new FilterModel(spec, std::nullopt, static_cast<int>(*senders), *has_own != 0, nullptr,
+                        std::move(dynamics)));
+  }
+  if (spec.recovery == RecoveryMethod::kModel) {
+    return r.Error("recovery 'model' without the dynamics detector");
+  }
+  spec.detector = trust->spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
   auto extractor = FeatureExtractor::Create(
       *cfg, spec.schema, NumOthers(static_cast<int>(*senders), *has_own != 0));
   if (!extractor.ok()) return r.Error(extractor.status().message());
-  if (extractor->dimension() != (*trust)->dimension()) {
+  if (extractor->dimension() != trust->dimension()) {
     return r.Error(absl::StrCat("features have ", extractor->dimension(),
-                                " dimensions, the detector ", (*trust)->dimension()));
+                                " dimensions, the detector ", trust->dimension()));
   }
-  return std::shared_ptr<const FilterModel>(new FilterModel(
-      spec, *std::move(extractor), static_cast<int>(*senders), *has_own != 0, *std::move(trust)));
+  return std::shared_ptr<const FilterModel>(
+      new FilterModel(spec, *std::move(extractor), static_cast<int>(*senders), *has_own != 0,
+                      std::move(trust), nullptr));
 }
 
-AgentFilter::AgentFilter(std::shared_ptr<const FilterModel> model)
-    : model_(std::move(model)),
-      recovery_(model_->spec().recovery),
-      tracker_(&model_->extractor()) {}
+AgentFilter::AgentFilter(std::shared_ptr<const FilterModel> model) { set_model(std::move(model)); }
 
 void AgentFilter::set_model(std::shared_ptr<const FilterModel> model) {
   model_ = std::move(model);
   recovery_ = model_->spec().recovery;
-  tracker_ = FeatureTracker(&model_->extractor());
+  tracker_.reset();
+  if (model_->dynamics() == nullptr) tracker_.emplace(&model_->extractor());
   Reset();
 }
 
 void AgentFilter::Reset() {
-  tracker_.Reset();
+  if (tracker_) tracker_->Reset();
+  tracks_.clear();
   histories_.clear();
   untrusted_run_.clear();
   last_step_ = -1;
   started_ = false;
 }
 
-absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(const Frame& frame) const {
+void AgentFilter::RecoverFromHistory(int64_t step, MessageVerdict& v) const {
+  const auto it = histories_.find(v.sender);
+  if (it != histories_.end()) {
+    if (auto recovered = it->second.Recover(recovery_, step, model_->spec().schema)) {
+      v.output = *std::move(recovered);
+      v.recovered = true;
+      return;
+    }
+  }
+  v.output.resize(0);
+  v.withheld = true;
+}
+
+absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
+    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
   if (auto s = model_->ValidateFrame(frame); !s.ok()) return s;
   if (started_ && frame.step <= last_step_) {
     return absl::FailedPreconditionError(
         absl::StrCat("step ", frame.step, " is not after the last filtered step ", last_step_,
                      "; reset the agent at an episode boundary"));
   }
-  Eigen::MatrixXd features = tracker_.Extract(frame);
+  if (model_->dynamics() != nullptr) return EvaluateDynamics(frame, assessments);
+  Eigen::MatrixXd features = tracker_->Extract(frame);
   const size_t n = frame.messages.size();
   std::vector<TrustDecision> decisions(n);
   Eigen::VectorXd row(features.cols());
@@ -335,7 +489,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(const Frame& frame) const {
     // distorted its comparisons is trusted when that one no longer counts; a message trusted
     // in the first pass stays trusted. Each keeps its better-scoring decision.
     const std::vector<TrustDecision> first = decisions;
-    features = tracker_.Extract(frame, as_other);
+    features = tracker_->Extract(frame, as_other);
     decide_all();
     for (size_t k = 0; k < n; ++k) {
       if (first[k].score > decisions[k].score) decisions[k] = first[k];
@@ -352,41 +506,78 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(const Frame& frame) const {
     v.trust = d.trust;
     v.trusted = d.trusted;
     v.output = frame.messages[k];
-    if (!d.trusted) {
-      const auto it = histories_.find(v.sender);
-      if (it != histories_.end()) {
-        auto recovered = it->second.Recover(recovery_, frame.step, model_->spec().schema);
-        if (recovered.has_value()) {
-          v.output = *std::move(recovered);
-          v.recovered = true;
-        }
-      }
-    }
+    if (!d.trusted) RecoverFromHistory(frame.step, v);
   }
   return verdict;
 }
 
-absl::StatusOr<FrameVerdict> AgentFilter::Score(const Frame& frame) const { return Evaluate(frame); }
+absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
+    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
+  const DynamicsModel& dynamics = *model_->dynamics();
+  const size_t n = frame.messages.size();
+  FrameVerdict verdict;
+  verdict.step = frame.step;
+  verdict.messages.resize(n);
+  if (assessments != nullptr) assessments->resize(n);
+  const SenderTrack none;
+  for (size_t k = 0; k < n; ++k) {
+    MessageVerdict& v = verdict.messages[k];
+    v.sender = frame.senders[k];
+    const auto it = tracks_.find(v.sender);
+    const SenderTrack& track = it == tracks_.end() ? none : it->second;
+    TrackAssessment a = track.Assess(dynamics, frame.step, frame.messages[k], frame.own);
+    v.score = DynamicsModel::ScoreOf(a.distance);
+    // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
+    const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
+    v.trust = std::isfinite(z) ? 1 / (1 + std::exp(-z)) : (z > 0 ? 1.0 : 0.0);
+    v.trusted = a.trusted;
+    v.output = frame.messages[k];
+    if (!a.trusted) {
+      if (recovery_ != RecoveryMethod::kModel) {
+        RecoverFromHistory(frame.step, v);
+      } else if (a.recoverable) {
+        v.output = a.estimate;
+        v.recovered = true;
+      } else {
+        v.output.resize(0);
+        v.withheld = true;
+      }
+    }
+    if (assessments != nullptr) (*assessments)[k] = std::move(a);
+  }
+  return verdict;
+}
+
+absl::StatusOr<FrameVerdict> AgentFilter::Score(const Frame& frame) const {
+  return Evaluate(frame, nullptr);
+}
 
 absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
-  auto verdict = Evaluate(frame);
+  std::vector<TrackAssessment> assessments;
+  auto verdict = Evaluate(frame, &assessments);
   if (!verdict.ok()) return verdict.status();
+  const bool dynamics = model_->dynamics() != nullptr;
   const bool last_received = model_->spec().temporal_reference == TemporalReference::kLastReceived;
   std::vector<bool> becomes_reference(frame.messages.size());
   for (size_t k = 0; k < frame.messages.size(); ++k) {
     const MessageVerdict& v = verdict->messages[k];
+    if (v.trusted) {
+      auto [it, inserted] = histories_.try_emplace(v.sender, model_->spec().history_window);
+      it->second.AddTrusted(frame.step, frame.messages[k]);
+    }
+    if (dynamics) {  // the track keeps its own re-acquisition rule
+      tracks_[v.sender].Commit(*model_->dynamics(), frame.step, frame.messages[k],
+                               assessments[k], v.trusted);
+      continue;
+    }
     int& run = untrusted_run_[v.sender];
     run = v.trusted ? 0 : run + 1;
     const int resync = model_->spec().resync_after;
     const bool resynchronise = resync > 0 && run >= resync;
     if (resynchronise) run = 0;
     becomes_reference[k] = v.trusted || last_received || resynchronise;
-    if (v.trusted) {
-      auto [it, inserted] = histories_.try_emplace(v.sender, model_->spec().history_window);
-      it->second.AddTrusted(frame.step, frame.messages[k]);
-    }
   }
-  tracker_.Commit(frame, becomes_reference);
+  if (tracker_) tracker_->Commit(frame, becomes_reference);
   last_step_ = frame.step;
   started_ = true;
   return verdict;

@@ -37,23 +37,36 @@
 // change the reference only under kLastReceived. Frames of one agent must have increasing steps;
 // Reset (episode boundary) clears every sender's state.
 //
+// The dynamics detector (DetectorKind::kDynamics, the default of the service) replaces features,
+// detector and the temporal reference above by a learned one-step model and a per-sender track
+// (dynamics_model.h); recovery "model" is that track's estimate. The feature configuration is
+// then "dynamics"; history-based recoveries still work with it.
+//
+// Nothing to recover from. An untrusted message from a sender with no trusted history (and, for
+// the dynamics detector, no track) is `withheld`: its output is empty and it must not reach the
+// policy as if it were trusted; what to show the policy instead is the caller's choice.
+//
 // Fitting. FilterModel::Fit takes recorded baseline episodes (what the agent received at each step
 // of normal operation) and builds the feature matrix with the same FeatureTracker the filter
 // uses, with every message trusted. The last `calibration_fraction` of the episodes (at least one
 // when there are two or more) are held out: the detector is fitted on the others and the threshold
 // is the contamination percentile of the held-out episodes' scores (trust_model.h). Splitting by
-// episode matters: successive steps of one episode are near-copies of each other.
+// episode matters: successive steps of one episode are near-copies of each other. When separate
+// calibration episodes are given (clean flights flown with the filter in the loop), every baseline
+// episode is fitted on and the threshold comes from the calibration episodes.
 #ifndef TIF_MODELS_AGENT_FILTER_H_
 #define TIF_MODELS_AGENT_FILTER_H_
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "models/dynamics_model.h"
 #include "models/features.h"
 #include "models/message_schema.h"
 #include "models/recovery.h"
@@ -84,6 +97,9 @@ struct FilterSpec {
   int resync_after = 10;  // 0: never re-synchronise
 };
 
+// The configuration name of the dynamics detector (it uses no Table 1 features).
+inline constexpr char kDynamicsConfiguration[] = "dynamics";
+
 // Per-sender temporal references, shared by fitting and filtering so that features at fit time
 // and at serve time come from the same code. Not thread-safe.
 class FeatureTracker {
@@ -110,42 +126,62 @@ class FeatureTracker {
 // Immutable after Fit; shared as std::shared_ptr<const FilterModel>.
 class FilterModel {
  public:
-  static constexpr uint32_t kFormatVersion = 1;
+  // Version 2 added the dynamics detector; version 1 files (feature detectors) still load.
+  static constexpr uint32_t kFormatVersion = 2;
 
   // INVALID_ARGUMENT for an invalid spec or schema, an unknown configuration, empty or
-  // inconsistent frames, or a baseline too small for the detector.
+  // inconsistent frames, or a baseline too small for the detector. `calibration` (optional):
+  // clean episodes that only set the threshold (see the file comment).
   static absl::StatusOr<std::shared_ptr<const FilterModel>> Fit(
-      const std::vector<Episode>& baseline, const FilterSpec& spec);
+      const std::vector<Episode>& baseline, const FilterSpec& spec,
+      const std::vector<Episode>& calibration = {});
 
   // INVALID_ARGUMENT naming the field when a frame does not match what the model was fitted on
   // (sender count, duplicate senders, own state presence, message sizes, NaN/Inf).
   absl::Status ValidateFrame(const Frame& frame) const;
 
   const FilterSpec& spec() const { return spec_; }
-  const FeatureExtractor& extractor() const { return extractor_; }
+  // The dynamics detector, or null for a feature detector.
+  const DynamicsModel* dynamics() const { return dynamics_.get(); }
+  const std::shared_ptr<const DynamicsModel>& shared_dynamics() const { return dynamics_; }
+  // REQUIRES: dynamics() == nullptr.
+  const FeatureExtractor& extractor() const { return *extractor_; }
   const TrustModel& trust_model() const { return *trust_; }
   int num_senders() const { return num_senders_; }
   bool has_own() const { return has_own_; }
-  int64_t baseline_vectors() const { return trust_->fit_rows() + trust_->calibration_rows(); }
-  size_t MemoryBytes() const { return sizeof(*this) + trust_->MemoryBytes(); }
+  // What the detector looks at per message: features, or the message itself (dynamics).
+  int feature_dimension() const;
+  // Decision threshold on the reported score (trusted iff score >= threshold).
+  double threshold() const;
+  // Vectors fitted on (one-step pairs for dynamics) and vectors that set the threshold.
+  int64_t fit_vectors() const;
+  int64_t calibration_vectors() const;
+  int64_t baseline_vectors() const { return fit_vectors() + calibration_vectors(); }
+  size_t MemoryBytes() const;
 
   std::string ToBytes() const;  // sealed "TIFFLT", version, checksum
   static absl::StatusOr<std::shared_ptr<const FilterModel>> FromBytes(absl::string_view bytes);
 
  private:
-  FilterModel(FilterSpec spec, FeatureExtractor extractor, int num_senders, bool has_own,
-              std::shared_ptr<const TrustModel> trust)
+  FilterModel(FilterSpec spec, std::optional<FeatureExtractor> extractor, int num_senders,
+              bool has_own, std::shared_ptr<const TrustModel> trust,
+              std::shared_ptr<const DynamicsModel> dynamics)
       : spec_(std::move(spec)),
         extractor_(std::move(extractor)),
         num_senders_(num_senders),
         has_own_(has_own),
-        trust_(std::move(trust)) {}
+        trust_(std::move(trust)),
+        dynamics_(std::move(dynamics)) {}
+  static absl::StatusOr<std::shared_ptr<const FilterModel>> FitDynamics(
+      const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
+      const FilterSpec& spec, int num_senders, bool has_own);
 
   FilterSpec spec_;
-  FeatureExtractor extractor_;
+  std::optional<FeatureExtractor> extractor_;  // feature detectors only
   int num_senders_;
   bool has_own_;
-  std::shared_ptr<const TrustModel> trust_;
+  std::shared_ptr<const TrustModel> trust_;        // feature detectors only
+  std::shared_ptr<const DynamicsModel> dynamics_;  // the dynamics detector only
 };
 
 struct MessageVerdict {
@@ -154,7 +190,8 @@ struct MessageVerdict {
   double trust = 1;
   bool trusted = true;
   bool recovered = false;  // output is a recovered message, not the received one
-  Eigen::VectorXd output;  // what the policy should see
+  bool withheld = false;   // untrusted and nothing to recover from: output is empty
+  Eigen::VectorXd output;  // what the policy should see (empty when withheld)
 };
 
 struct FrameVerdict {
@@ -179,11 +216,18 @@ class AgentFilter {
   int64_t last_step() const { return last_step_; }
 
  private:
-  absl::StatusOr<FrameVerdict> Evaluate(const Frame& frame) const;
+  // `assessments` (dynamics only, may be null) receives each message's track assessment.
+  absl::StatusOr<FrameVerdict> Evaluate(const Frame& frame,
+                                        std::vector<TrackAssessment>* assessments) const;
+  absl::StatusOr<FrameVerdict> EvaluateDynamics(const Frame& frame,
+                                                std::vector<TrackAssessment>* assessments) const;
+  // The recovered output of an untrusted message from the sender's trusted history.
+  void RecoverFromHistory(int64_t step, MessageVerdict& v) const;
 
   std::shared_ptr<const FilterModel> model_;
   RecoveryMethod recovery_;
-  FeatureTracker tracker_;
+  std::optional<FeatureTracker> tracker_;     // feature detectors
+  std::map<int, SenderTrack> tracks_;         // dynamics
   std::map<int, SenderHistory> histories_;
   std::map<int, int> untrusted_run_;  // consecutive untrusted messages per sender
   int64_t last_step_ = -1;

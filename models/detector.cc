@@ -15,17 +15,20 @@ std::string DetectorKindName(DetectorKind kind) {
       return "iforest";
     case DetectorKind::kAutoencoder:
       return "autoencoder";
+    case DetectorKind::kDynamics:
+      return "dynamics";
   }
   return "unknown";
 }
 
 absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name) {
   for (DetectorKind k :
-       {DetectorKind::kLof, DetectorKind::kIsolationForest, DetectorKind::kAutoencoder}) {
+       {DetectorKind::kDynamics, DetectorKind::kLof, DetectorKind::kIsolationForest,
+        DetectorKind::kAutoencoder}) {
     if (DetectorKindName(k) == name) return k;
   }
   return absl::InvalidArgumentError(
-      absl::StrCat("unknown detector kind '", name, "', expected lof, iforest or autoencoder"));
+      absl::StrCat("unknown detector kind '", name, "', expected dynamics, lof, iforest or autoencoder"));
 }
 
 absl::Status ValidateContamination(double contamination) {

@@ -17,9 +17,16 @@
 
 namespace tif {
 
-enum class DetectorKind : uint32_t { kLof = 0, kIsolationForest = 1, kAutoencoder = 2 };
+// kDynamics is the learned-dynamics default (dynamics_model.h): it is not a feature detector and
+// has no Detector implementation; FilterModel runs it instead of features + TrustModel.
+enum class DetectorKind : uint32_t {
+  kLof = 0,
+  kIsolationForest = 1,
+  kAutoencoder = 2,
+  kDynamics = 3,
+};
 
-std::string DetectorKindName(DetectorKind kind);  // "lof", "iforest", "autoencoder"
+std::string DetectorKindName(DetectorKind kind);  // "lof", "iforest", "autoencoder", "dynamics"
 // INVALID_ARGUMENT listing the valid names.
 absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name);
 

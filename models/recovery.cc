@@ -14,18 +14,21 @@ std::string RecoveryMethodName(RecoveryMethod m) {
       return "hold_last";
     case RecoveryMethod::kMotionModel:
       return "motion_model";
+    case RecoveryMethod::kModel:
+      return "model";
   }
   return "unknown";
 }
 
 absl::StatusOr<RecoveryMethod> RecoveryMethodByName(const std::string& name) {
   for (RecoveryMethod m : {RecoveryMethod::kHistoricalAverage, RecoveryMethod::kTrendExtrapolation,
-                           RecoveryMethod::kHoldLast, RecoveryMethod::kMotionModel}) {
+                           RecoveryMethod::kHoldLast, RecoveryMethod::kMotionModel,
+                           RecoveryMethod::kModel}) {
     if (RecoveryMethodName(m) == name) return m;
   }
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown recovery method '", name,
-      "', expected historical_average, trend_extrapolation, hold_last or motion_model"));
+      "', expected historical_average, trend_extrapolation, hold_last, motion_model or model"));
 }
 
 void SenderHistory::AddTrusted(int64_t step, const Eigen::VectorXd& message) {
@@ -59,6 +62,8 @@ std::optional<Eigen::VectorXd> SenderHistory::Recover(RecoveryMethod method, int
           elapsed * last.message.segment(schema.velocity_offset, schema.spatial_dims);
       return m;
     }
+    case RecoveryMethod::kModel:
+      return std::nullopt;  // the dynamics detector's track recovers, not the history
   }
   return std::nullopt;
 }

@@ -6,6 +6,9 @@
 //   kHoldLast           the last trusted message, the plain reference
 //   kMotionModel        the last trusted message with its position advanced by its velocity for
 //                       the elapsed time (constant velocity); needs a schema with both blocks
+//   kModel              the dynamics detector's estimate of the sender's state (dynamics_model.h);
+//                       only with that detector, which keeps the state (SenderHistory returns
+//                       nullopt for it)
 // Before enough history exists: with no trusted message there is nothing to recover from and the
 // received message is passed on (Recover returns nullopt); trend extrapolation with one trusted
 // message holds it.
@@ -28,6 +31,7 @@ enum class RecoveryMethod : uint32_t {
   kTrendExtrapolation = 1,
   kHoldLast = 2,
   kMotionModel = 3,
+  kModel = 4,
 };
 
 std::string RecoveryMethodName(RecoveryMethod m);

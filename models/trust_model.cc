@@ -112,6 +112,9 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
       detector = *std::move(d);
       break;
     }
+    case DetectorKind::kDynamics:
+      return absl::InvalidArgumentError(
+          "the dynamics detector is not fitted on feature vectors (FilterModel fits it)");
     case DetectorKind::kAutoencoder: {
       AutoencoderOptions o;
       o.epochs = spec.autoencoder_epochs;

@@ -37,7 +37,9 @@ namespace tif {
 
 struct DetectorSpec {
   DetectorKind kind = DetectorKind::kLof;
-  double contamination = 0.05;
+  double contamination = 0.05;  // the paper's detectors: share of normal data flagged
+  // dynamics: the share of clean messages flagged in clean flight (dynamics_model.h)
+  double false_alarm_budget = 0.01;
   int n_neighbors = 20;         // LOF
   bool sklearn_exact = false;   // LOF: no distance floor (scikit-learn parity)
   // LOF distance floor (not sklearn_exact), see the file comment.

@@ -23,6 +23,7 @@ void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageV
   out->set_trust(v.trust);
   out->set_trusted(v.trusted);
   out->set_recovered(v.recovered);
+  out->set_withheld(v.withheld);
   if (with_values) {
     out->mutable_values()->Reserve(static_cast<int>(v.output.size()));
     for (Eigen::Index i = 0; i < v.output.size(); ++i) out->add_values(v.output(i));
@@ -87,14 +88,32 @@ absl::Status ValidateId(const std::string& id, const std::string& field) {
 
 absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   FilterSpec spec;
-  auto kind = DetectorKindByName(p.kind().empty() ? "lof" : p.kind());
+  auto kind = DetectorKindByName(p.kind().empty() ? "dynamics" : p.kind());
   if (!kind.ok()) return WithContext(kind.status(), "spec.kind");
   spec.detector.kind = *kind;
-  spec.configuration = p.feature_configuration().empty() ? "comprehensive" : p.feature_configuration();
-  if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
-    return WithContext(c.status(), "spec.feature_configuration");
+  const bool dynamics = *kind == DetectorKind::kDynamics;
+  if (dynamics) {
+    if (!p.feature_configuration().empty() &&
+        p.feature_configuration() != kDynamicsConfiguration) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "spec.feature_configuration: the dynamics detector uses none; got '",
+          p.feature_configuration(), "', expected empty or '", kDynamicsConfiguration, "'"));
+    }
+    spec.configuration = kDynamicsConfiguration;
+  } else {
+    spec.configuration =
+        p.feature_configuration().empty() ? "comprehensive" : p.feature_configuration();
+    if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
+      return WithContext(c.status(), "spec.feature_configuration");
+    }
   }
   spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
+  spec.detector.false_alarm_budget = p.has_false_alarm_budget() ? p.false_alarm_budget() : 0.01;
+  if (!(spec.detector.false_alarm_budget > 0 && spec.detector.false_alarm_budget <= 0.5)) {
+    return absl::InvalidArgumentError(absl::StrCat("spec.false_alarm_budget is ",
+                                                   spec.detector.false_alarm_budget,
+                                                   ", expected (0, 0.5]"));
+  }
   spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
   spec.detector.seed = p.seed();
   spec.detector.sklearn_exact = p.sklearn_exact();
@@ -114,11 +133,16 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
       p.temporal_reference().empty() ? "last_trusted" : p.temporal_reference());
   if (!reference.ok()) return WithContext(reference.status(), "spec.temporal_reference");
   spec.temporal_reference = *reference;
-  auto recovery = RecoveryMethodByName(p.recovery().empty() ? "historical_average" : p.recovery());
+  auto recovery = RecoveryMethodByName(
+      !p.recovery().empty() ? p.recovery() : dynamics ? "model" : "historical_average");
   if (!recovery.ok()) return WithContext(recovery.status(), "spec.recovery");
+  if (*recovery == RecoveryMethod::kModel && !dynamics) {
+    return absl::InvalidArgumentError(
+        "spec.recovery: 'model' needs kind 'dynamics' (it recovers from that detector's state)");
+  }
   spec.recovery = *recovery;
   spec.history_window = p.history_window() == 0 ? 5 : p.history_window();
-  spec.resync_after = p.has_resync_after() ? p.resync_after() : 10;
+  spec.resync_after = p.has_resync_after() ? p.resync_after() : dynamics ? 50 : 10;
   return spec;
 }
 
@@ -127,6 +151,7 @@ tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {
   p.set_kind(DetectorKindName(spec.detector.kind));
   p.set_feature_configuration(spec.configuration);
   p.set_contamination(spec.detector.contamination);
+  p.set_false_alarm_budget(spec.detector.false_alarm_budget);
   p.set_n_neighbors(spec.detector.n_neighbors);
   p.set_seed(spec.detector.seed);
   p.set_sklearn_exact(spec.detector.sklearn_exact);
@@ -200,9 +225,10 @@ absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "baseline exceeds ", limits_.max_baseline_vectors, " message vectors (the server's limit)"));
   }
-  auto [it, inserted] = episode_index_.try_emplace(bf.episode(), baseline_.size());
-  if (inserted) baseline_.emplace_back();
-  Episode& episode = baseline_[it->second];
+  std::vector<Episode>& episodes = bf.calibration() ? calibration_ : baseline_;
+  auto [it, inserted] = episode_index_.try_emplace({bf.calibration(), bf.episode()}, episodes.size());
+  if (inserted) episodes.emplace_back();
+  Episode& episode = episodes[it->second];
   Frame frame = FrameFromProto(bf.frame());
   if (!episode.empty() && frame.step <= episode.back().step) {
     return absl::InvalidArgumentError(absl::StrCat("baseline episode ", bf.episode(), ": step ",
@@ -242,7 +268,7 @@ void TrustCore::ObserveCount() const {
 absl::StatusOr<TrustCore::FittedModel> TrustCore::FitModel(FitSession& session) const {
   if (auto s = session.Finish(); !s.ok()) return s;
   const auto started = std::chrono::steady_clock::now();
-  auto model = FilterModel::Fit(session.baseline(), session.spec());
+  auto model = FilterModel::Fit(session.baseline(), session.spec(), session.calibration());
   if (!model.ok()) return model.status();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
@@ -264,10 +290,10 @@ tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& age
   d.set_swarm(swarm);
   d.set_agent(agent);
   *d.mutable_spec() = SpecToProto(model.spec());
-  d.set_baseline_vectors(model.trust_model().fit_rows());
-  d.set_calibration_vectors(model.trust_model().calibration_rows());
-  d.set_feature_dimension(model.extractor().dimension());
-  d.set_threshold(model.trust_model().threshold());
+  d.set_baseline_vectors(model.fit_vectors());
+  d.set_calibration_vectors(model.calibration_vectors());
+  d.set_feature_dimension(model.feature_dimension());
+  d.set_threshold(model.threshold());
   d.set_fit_seconds(fit_seconds);
   d.set_senders_per_frame(model.num_senders());
   return d;

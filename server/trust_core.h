@@ -51,7 +51,8 @@ class FitSession {
   const tif::v1::FitHeader& header() const { return header_; }
   const FilterSpec& spec() const { return spec_; }
   const std::vector<Episode>& baseline() const { return baseline_; }
-  std::vector<Episode> TakeBaseline() { return std::move(baseline_); }
+  // Frames marked `calibration`: clean episodes that only set the threshold.
+  const std::vector<Episode>& calibration() const { return calibration_; }
 
  private:
   Limits limits_;
@@ -59,7 +60,8 @@ class FitSession {
   tif::v1::FitHeader header_;
   FilterSpec spec_;
   std::vector<Episode> baseline_;
-  std::map<uint32_t, size_t> episode_index_;
+  std::vector<Episode> calibration_;
+  std::map<std::pair<bool, uint32_t>, size_t> episode_index_;  // (calibration, episode id)
   int64_t vectors_ = 0;
 };
 

@@ -35,6 +35,11 @@ absl::Status ValidateConfig(const SwarmConfig& c) {
     return absl::InvalidArgumentError(
         "expected start_spread > 0, min_start_separation >= 0, 0 <= cruise_speed < max_speed");
   }
+  if (!(c.sensor_position_noise >= 0) || !(c.sensor_velocity_noise >= 0) ||
+      !(c.max_acceleration >= 0)) {
+    return absl::InvalidArgumentError(
+        "expected sensor_position_noise, sensor_velocity_noise and max_acceleration >= 0");
+  }
   return absl::OkStatus();
 }
 
@@ -107,6 +112,7 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
   }
   velocities_.assign(n, Eigen::Vector2d::Zero());
   channel_->Reset(n, seed ^ kChannelSeedSalt);
+  sensor_rng_.seed(seed ^ 0x5e5503a1d0c4b7f1ULL);
 
   std::vector<Eigen::VectorXd> observations;
   if (auto s = Communicate(observations); !s.ok()) return s;
@@ -146,6 +152,13 @@ absl::Status SwarmEnv::Communicate(std::vector<Eigen::VectorXd>& observations) {
   const int n = num_agents();
   std::vector<Eigen::VectorXd> broadcast(n, Eigen::VectorXd(kMessageSize));
   for (int j = 0; j < n; ++j) broadcast[j] << positions_[j], velocities_[j];
+  if (config_.sensor_position_noise > 0 || config_.sensor_velocity_noise > 0) {
+    std::normal_distribution<double> normal(0.0, 1.0);
+    for (int j = 0; j < n; ++j) {
+      for (int c = 0; c < 2; ++c) broadcast[j](c) += config_.sensor_position_noise * normal(sensor_rng_);
+      for (int c = 2; c < 4; ++c) broadcast[j](c) += config_.sensor_velocity_noise * normal(sensor_rng_);
+    }
+  }
   infos_.resize(n);
   observations.resize(n);
   std::vector<Inbox> inboxes(n);
@@ -243,8 +256,13 @@ absl::StatusOr<StepResult> SwarmEnv::Step(const std::vector<Eigen::VectorXd>& ac
     const double speed = cmd.norm();
     if (speed > config_.max_speed) cmd *= config_.max_speed / speed;
     commands[i] = cmd;
-    velocities_[i] = cmd;
-    positions_[i] += cmd * config_.dt;
+    Eigen::Vector2d change = cmd - velocities_[i];
+    const double max_change = config_.max_acceleration * config_.dt;
+    if (config_.max_acceleration > 0 && change.norm() > max_change) {
+      change *= max_change / change.norm();
+    }
+    velocities_[i] += change;
+    positions_[i] += velocities_[i] * config_.dt;
   }
   ++step_;
 

@@ -3,7 +3,9 @@
 // terminations, truncations, infos, all per agent.
 //
 // Dynamics. Each step drone i applies its commanded velocity (vx, vy), scaled down to at most
-// max_speed in norm, for dt seconds: v <- clip(cmd), p <- p + v * dt.
+// max_speed in norm, for dt seconds: v <- clip(cmd), p <- p + v * dt. With max_acceleration the
+// velocity moves toward clip(cmd) by at most max_acceleration * dt; with sensor noise the
+// broadcast state is noisy (SwarmConfig).
 //
 // Mission. On reset a mission start S is drawn uniformly in [-world_extent, world_extent]^2, a
 // heading uniformly on the circle and an endpoint E at a distance uniform in
@@ -84,7 +86,23 @@ struct SwarmConfig {
   double collision_distance = 0.3;  // counted as a collision in the metrics
   double alignment_radius = 0.5;
   RewardWeights weights;
+  // Realism (off by default; Realistic() turns it on). Sensor noise: every broadcast carries the
+  // sender's position and velocity plus independent Gaussian noise of these standard deviations
+  // (the policy's own observation stays exact). Acceleration limit: the velocity moves toward
+  // the command by at most max_acceleration * dt per step (0: the command is applied at once).
+  double sensor_position_noise = 0;  // m
+  double sensor_velocity_noise = 0;  // m/s
+  double max_acceleration = 0;       // m/s^2
 };
+
+// The realism switch: sensor noise of 0.05 m and 0.05 m/s (a good RTK-GNSS and velocity
+// estimate) and accelerations up to 4 m/s^2 (a small quadrotor's comfortable envelope).
+inline SwarmConfig Realistic(SwarmConfig config) {
+  config.sensor_position_noise = 0.05;
+  config.sensor_velocity_noise = 0.05;
+  config.max_acceleration = 4.0;
+  return config;
+}
 
 absl::Status ValidateConfig(const SwarmConfig& config);
 
@@ -177,6 +195,7 @@ class SwarmEnv {
 
   SwarmConfig config_;
   std::unique_ptr<Channel> channel_;
+  std::mt19937_64 sensor_rng_;  // sensor noise, reseeded on every Reset
   InboxFilter* filter_ = nullptr;
   std::vector<Eigen::Vector2d> offsets_;  // formation frame
 

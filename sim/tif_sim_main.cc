@@ -34,6 +34,8 @@ ABSL_FLAG(int, log_every, 20, "train: print progress every N updates");
 ABSL_FLAG(std::string, out, "policy.tifp", "train: where to write the policy");
 ABSL_FLAG(std::string, policy, "", "evaluate: policy file to evaluate (empty: baselines only)");
 ABSL_FLAG(int, episodes, 100, "evaluate: number of episodes");
+ABSL_FLAG(bool, realism, false,
+          "evaluate: sensor noise and acceleration limits (sim/swarm_env.h, Realistic)");
 ABSL_FLAG(uint64_t, first_seed, 100000, "evaluate/export-features: seed of the first episode");
 ABSL_FLAG(int, baseline_episodes, 100, "fpr-report: clean episodes recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "fpr-report: seed of the first baseline episode");
@@ -94,6 +96,7 @@ int Train() {
 
 int Evaluate() {
   SwarmConfig config;
+  if (absl::GetFlag(FLAGS_realism)) config = Realistic(config);
   config.num_agents = absl::GetFlag(FLAGS_agents);
   const int episodes = absl::GetFlag(FLAGS_episodes);
   const uint64_t first_seed = absl::GetFlag(FLAGS_first_seed);

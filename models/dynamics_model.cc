@@ -1,0 +1,357 @@
+#include "models/dynamics_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "Eigen/Dense"
+#include "absl/strings/str_cat.h"
+
+namespace tif {
+namespace {
+
+constexpr uint32_t kDynamicsVersion = 1;
+constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
+
+double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
+  const double d2 = r.dot(cov.solve(r));
+  // Huge finite inputs overflow; an overflowed distance is as far as a distance can be.
+  if (!std::isfinite(d2) || d2 < 0) return std::numeric_limits<double>::max();
+  return d2;
+}
+
+// The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
+double ConformalQuantile(std::vector<double> values, double alpha) {
+  const size_t n = values.size();
+  const double rank = std::ceil((static_cast<double>(n) + 1) * (1 - alpha));
+  if (n == 0 || rank > static_cast<double>(n)) return std::numeric_limits<double>::infinity();
+  const size_t k = static_cast<size_t>(std::max(1.0, rank)) - 1;
+  std::nth_element(values.begin(), values.begin() + k, values.end());
+  return values[k];
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
+
+void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
+                          Eigen::MatrixXd& cov) const {
+  mean = mean_;
+  cov = cov_;
+  const int64_t steps = std::clamp<int64_t>(step - step_, 1, kMaxPredictedSteps);
+  const Eigen::MatrixXd& f = model.transition();
+  for (int64_t s = 0; s < steps; ++s) {
+    mean = f * mean;
+    cov = f * cov * f.transpose() + model.noise();
+  }
+}
+
+TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int64_t step,
+                                    const Eigen::VectorXd& message,
+                                    const Eigen::VectorXd& own) const {
+  TrackAssessment a;
+  const MessageSchema& schema = model.schema();
+  // Does the message follow from the previous one received, under the one-step model?
+  if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
+    a.chained = Mahalanobis(model.noise_ldlt(), message - model.transition() * last_received_) <=
+                model.threshold();
+  }
+  if (!initialized_) {
+    a.recoverable = false;
+    a.estimate = message;
+    if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
+      const double d = (schema.Position(message) - schema.Position(own)).norm() /
+                       model.context_bound();
+      a.distance = std::isfinite(d) ? model.threshold() * d * d
+                                    : std::numeric_limits<double>::max();
+      a.trusted = d <= 1;
+    }
+    return a;
+  }
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd cov;
+  Predict(model, step, mean, cov);
+  const Eigen::VectorXd r = message - mean;
+  a.distance = Mahalanobis(cov.ldlt(), r);
+  a.trusted = a.distance <= model.threshold();
+  a.prediction = mean;
+  a.covariance = cov;
+  if (model.options().velocity_aided && schema.has_velocity() && anchored_ &&
+      !(a.chained && replayed_)) {
+    // The velocity block of an untrusted message that follows from the previous one (a
+    // position-only compromise such as an offset keeps the chain; noise, replays and random
+    // values break it) measures the state, so the track stays on the sender's true path. Only
+    // while the track is anchored: on the sender one step before the untrusted run began and
+    // aided at every step since. A track that drifted on predictions alone could be the one
+    // that is off, and aiding it with true velocities would keep it off for ever.
+    const int v = schema.velocity_offset;
+    const int p = schema.spatial_dims;
+    const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
+    const Eigen::VectorXd r_v = r.segment(v, p);
+    // Gated on one step's change, however long the sender has been untrusted: the prediction's
+    // own (growing) spread would let any velocity in after a long compromise.
+    const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
+    const double d2_v = Mahalanobis(q_vv.ldlt(), r_v);
+    if (d2_v <= model.velocity_threshold()) {
+      // A robust measurement: the farther the velocity is from the prediction, the noisier it is
+      // taken to be, so a corrupted velocity that slips through barely moves the state.
+      const Eigen::MatrixXd s = cov_vv + q_vv * std::max(1.0, d2_v / p);
+      const Eigen::MatrixXd gain = cov.middleCols(v, p) * s.inverse();
+      a.prediction = mean + gain * r_v;
+      a.covariance = cov - gain * cov.middleRows(v, p);
+      a.aided = true;
+    }
+  }
+  a.estimate = a.trusted ? message : a.prediction;
+  return a;
+}
+
+void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
+                         const TrackAssessment& a, bool trusted) {
+  const int d = static_cast<int>(message.size());
+  // Consecutive untrusted messages that follow from each other: the track may be what is wrong.
+  consistent_untrusted_ = !trusted && a.chained ? consistent_untrusted_ + 1 : 0;
+  last_received_ = message;
+  last_received_step_ = step;
+  const int resync = model.options().resync_after;
+  const bool reacquire = resync > 0 && consistent_untrusted_ >= resync;
+  // A trusted message becomes the state: judged against one step of its own motion, the next
+  // message shows at once whether it was right.
+  if (trusted || reacquire) {
+    // A trusted message that follows from the one before anchors the track (its velocity may
+    // then aid it through a compromise); one accepted only against the wide spread of a long
+    // prediction does not, since it may be a corrupted message that got through.
+    anchored_ = trusted && a.chained;
+    replayed_ = false;
+    initialized_ = true;
+    locked_ = true;
+    mean_ = message;
+    cov_ = Eigen::MatrixXd::Zero(d, d);
+    step_ = step;
+    if (reacquire) consistent_untrusted_ = 0;
+    return;
+  }
+  if (!initialized_) return;
+  // The step right after the state was a message may break the chain (a compromise's onset).
+  const bool onset = locked_;
+  anchored_ = anchored_ && (a.aided || onset);
+  replayed_ = replayed_ || (a.aided && !a.chained && !onset);
+  locked_ = false;
+  mean_ = a.prediction;
+  cov_ = a.covariance;
+  step_ = step;
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
+    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
+    const MessageSchema& schema, const DynamicsOptions& options) {
+  if (!(options.false_alarm_budget > 0 && options.false_alarm_budget <= 0.5)) {
+    return absl::InvalidArgumentError(absl::StrCat("false_alarm_budget is ",
+                                                   options.false_alarm_budget,
+                                                   ", expected (0, 0.5]"));
+  }
+  if (!(options.velocity_gate_quantile > 0 && options.velocity_gate_quantile < 1)) {
+    return absl::InvalidArgumentError(absl::StrCat("velocity_gate_quantile is ",
+                                                   options.velocity_gate_quantile,
+                                                   ", expected (0, 1)"));
+  }
+  if (options.resync_after < 0 || options.calibration_rounds < 1) {
+    return absl::InvalidArgumentError("resync_after must be >= 0 and calibration_rounds >= 1");
+  }
+  const int d = schema.message_size;
+  const bool has_v = schema.has_velocity();
+  const int p = has_v ? schema.spatial_dims : 0;
+  // One-step pairs: x = m_{t-1}, y = m_t.
+  std::vector<std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>> pairs;
+  double max_context = 0;
+  for (const LinkSequence& s : fit) {
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      if (!s.messages[i].allFinite()) {
+        return absl::InvalidArgumentError("dynamics baseline holds a non-finite value");
+      }
+      if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
+        pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
+      }
+      if (i < s.own.size() && s.own[i].size() == d && schema.has_position()) {
+        max_context = std::max(
+            max_context, (schema.Position(s.messages[i]) - schema.Position(s.own[i])).norm());
+      }
+    }
+  }
+  if (static_cast<int64_t>(pairs.size()) < 10 * static_cast<int64_t>(d)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the dynamics model needs at least ", 10 * d,
+                     " pairs of consecutive baseline messages, got ", pairs.size()));
+  }
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
+  model->schema_ = schema;
+  model->options_ = options;
+  model->fit_pairs_ = static_cast<int64_t>(pairs.size());
+  model->context_bound_ = 1.25 * max_context;
+  // F = I + G S: the change regressed on the previous velocity (least squares, no intercept).
+  Eigen::MatrixXd f = Eigen::MatrixXd::Identity(d, d);
+  if (has_v) {
+    Eigen::MatrixXd uu = Eigen::MatrixXd::Zero(p, p);
+    Eigen::MatrixXd du = Eigen::MatrixXd::Zero(d, p);
+    for (const auto& [x, y] : pairs) {
+      const Eigen::VectorXd u = x->segment(schema.velocity_offset, p);
+      uu += u * u.transpose();
+      du += (*y - *x) * u.transpose();
+    }
+    uu.diagonal().array() += 1e-12 * (uu.trace() / p + 1e-12);
+    f.middleCols(schema.velocity_offset, p) += du * uu.inverse();
+  }
+  Eigen::MatrixXd q = Eigen::MatrixXd::Zero(d, d);
+  for (const auto& [x, y] : pairs) {
+    const Eigen::VectorXd e = *y - f * *x;
+    q += e * e.transpose();
+  }
+  q /= static_cast<double>(pairs.size());
+  q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
+  model->transition_ = f;
+  model->noise_ = q;
+  model->noise_ldlt_ = q.ldlt();
+  if (has_v) {
+    const Eigen::LDLT<Eigen::MatrixXd> q_vv =
+        q.block(schema.velocity_offset, schema.velocity_offset, p, p).ldlt();
+    std::vector<double> v_distances;
+    v_distances.reserve(pairs.size());
+    for (const auto& [x, y] : pairs) {
+      const Eigen::VectorXd e = *y - f * *x;
+      v_distances.push_back(Mahalanobis(q_vv, e.segment(schema.velocity_offset, p)));
+    }
+    model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
+  }
+  if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
+  return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Recalibrated(
+    const std::vector<LinkSequence>& calibration) const {
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel(*this));
+  if (auto s = model->Calibrate(calibration); !s.ok()) return s;
+  return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibration) {
+  std::vector<double> distances;
+  threshold_ = std::numeric_limits<double>::infinity();  // round 0: every message trusted
+  const Eigen::VectorXd no_own;
+  for (int round = 0; round < options_.calibration_rounds; ++round) {
+    distances.clear();
+    for (const LinkSequence& s : calibration) {
+      SenderTrack track;
+      for (size_t i = 0; i < s.messages.size(); ++i) {
+        const Eigen::VectorXd& own = i < s.own.size() ? s.own[i] : no_own;
+        const bool first = !track.initialized();
+        const TrackAssessment a = track.Assess(*this, s.steps[i], s.messages[i], own);
+        if (!first) distances.push_back(a.distance);
+        track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
+      }
+    }
+    if (distances.empty()) {
+      return absl::InvalidArgumentError(
+          "calibration has no message with an earlier one of the same sender");
+    }
+    threshold_ = ConformalQuantile(distances, options_.false_alarm_budget);
+    if (!std::isfinite(threshold_)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "calibration has ", distances.size(), " messages, too few for a false-alarm budget of ",
+          options_.false_alarm_budget, " (need at least ",
+          static_cast<int64_t>(std::ceil(1 / options_.false_alarm_budget)), ")"));
+    }
+  }
+  calibration_messages_ = static_cast<int64_t>(distances.size());
+  std::vector<double> scores(distances.size());
+  for (size_t i = 0; i < distances.size(); ++i) scores[i] = ScoreOf(distances[i]);
+  const double median = Median(scores);
+  for (double& s : scores) s = std::abs(s - median);
+  score_spread_ = std::max(1e-6, 1.4826 * Median(scores));
+  return absl::OkStatus();
+}
+
+size_t DynamicsModel::MemoryBytes() const {
+  return sizeof(*this) + sizeof(double) * (transition_.size() + noise_.size());
+}
+
+void DynamicsModel::Serialize(ByteWriter& w) const {
+  w.U32(kDynamicsVersion);
+  schema_.Serialize(w);
+  w.F64(options_.false_alarm_budget);
+  w.F64(options_.velocity_gate_quantile);
+  w.U32(options_.velocity_aided ? 1 : 0);
+  w.U32(static_cast<uint32_t>(options_.resync_after));
+  w.U32(static_cast<uint32_t>(options_.calibration_rounds));
+  w.Matrix(transition_);
+  w.Matrix(noise_);
+  w.F64(threshold_);
+  w.F64(velocity_threshold_);
+  w.F64(context_bound_);
+  w.F64(score_spread_);
+  w.U64(static_cast<uint64_t>(fit_pairs_));
+  w.U64(static_cast<uint64_t>(calibration_messages_));
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
+  auto version = r.U32();
+  if (!version.ok()) return version.status();
+  if (*version != kDynamicsVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "dynamics model has format version ", *version, ", this build reads ", kDynamicsVersion));
+  }
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
+  auto schema = MessageSchema::Deserialize(r);
+  if (!schema.ok()) return schema.status();
+  model->schema_ = *schema;
+  auto budget = r.F64();
+  auto gate = r.F64();
+  auto aided = r.U32();
+  auto resync = r.U32();
+  auto rounds = r.U32();
+  if (!budget.ok() || !gate.ok() || !aided.ok() || !resync.ok() || !rounds.ok()) {
+    return r.Error("truncated dynamics options");
+  }
+  auto f = r.Matrix();
+  if (!f.ok()) return f.status();
+  auto q = r.Matrix();
+  if (!q.ok()) return q.status();
+  double values[4];
+  for (double& v : values) {
+    auto x = r.F64();
+    if (!x.ok()) return x.status();
+    v = *x;
+  }
+  auto pairs = r.U64();
+  if (!pairs.ok()) return pairs.status();
+  auto calibrated = r.U64();
+  if (!calibrated.ok()) return calibrated.status();
+  const int d = model->schema_.message_size;
+  if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
+      !q->allFinite() || !(*budget > 0 && *budget <= 0.5) || *aided > 1 || *rounds < 1 ||
+      *resync > 1000000 || !(values[0] >= 0) || !(values[1] >= 0) || !(values[2] >= 0) ||
+      !(values[3] > 0) || !std::isfinite(values[2]) || !std::isfinite(values[3])) {
+    return r.Error("dynamics model fields are out of range");
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(*q);
+  if (llt.info() != Eigen::Success) return r.Error("dynamics noise is not positive definite");
+  model->options_ = {*budget, *gate, *aided == 1, static_cast<int>(*resync),
+                     static_cast<int>(*rounds)};
+  model->transition_ = *std::move(f);
+  model->noise_ = *std::move(q);
+  model->noise_ldlt_ = model->noise_.ldlt();
+  model->threshold_ = values[0];
+  model->velocity_threshold_ = values[1];
+  model->context_bound_ = values[2];
+  model->score_spread_ = values[3];
+  model->fit_pairs_ = static_cast<int64_t>(*pairs);
+  model->calibration_messages_ = static_cast<int64_t>(*calibrated);
+  return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+}  // namespace tif

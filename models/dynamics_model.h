@@ -1,0 +1,184 @@
+// The default detector: a model of how a sender's successive messages evolve in normal operation,
+// learned from the baseline, and a per-sender track that predicts each next message from it.
+//
+// Why. In normal flight a sender's messages obey relations among themselves: in this project's
+// simulator p_t = p_{t-1} + v_t dt holds exactly, a real drone obeys it up to sensor noise, and
+// another simulator obeys its own version. A compromised message (noise, offset, replay, random
+// values) breaks such a relation against where the sender really is. The relation is not
+// hard-coded: it is whatever linear one-step structure the baseline shows, with the scale of its
+// residuals, so that a noiseless simulator gets a razor-sharp test and a noisy one an honest one.
+//
+// The model (fitted by least squares on consecutive baseline messages of every sender, and of the
+// receiver's own state):
+//     m_t = F m_{t-1} + e_t,   e_t ~ (0, Q)
+// with F = I + G S, S selecting the velocity block of the schema (translation invariant: only
+// velocities predict a change; without a velocity block F = I, a random walk), G learned, and Q
+// the full covariance of the one-step residuals. Q's near-null directions are the exact
+// relations (in the simulator: position change minus dt times the new velocity); a floor of
+// 1e-12 of Q's mean variance keeps it invertible.
+//
+// The track (SenderTrack) keeps, per sender, an estimate of its state (mean, covariance):
+//   - predict: mean <- F mean, P <- F P F' + Q, once per elapsed step;
+//   - the message's innovation r = m - mean and its distance d2 = r' P^-1 r;
+//   - trusted (d2 <= threshold): the state becomes the message (mean = m, P = 0), so a clean
+//     sender is always judged against one step of its own motion;
+//   - untrusted: the state stays the prediction (the reference never goes stale: it moves on
+//     with the sender). With `velocity_aided`, when the message's velocity block on its own is
+//     consistent with the prediction (its marginal distance within velocity_threshold) that
+//     block is used as a measurement of the state, with the noise of a one-step residual, so a
+//     compromise of the positions alone (an offset) leaves the track on the true path;
+//   - the recovered message (RecoveryMethod::kModel) is the state after that update.
+// The uncertainty grows while a sender is untrusted, so one false alarm does not start a cascade:
+// the next clean message is judged against a two-step prediction with a two-step spread.
+//
+// First message of a sender (no track yet). Nothing temporal to compare with; with the
+// receiver's own state and a position block, the message is trusted when the sender is within
+// context_bound of the receiver (1.25 x the largest distance between two drones in the baseline),
+// else untrusted with nothing to recover from (the caller must not feed it to the policy).
+//
+// Re-acquisition. A track that was wrong from the start (a compromised first message, a sender
+// that jumped) would reject its sender for ever; after `resync_after` consecutive untrusted
+// messages that are consistent with each other under the one-step model, the track restarts
+// from the current message.
+//
+// Calibration. `threshold` is a split-conformal quantile: the ceil((n + 1)(1 - budget))-th
+// smallest of n distances of held-out clean messages, computed by running the tracks over the
+// calibration episodes with their own decisions in the loop (three fixed-point rounds, since the
+// decisions change the references). For calibration messages exchangeable with the messages in
+// use, the chance that a clean message is flagged is at most the budget and at least
+// budget - 1 / (n + 1); messages of one flight are dependent, so that holds for flights as a whole
+// only approximately, and the evaluation measures it. The calibration episodes should be clean
+// flights flown with the filter in the loop (the client does that); without them they are the
+// held-out baseline episodes.
+#ifndef TIF_MODELS_DYNAMICS_MODEL_H_
+#define TIF_MODELS_DYNAMICS_MODEL_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "Eigen/Core"
+#include "Eigen/Cholesky"
+#include "absl/status/statusor.h"
+#include "models/byte_io.h"
+#include "models/message_schema.h"
+
+namespace tif {
+
+struct DynamicsOptions {
+  double false_alarm_budget = 0.01;     // (0, 0.5]
+  double velocity_gate_quantile = 0.999;  // of one-step velocity distances, for velocity_aided
+  bool velocity_aided = true;
+  int resync_after = 50;  // 0: never re-acquire
+  int calibration_rounds = 3;
+};
+
+// The messages one receiver got from one sender in one episode, in step order, with the
+// receiver's own state at the same steps (empty vectors when there is none).
+struct LinkSequence {
+  std::vector<int64_t> steps;
+  std::vector<Eigen::VectorXd> messages;
+  std::vector<Eigen::VectorXd> own;
+};
+
+class DynamicsModel;
+
+// What judging one message against a track gives (Assess), and what committing it does (Commit).
+struct TrackAssessment {
+  double distance = 0;      // d2, or the context distance for a first message
+  bool chained = false;     // follows from the previous message received (one-step model)
+  bool aided = false;       // the prediction used the message's velocity block
+  bool trusted = true;
+  bool recoverable = true;  // an estimate of the sender's state exists
+  Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
+  // The state the track moves to if the message is not trusted (empty for a first message).
+  Eigen::VectorXd prediction;
+  Eigen::MatrixXd covariance;
+};
+
+// Per-(receiver, sender) state. Not thread-safe; owned by one AgentFilter.
+class SenderTrack {
+ public:
+  bool initialized() const { return initialized_; }
+  // REQUIRES: message and own (possibly empty) follow the model's schema; step increases.
+  TrackAssessment Assess(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
+                         const Eigen::VectorXd& own) const;
+  // Applies `a` (from Assess on the same arguments); `trusted` may override a.trusted (the
+  // oracle baseline commits ground truth).
+  void Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
+              const TrackAssessment& a, bool trusted);
+
+ private:
+  // Mean and covariance predicted for `step`.
+  void Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
+               Eigen::MatrixXd& cov) const;
+
+  bool initialized_ = false;
+  int64_t step_ = 0;
+  Eigen::VectorXd mean_;
+  Eigen::MatrixXd cov_;
+  Eigen::VectorXd last_received_;
+  int64_t last_received_step_ = -1;
+  int consistent_untrusted_ = 0;
+  bool locked_ = false;    // the state is a received message (not a prediction)
+  bool anchored_ = false;  // see Assess: velocity aid is allowed
+  bool replayed_ = false;  // the aid used messages that did not follow from their predecessor
+};
+
+// Immutable after Fit; shared as std::shared_ptr<const DynamicsModel>; safe to use concurrently.
+class DynamicsModel {
+ public:
+  // `fit` sequences learn F and Q (each needs two or more consecutive steps to contribute);
+  // `calibration` sets the threshold (when empty, the threshold is set on `fit` itself).
+  // INVALID_ARGUMENT for a bad budget, too few one-step pairs (fewer than 10 per dimension), or
+  // non-finite data.
+  static absl::StatusOr<std::shared_ptr<const DynamicsModel>> Fit(
+      const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
+      const MessageSchema& schema, const DynamicsOptions& options);
+
+  // The same model with the threshold re-set on `calibration` (closed-loop flights).
+  absl::StatusOr<std::shared_ptr<const DynamicsModel>> Recalibrated(
+      const std::vector<LinkSequence>& calibration) const;
+
+  const MessageSchema& schema() const { return schema_; }
+  const DynamicsOptions& options() const { return options_; }
+  const Eigen::MatrixXd& transition() const { return transition_; }  // F
+  const Eigen::MatrixXd& noise() const { return noise_; }            // Q (floored)
+  const Eigen::LDLT<Eigen::MatrixXd>& noise_ldlt() const { return noise_ldlt_; }
+  double threshold() const { return threshold_; }                    // on d2
+  double velocity_threshold() const { return velocity_threshold_; }
+  double context_bound() const { return context_bound_; }  // 0: no first-message check
+  int64_t fit_pairs() const { return fit_pairs_; }
+  int64_t calibration_messages() const { return calibration_messages_; }
+  // Scores as the service reports them (higher = more normal): -log(1 + d2); the threshold and
+  // the spread of calibration scores in the same units.
+  static double ScoreOf(double distance);
+  double score_threshold() const { return ScoreOf(threshold_); }
+  double score_spread() const { return score_spread_; }
+  size_t MemoryBytes() const;
+
+  void Serialize(ByteWriter& w) const;
+  static absl::StatusOr<std::shared_ptr<const DynamicsModel>> Deserialize(ByteReader& r);
+
+ private:
+  DynamicsModel() = default;
+  // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
+  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
+
+  MessageSchema schema_;
+  DynamicsOptions options_;
+  Eigen::MatrixXd transition_;
+  Eigen::MatrixXd noise_;
+  Eigen::LDLT<Eigen::MatrixXd> noise_ldlt_;
+  double threshold_ = 0;
+  double velocity_threshold_ = 0;
+  double context_bound_ = 0;
+  double score_spread_ = 1;
+  int64_t fit_pairs_ = 0;
+  int64_t calibration_messages_ = 0;
+};
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_DYNAMICS_MODEL_H_
