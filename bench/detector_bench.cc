@@ -6,12 +6,14 @@
 #include <cstdlib>
 #include <map>
 #include <memory>
+#include <random>
 #include <string>
 
 #include "benchmark/benchmark.h"
 #include "common/csv.h"
 #include "models/agent_filter.h"
 #include "models/autoencoder.h"
+#include "models/dynamics_model.h"
 #include "models/isolation_forest.h"
 #include "models/knn_index.h"
 #include "models/lof.h"
@@ -180,6 +182,50 @@ void BM_FeatureExtractionPerMessage(benchmark::State& state) {
   state.SetItemsProcessed(messages);
 }
 
+// The default detector's cost per received message: one track assessment and commit (the whole
+// per-message work of the dynamics detector), on a sender flying a wandering velocity.
+void BM_DynamicsPerMessage(benchmark::State& state) {
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> normal(0, 1);
+  auto flight = [&](int steps) {
+    LinkSequence s;
+    s.sender = 1;
+    Eigen::Vector2d p(0, 0), v(1, 0);
+    for (int t = 0; t < steps; ++t) {
+      v = 0.95 * v + 0.1 * Eigen::Vector2d(normal(rng), normal(rng));
+      p += 0.1 * v;
+      Eigen::VectorXd m(4);
+      m << p, v;
+      s.steps.push_back(t);
+      s.messages.push_back(m);
+    }
+    return s;
+  };
+  std::vector<LinkSequence> fit;
+  for (int i = 0; i < 20; ++i) fit.push_back(flight(200));
+  auto model = DynamicsModel::Fit(fit, {}, SwarmMessageSchema(), {});
+  if (!model.ok()) {
+    state.SkipWithError("dynamics fit failed");
+    return;
+  }
+  const LinkSequence test = flight(100000);
+  SenderTrack track;
+  const Eigen::VectorXd no_own;
+  size_t i = 0;
+  for (auto _ : state) {
+    if (i == test.messages.size()) {
+      i = 0;
+      track = SenderTrack();
+    }
+    const TrackAssessment a =
+        track.Assess(**model, 1, static_cast<int64_t>(i), test.messages[i], no_own);
+    track.Commit(**model, static_cast<int64_t>(i), test.messages[i], a, a.trusted);
+    benchmark::DoNotOptimize(a.distance);
+    ++i;
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
 #define DATASET_ARGS ->DenseRange(0, 3)
 BENCHMARK(BM_LofFit) DATASET_ARGS->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_LofScoreSingle) DATASET_ARGS->Unit(benchmark::kMicrosecond);
@@ -191,6 +237,7 @@ BENCHMARK(BM_IsolationForestScoreSingle) DATASET_ARGS->Unit(benchmark::kMicrosec
 BENCHMARK(BM_AutoencoderFit) DATASET_ARGS->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_AutoencoderScoreSingle) DATASET_ARGS->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_FeatureExtractionPerMessage)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_DynamicsPerMessage)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace tif

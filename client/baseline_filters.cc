@@ -24,7 +24,7 @@ absl::Status OracleFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
       if (model) {
         SenderTrack& track = tracks_[{i, j}];
         const TrackAssessment a =
-            track.Assess(*dynamics_[i], step, m.payload, inboxes[i].messages[i].payload);
+            track.Assess(*dynamics_[i], j, step, m.payload, inboxes[i].messages[i].payload);
         const Eigen::VectorXd received = m.payload;
         if (m.compromised) {
           m.flagged = true;

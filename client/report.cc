@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -251,10 +252,137 @@ std::string Csv(const std::vector<ScenarioResult>& results) {
   return csv;
 }
 
+std::string MethodKey(const ScenarioResult& r) {
+  return absl::StrCat(r.spec.detector, "/", r.spec.configuration, "/",
+                      RecoveryMethodName(r.spec.recovery));
+}
+
+// Every arm that judges messages, side by side per (type, process): TIF once per method (the
+// default next to the paper's), the plain gates and the oracle once per compromise.
+std::string DetectionTable(const std::vector<ScenarioResult>& results) {
+  const std::vector<std::string> methods = Keys(results, MethodKey);
+  const std::vector<std::string> baselines = {"kalman", "median_gate"};
+  struct Cell {
+    Stat error, f1, precision, recall, fpr;
+    void Add(const ArmResult& a) {
+      error.Add(a.mean_formation_error);
+      f1.Add(a.detection.f1());
+      precision.Add(a.detection.precision());
+      recall.Add(a.detection.recall());
+      fpr.Add(a.detection.false_positive_rate());
+    }
+  };
+  // row -> column -> cell; gates and no filter are counted once per compromise.
+  std::map<std::string, std::map<std::string, Cell>> rows;
+  std::map<std::string, std::set<std::string>> seen;
+  for (const auto& r : results) {
+    const std::string row = absl::StrCat(TypeKey(r), ", ", ProcessKey(r));
+    const std::string compromise = r.spec.Name().substr(0, r.spec.Name().find('/'));
+    rows[row][absl::StrCat("TIF ", MethodKey(r))].Add(*r.Arm("tif"));
+    if (seen[compromise].insert("gates").second) {
+      for (const std::string& b : baselines) rows[row][b].Add(*r.Arm(b));
+      rows[row]["no_filter"].Add(*r.Arm("no_filter"));
+    }
+    const std::string oracle = absl::StrCat("oracle ", RecoveryMethodName(r.spec.recovery));
+    if (seen[compromise].insert(oracle).second) rows[row][oracle].Add(*r.Arm("oracle"));
+  }
+  std::vector<std::string> columns = {"no_filter"};
+  for (const std::string& m : methods) columns.push_back(absl::StrCat("TIF ", m));
+  for (const std::string& b : baselines) columns.push_back(b);
+  std::set<std::string> oracles;
+  for (const auto& [row, cells] : rows) {
+    for (const auto& [column, cell] : cells) {
+      if (column.rfind("oracle ", 0) == 0) oracles.insert(column);
+    }
+  }
+  columns.insert(columns.end(), oracles.begin(), oracles.end());
+  std::string out = "| type, process |";
+  std::string rule = "|---|";
+  for (const std::string& c : columns) {
+    absl::StrAppend(&out, " ", c, " |");
+    absl::StrAppend(&rule, "---|");
+  }
+  absl::StrAppend(&out, "\n", rule, "\n");
+  for (const auto& [row, cells] : rows) {
+    absl::StrAppend(&out, "| ", row, " |");
+    for (const std::string& c : columns) {
+      const auto it = cells.find(c);
+      if (it == cells.end()) {
+        absl::StrAppend(&out, " |");
+      } else if (c == "no_filter") {
+        absl::StrAppendFormat(&out, " %.3f |", it->second.error.mean());
+      } else {
+        const Cell& x = it->second;
+        absl::StrAppendFormat(&out, " %.3f · F1 %.3f · P %.2f R %.2f · FPR %.1f%% |",
+                              x.error.mean(), x.f1.mean(), x.precision.mean(), x.recall.mean(),
+                              100 * x.fpr.mean());
+      }
+    }
+    absl::StrAppend(&out, "\n");
+  }
+  return out;
+}
+
 }  // namespace
 
 std::string HeadlineTable(const std::vector<ScenarioResult>& results) {
   return GroupTable(results, "compromise type (mean formation error, m)", TypeKey);
+}
+
+std::string TargetsTable(const std::vector<ScenarioResult>& results) {
+  struct Row {
+    Stat f1[2], improvement[2], oracle_improvement[2], clean_fpr, nominal_cost;
+    std::map<std::string, Stat> f1_by_type;
+    int worse_than_none = 0, worse_than_kalman_types = 0, scenarios = 0;
+    std::map<std::string, Stat> tif_by_type_process, kalman_by_type_process;
+  };
+  std::map<std::string, Row> rows;
+  for (const auto& r : results) {
+    Row& row = rows[MethodKey(r)];
+    const int bursts = r.spec.compromise.process == sim::CompromiseProcess::kBursts ? 1 : 0;
+    row.f1[bursts].Add(r.Arm("tif")->detection.f1());
+    row.improvement[bursts].Add(r.ImprovementPercent("tif"));
+    row.oracle_improvement[bursts].Add(r.ImprovementPercent("oracle"));
+    row.clean_fpr.Add(r.Arm("tif_clean")->detection.false_positive_rate());
+    row.nominal_cost.Add(100 * (r.Arm("tif_clean")->mean_formation_error /
+                                    r.Arm("clean")->mean_formation_error -
+                                1));
+    row.f1_by_type[TypeKey(r)].Add(r.Arm("tif")->detection.f1());
+    const std::string tp = absl::StrCat(TypeKey(r), ProcessKey(r));
+    row.tif_by_type_process[tp].Add(r.Arm("tif")->mean_formation_error);
+    row.kalman_by_type_process[tp].Add(r.Arm("kalman")->mean_formation_error);
+    row.worse_than_none +=
+        r.Arm("tif")->mean_formation_error > r.Arm("no_filter")->mean_formation_error ? 1 : 0;
+    ++row.scenarios;
+  }
+  std::string out =
+      "| method | mean F1 independent | mean F1 bursts | lowest type F1 | clean-channel FPR | "
+      "share of oracle, independent | share of oracle, bursts | scenarios worse than no filter | "
+      "(type, process) groups worse than Kalman | nominal cost % |\n"
+      "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (auto& [method, row] : rows) {
+    double lowest = 1;
+    for (const auto& [type, f1] : row.f1_by_type) lowest = std::min(lowest, f1.mean());
+    int worse_groups = 0;
+    for (const auto& [tp, tif] : row.tif_by_type_process) {
+      worse_groups += tif.mean() > row.kalman_by_type_process[tp].mean() ? 1 : 0;
+    }
+    auto f1 = [](const Stat& s) {
+      return s.values.empty() ? std::string("-") : absl::StrFormat("%.3f", s.mean());
+    };
+    auto share = [](const Stat& tif, const Stat& oracle) {
+      return tif.values.empty() ? std::string("-") : absl::StrFormat("%.2f", Share(tif, oracle));
+    };
+    absl::StrAppendFormat(&out, "| %s | %s | %s | %.3f | %.2f%% | %s | %s | %d of %d | %d of %d | %+.2f |\n",
+                          method, f1(row.f1[0]), f1(row.f1[1]), lowest,
+                          100 * row.clean_fpr.mean(),
+                          share(row.improvement[0], row.oracle_improvement[0]),
+                          share(row.improvement[1], row.oracle_improvement[1]),
+                          row.worse_than_none, row.scenarios, worse_groups,
+                          static_cast<int>(row.tif_by_type_process.size()),
+                          row.nominal_cost.mean());
+  }
+  return out;
 }
 
 absl::Status WriteReport(const std::string& dir, const EvaluationResults& run) {
@@ -279,7 +407,13 @@ absl::Status WriteReport(const std::string& dir, const EvaluationResults& run) {
       "message by message against the channel's ground truth (positive = compromised).\n\n",
       "![Formation error by compromise type](fig1_error_by_type.svg)\n\n",
       "![TIF improvement by type and rate](fig2_improvement_by_type_and_rate.svg)\n\n",
-      "## Formation error by compromise type\n\n", HeadlineTable(results),
+      "## Each method against the issue's targets\n\n", TargetsTable(results),
+      "\n## Detection and formation error by method, type and process\n\n"
+      "Each cell: mean formation error (m) · F1 · precision, recall · false-positive rate "
+      "(share of clean messages flagged, under compromise); means over the scenarios of the "
+      "group.\n\n",
+      DetectionTable(results),
+      "\n## Formation error by compromise type (all methods together)\n\n", HeadlineTable(results),
       "\n## Formation error by rate\n\n", GroupTable(results, "rate", RateKey),
       "\n## Formation error by compromise process\n\n", GroupTable(results, "process", ProcessKey),
       "\n## Feature configurations ranked by detection F1 (the paper's Table 2)\n\n",

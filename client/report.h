@@ -15,6 +15,10 @@ namespace tif::client {
 
 // Mean formation error by compromise type and arm, TIF and oracle improvements, detection F1.
 std::string HeadlineTable(const std::vector<ScenarioResult>& results);
+// Per method (detector/configuration/recovery): mean F1 by process, lowest type F1, clean-channel
+// false-positive rate, share of the oracle's improvement, scenarios worse than no filter,
+// (type, process) groups worse than the Kalman gate, nominal cost.
+std::string TargetsTable(const std::vector<ScenarioResult>& results);
 
 // Creates `dir` and writes report.md, scenarios.csv, scenarios.json,
 // fig1_error_by_type.svg, fig2_improvement_by_type_and_rate.svg and

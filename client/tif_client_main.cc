@@ -102,9 +102,9 @@ int Merge(const std::string& dirs, const std::string& out) {
   auto merged = MergeShards(shards);
   if (!merged.ok()) return Fail(merged.status());
   if (auto s = WriteReport(out, *merged); !s.ok()) return Fail(s);
-  std::printf("%s\ntif-client: merged %zu shards (%zu scenarios) into %s/report.md\n",
-              HeadlineTable(merged->scenarios).c_str(), shards.size(), merged->scenarios.size(),
-              out.c_str());
+  std::printf("%s\n%s\ntif-client: merged %zu shards (%zu scenarios) into %s/report.md\n",
+              TargetsTable(merged->scenarios).c_str(), HeadlineTable(merged->scenarios).c_str(),
+              shards.size(), merged->scenarios.size(), out.c_str());
   return 0;
 }
 
@@ -188,9 +188,10 @@ int Main() {
   auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
   if (!run.ok()) return Fail(run.status());
   if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
-  std::printf("\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
+  std::printf("\n%s\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
               "%s/fig*.svg)\n",
-              HeadlineTable(run->scenarios).c_str(), out.c_str(), out.c_str(), out.c_str());
+              TargetsTable(run->scenarios).c_str(), HeadlineTable(run->scenarios).c_str(),
+              out.c_str(), out.c_str(), out.c_str());
   return 0;
 }
 

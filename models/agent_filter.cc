@@ -222,9 +222,9 @@ namespace {
 void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
   if (episode.empty()) return;
   const size_t first = out.size();
-  for (size_t k = 0; k < episode.front().senders.size(); ++k) out.emplace_back();
   std::map<int, size_t> index;
   for (size_t k = 0; k < episode.front().senders.size(); ++k) {
+    out.emplace_back().sender = episode.front().senders[k];
     index[episode.front().senders[k]] = first + k;
   }
   for (const Frame& frame : episode) {
@@ -232,7 +232,7 @@ void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
       auto it = index.find(frame.senders[k]);
       if (it == index.end()) {  // a sender that joined later gets a sequence of its own
         it = index.emplace(frame.senders[k], out.size()).first;
-        out.emplace_back();
+        out.emplace_back().sender = frame.senders[k];
       }
       LinkSequence& s = out[it->second];
       s.steps.push_back(frame.step);
@@ -525,7 +525,8 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
     v.sender = frame.senders[k];
     const auto it = tracks_.find(v.sender);
     const SenderTrack& track = it == tracks_.end() ? none : it->second;
-    TrackAssessment a = track.Assess(dynamics, frame.step, frame.messages[k], frame.own);
+    TrackAssessment a =
+        track.Assess(dynamics, v.sender, frame.step, frame.messages[k], frame.own);
     v.score = DynamicsModel::ScoreOf(a.distance);
     // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
     const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();

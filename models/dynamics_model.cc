@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "Eigen/Dense"
 #include "absl/strings/str_cat.h"
@@ -52,7 +53,34 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
   }
 }
 
-TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int64_t step,
+bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                     Eigen::VectorXd& out) const {
+  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
+  const int p = schema_.spatial_dims;
+  const Eigen::VectorXd v = schema_.Velocity(own);
+  const double speed = v.head(2).norm();
+  if (!(speed > 0.3)) return false;
+  const Eigen::VectorXd r = schema_.Position(message) - schema_.Position(own);
+  const double c = v(0) / speed, s = v(1) / speed;
+  out.resize(p);
+  out(0) = c * r(0) + s * r(1);   // along the receiver's heading
+  out(1) = -s * r(0) + c * r(1);  // to its left
+  if (p == 3) out(2) = r(2);
+  return out.allFinite();
+}
+
+double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
+                                      const Eigen::VectorXd& own) const {
+  const auto it = std::lower_bound(
+      contexts_.begin(), contexts_.end(), sender,
+      [](const SenderContext& c, int s) { return c.sender < s; });
+  if (it == contexts_.end() || it->sender != sender) return -1;
+  Eigen::VectorXd r;
+  if (!RelativePosition(message, own, r)) return -1;
+  return Mahalanobis(it->ldlt, r - it->mean);
+}
+
+TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message,
                                     const Eigen::VectorXd& own) const {
   TrackAssessment a;
@@ -109,6 +137,10 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int64_t step,
     }
   }
   a.estimate = a.trusted ? message : a.prediction;
+  if (!a.trusted && model.options().context_after > 0) {
+    a.context_message = model.ContextDistance(sender, message, own);
+    a.context_track = model.ContextDistance(sender, a.prediction, own);
+  }
   return a;
 }
 
@@ -120,7 +152,13 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   last_received_ = message;
   last_received_step_ = step;
   const int resync = model.options().resync_after;
-  const bool reacquire = resync > 0 && consistent_untrusted_ >= resync;
+  const int context_after = model.options().context_after;
+  const bool context_says_track = context_after > 0 && consistent_untrusted_ >= context_after &&
+                                  a.context_message >= 0 &&
+                                  a.context_message <= model.context_threshold() &&
+                                  a.context_track > model.context_threshold();
+  const bool reacquire =
+      (resync > 0 && consistent_untrusted_ >= resync) || (initialized_ && context_says_track);
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
   if (trusted || reacquire) {
@@ -161,8 +199,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
                                                    options.velocity_gate_quantile,
                                                    ", expected (0, 1)"));
   }
-  if (options.resync_after < 0 || options.calibration_rounds < 1) {
-    return absl::InvalidArgumentError("resync_after must be >= 0 and calibration_rounds >= 1");
+  if (options.resync_after < 0 || options.context_after < 0 ||
+      !(options.context_quantile > 0 && options.context_quantile < 1)) {
+    return absl::InvalidArgumentError(
+        "resync_after and context_after must be >= 0 and context_quantile in (0, 1)");
   }
   const int d = schema.message_size;
   const bool has_v = schema.has_velocity();
@@ -228,8 +268,39 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     }
     model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
   }
+  model->FitContexts(fit);
   if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
+  std::map<int, std::vector<Eigen::VectorXd>> samples;
+  Eigen::VectorXd r;
+  for (const LinkSequence& s : fit) {
+    if (s.sender < 0) continue;
+    for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
+      if (RelativePosition(s.messages[i], s.own[i], r)) samples[s.sender].push_back(r);
+    }
+  }
+  std::vector<double> distances;
+  const int p = schema_.spatial_dims;
+  for (const auto& [sender, rs] : samples) {
+    if (static_cast<int>(rs.size()) < 10 * p) continue;
+    SenderContext context;
+    context.sender = sender;
+    context.mean = Eigen::VectorXd::Zero(p);
+    for (const auto& x : rs) context.mean += x;
+    context.mean /= static_cast<double>(rs.size());
+    context.covariance = Eigen::MatrixXd::Zero(p, p);
+    for (const auto& x : rs) context.covariance += (x - context.mean) * (x - context.mean).transpose();
+    context.covariance /= static_cast<double>(rs.size());
+    context.covariance.diagonal().array() += 1e-6 + 1e-9 * context.covariance.trace();
+    context.ldlt = context.covariance.ldlt();
+    for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
+    contexts_.push_back(std::move(context));
+  }
+  context_threshold_ =
+      distances.empty() ? 0 : ConformalQuantile(distances, 1 - options_.context_quantile);
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Recalibrated(
@@ -239,34 +310,69 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Recalibrated
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
 
-absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibration) {
-  std::vector<double> distances;
-  threshold_ = std::numeric_limits<double>::infinity();  // round 0: every message trusted
+// Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
+// judged against a track (first messages are judged by context instead) and how many were flagged.
+int64_t DynamicsModel::RunCalibration(const std::vector<LinkSequence>& calibration,
+                                      double threshold, std::vector<double>& distances) const {
+  DynamicsModel probe(*this);
+  probe.threshold_ = threshold;
+  distances.clear();
+  int64_t flagged = 0;
   const Eigen::VectorXd no_own;
-  for (int round = 0; round < options_.calibration_rounds; ++round) {
-    distances.clear();
-    for (const LinkSequence& s : calibration) {
-      SenderTrack track;
-      for (size_t i = 0; i < s.messages.size(); ++i) {
-        const Eigen::VectorXd& own = i < s.own.size() ? s.own[i] : no_own;
-        const bool first = !track.initialized();
-        const TrackAssessment a = track.Assess(*this, s.steps[i], s.messages[i], own);
-        if (!first) distances.push_back(a.distance);
-        track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
+  for (const LinkSequence& s : calibration) {
+    SenderTrack track;
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      const Eigen::VectorXd& own = i < s.own.size() ? s.own[i] : no_own;
+      const bool first = !track.initialized();
+      const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own);
+      if (!first) {
+        distances.push_back(a.distance);
+        flagged += a.trusted ? 0 : 1;
       }
-    }
-    if (distances.empty()) {
-      return absl::InvalidArgumentError(
-          "calibration has no message with an earlier one of the same sender");
-    }
-    threshold_ = ConformalQuantile(distances, options_.false_alarm_budget);
-    if (!std::isfinite(threshold_)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "calibration has ", distances.size(), " messages, too few for a false-alarm budget of ",
-          options_.false_alarm_budget, " (need at least ",
-          static_cast<int64_t>(std::ceil(1 / options_.false_alarm_budget)), ")"));
+      track.Commit(probe, s.steps[i], s.messages[i], a, a.trusted);
     }
   }
+  return flagged;
+}
+
+absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibration) {
+  // Candidates: the distances with every message trusted. Decisions change what later messages
+  // are compared with, so each candidate is judged by running the tracks with it in the loop;
+  // the threshold is the smallest candidate whose run flags at most the budget, with the
+  // split-conformal correction: (flagged + 1) / (n + 1) <= budget.
+  std::vector<double> distances;
+  RunCalibration(calibration, std::numeric_limits<double>::infinity(), distances);
+  const double budget = options_.false_alarm_budget;
+  const int64_t n = static_cast<int64_t>(distances.size());
+  if (n == 0 || (n + 1) * budget < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "calibration has ", n, " messages with an earlier one of the same sender, too few for a "
+        "false-alarm budget of ", budget, " (need at least ",
+        static_cast<int64_t>(std::ceil(1 / budget)), ")"));
+  }
+  std::vector<double> candidates = distances;
+  std::sort(candidates.begin(), candidates.end());
+  auto within_budget = [&](size_t k) {
+    const int64_t flagged = RunCalibration(calibration, candidates[k], distances);
+    return static_cast<double>(flagged + 1) <= budget * static_cast<double>(n + 1);
+  };
+  // The run flags fewer messages as the threshold rises (not strictly: a decision changes the
+  // references), so a bisection finds the boundary.
+  size_t lo = 0, hi = candidates.size() - 1;
+  if (!within_budget(hi)) {
+    threshold_ = candidates[hi];
+  } else {
+    while (lo < hi) {
+      const size_t mid = lo + (hi - lo) / 2;
+      if (within_budget(mid)) {
+        hi = mid;
+      } else {
+        lo = mid + 1;
+      }
+    }
+    threshold_ = candidates[hi];
+  }
+  RunCalibration(calibration, threshold_, distances);
   calibration_messages_ = static_cast<int64_t>(distances.size());
   std::vector<double> scores(distances.size());
   for (size_t i = 0; i < distances.size(); ++i) scores[i] = ScoreOf(distances[i]);
@@ -287,7 +393,6 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.F64(options_.velocity_gate_quantile);
   w.U32(options_.velocity_aided ? 1 : 0);
   w.U32(static_cast<uint32_t>(options_.resync_after));
-  w.U32(static_cast<uint32_t>(options_.calibration_rounds));
   w.Matrix(transition_);
   w.Matrix(noise_);
   w.F64(threshold_);
@@ -296,6 +401,15 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.F64(score_spread_);
   w.U64(static_cast<uint64_t>(fit_pairs_));
   w.U64(static_cast<uint64_t>(calibration_messages_));
+  w.U32(static_cast<uint32_t>(options_.context_after));
+  w.F64(options_.context_quantile);
+  w.F64(context_threshold_);
+  w.U32(static_cast<uint32_t>(contexts_.size()));
+  for (const SenderContext& c : contexts_) {
+    w.U32(static_cast<uint32_t>(c.sender));
+    w.Vector(c.mean);
+    w.Matrix(c.covariance);
+  }
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
@@ -313,8 +427,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   auto gate = r.F64();
   auto aided = r.U32();
   auto resync = r.U32();
-  auto rounds = r.U32();
-  if (!budget.ok() || !gate.ok() || !aided.ok() || !resync.ok() || !rounds.ok()) {
+  if (!budget.ok() || !gate.ok() || !aided.ok() || !resync.ok()) {
     return r.Error("truncated dynamics options");
   }
   auto f = r.Matrix();
@@ -331,17 +444,54 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   if (!pairs.ok()) return pairs.status();
   auto calibrated = r.U64();
   if (!calibrated.ok()) return calibrated.status();
+  auto context_after = r.U32();
+  if (!context_after.ok()) return context_after.status();
+  auto context_quantile = r.F64();
+  if (!context_quantile.ok()) return context_quantile.status();
+  auto context_threshold = r.F64();
+  if (!context_threshold.ok()) return context_threshold.status();
+  auto contexts = r.U32();
+  if (!contexts.ok()) return contexts.status();
+  if (*contexts > 4096 || *context_after > 1000000 || !(*context_threshold >= 0) ||
+      !std::isfinite(*context_threshold)) {
+    return r.Error("dynamics context fields are out of range");
+  }
+  const int p = model->schema_.spatial_dims;
+  for (uint32_t k = 0; k < *contexts; ++k) {
+    auto sender = r.U32();
+    if (!sender.ok()) return sender.status();
+    auto mean = r.Vector();
+    if (!mean.ok()) return mean.status();
+    auto cov = r.Matrix();
+    if (!cov.ok()) return cov.status();
+    if (*sender > 0x7fffffffu || mean->size() != p || cov->rows() != p || cov->cols() != p ||
+        !mean->allFinite() || !cov->allFinite() ||
+        (!model->contexts_.empty() && static_cast<int>(*sender) <= model->contexts_.back().sender)) {
+      return r.Error("dynamics sender context is malformed");
+    }
+    SenderContext c{static_cast<int>(*sender), *std::move(mean), *std::move(cov), {}};
+    c.ldlt = c.covariance.ldlt();
+    if (c.ldlt.info() != Eigen::Success || !(c.ldlt.vectorD().array() > 0).all()) {
+      return r.Error("dynamics sender context covariance is not positive definite");
+    }
+    model->contexts_.push_back(std::move(c));
+  }
+  model->context_threshold_ = *context_threshold;
   const int d = model->schema_.message_size;
   if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
-      !q->allFinite() || !(*budget > 0 && *budget <= 0.5) || *aided > 1 || *rounds < 1 ||
+      !q->allFinite() || !(*budget > 0 && *budget <= 0.5) || *aided > 1 ||
       *resync > 1000000 || !(values[0] >= 0) || !(values[1] >= 0) || !(values[2] >= 0) ||
       !(values[3] > 0) || !std::isfinite(values[2]) || !std::isfinite(values[3])) {
     return r.Error("dynamics model fields are out of range");
   }
   Eigen::LLT<Eigen::MatrixXd> llt(*q);
   if (llt.info() != Eigen::Success) return r.Error("dynamics noise is not positive definite");
-  model->options_ = {*budget, *gate, *aided == 1, static_cast<int>(*resync),
-                     static_cast<int>(*rounds)};
+  model->options_.false_alarm_budget = *budget;
+  model->options_.velocity_gate_quantile = *gate;
+  model->options_.velocity_aided = *aided == 1;
+  model->options_.resync_after = static_cast<int>(*resync);
+  model->options_.context_after = static_cast<int>(*context_after);
+  model->options_.context_quantile = *context_quantile;
   model->transition_ = *std::move(f);
   model->noise_ = *std::move(q);
   model->noise_ldlt_ = model->noise_.ldlt();

@@ -39,15 +39,21 @@
 // Re-acquisition. A track that was wrong from the start (a compromised first message, a sender
 // that jumped) would reject its sender for ever; after `resync_after` consecutive untrusted
 // messages that are consistent with each other under the one-step model, the track restarts
-// from the current message.
+// from the current message. Context decides sooner: the baseline also gives, per sender, where
+// it flies relative to the receiver (its position in the frame of the receiver's velocity: the
+// formation); when `context_after` consecutive untrusted messages follow from each other, fit the
+// formation (context distance within context_threshold) and the track's estimate does not, the
+// track is what is wrong and restarts at once. (A position compromise that keeps the chain, such
+// as an offset, is what such a run otherwise looks like; the formation tells them apart.)
 //
-// Calibration. `threshold` is a split-conformal quantile: the ceil((n + 1)(1 - budget))-th
-// smallest of n distances of held-out clean messages, computed by running the tracks over the
-// calibration episodes with their own decisions in the loop (three fixed-point rounds, since the
-// decisions change the references). For calibration messages exchangeable with the messages in
-// use, the chance that a clean message is flagged is at most the budget and at least
-// budget - 1 / (n + 1); messages of one flight are dependent, so that holds for flights as a whole
-// only approximately, and the evaluation measures it. The calibration episodes should be clean
+// Calibration. A false alarm changes what the next message is judged against, so the threshold
+// is chosen with the tracks' own decisions in the loop: the smallest distance of the n held-out
+// clean messages for which running the tracks over the calibration episodes with it flags k
+// messages with (k + 1) / (n + 1) <= budget (the split-conformal rank; a bisection over the
+// sorted distances). For calibration flights exchangeable with the flights in use this bounds
+// the expected share of clean messages flagged by the budget, up to 1 / (n + 1); messages within
+// a flight are dependent (a drone's first steps from rest are its largest accelerations), so a
+// single flight's share varies around it, and the evaluation measures it in closed loop. The calibration episodes should be clean
 // flights flown with the filter in the loop (the client does that); without them they are the
 // held-out baseline episodes.
 #ifndef TIF_MODELS_DYNAMICS_MODEL_H_
@@ -71,12 +77,14 @@ struct DynamicsOptions {
   double velocity_gate_quantile = 0.999;  // of one-step velocity distances, for velocity_aided
   bool velocity_aided = true;
   int resync_after = 50;  // 0: never re-acquire
-  int calibration_rounds = 3;
+  int context_after = 3;   // 0: no context re-acquisition
+  double context_quantile = 0.99;  // of baseline context distances: context_threshold
 };
 
 // The messages one receiver got from one sender in one episode, in step order, with the
 // receiver's own state at the same steps (empty vectors when there is none).
 struct LinkSequence {
+  int sender = -1;  // -1: the receiver's own states (no context)
   std::vector<int64_t> steps;
   std::vector<Eigen::VectorXd> messages;
   std::vector<Eigen::VectorXd> own;
@@ -89,6 +97,10 @@ struct TrackAssessment {
   double distance = 0;      // d2, or the context distance for a first message
   bool chained = false;     // follows from the previous message received (one-step model)
   bool aided = false;       // the prediction used the message's velocity block
+  // Context distances (DynamicsModel::ContextDistance) of the message and of the track's
+  // estimate; -1 when there is no context (no own state, hovering receiver, unknown sender).
+  double context_message = -1;
+  double context_track = -1;
   bool trusted = true;
   bool recoverable = true;  // an estimate of the sender's state exists
   Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
@@ -102,8 +114,8 @@ class SenderTrack {
  public:
   bool initialized() const { return initialized_; }
   // REQUIRES: message and own (possibly empty) follow the model's schema; step increases.
-  TrackAssessment Assess(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
-                         const Eigen::VectorXd& own) const;
+  TrackAssessment Assess(const DynamicsModel& model, int sender, int64_t step,
+                         const Eigen::VectorXd& message, const Eigen::VectorXd& own) const;
   // Applies `a` (from Assess on the same arguments); `trusted` may override a.trusted (the
   // oracle baseline commits ground truth).
   void Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
@@ -149,6 +161,12 @@ class DynamicsModel {
   double threshold() const { return threshold_; }                    // on d2
   double velocity_threshold() const { return velocity_threshold_; }
   double context_bound() const { return context_bound_; }  // 0: no first-message check
+  // Squared Mahalanobis distance of the sender's position relative to the receiver, in the frame
+  // of the receiver's velocity, from its baseline distribution; -1 without context (no own
+  // state, the receiver slower than 0.3 m/s, a sender the baseline did not have).
+  double ContextDistance(int sender, const Eigen::VectorXd& message,
+                         const Eigen::VectorXd& own) const;
+  double context_threshold() const { return context_threshold_; }
   int64_t fit_pairs() const { return fit_pairs_; }
   int64_t calibration_messages() const { return calibration_messages_; }
   // Scores as the service reports them (higher = more normal): -log(1 + d2); the threshold and
@@ -165,6 +183,11 @@ class DynamicsModel {
   DynamicsModel() = default;
   // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
   absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
+  // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`.
+  int64_t RunCalibration(const std::vector<LinkSequence>& calibration, double threshold,
+                         std::vector<double>& distances) const;
+  // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
+  void FitContexts(const std::vector<LinkSequence>& fit);
 
   MessageSchema schema_;
   DynamicsOptions options_;
@@ -174,6 +197,17 @@ class DynamicsModel {
   double threshold_ = 0;
   double velocity_threshold_ = 0;
   double context_bound_ = 0;
+  struct SenderContext {
+    int sender;
+    Eigen::VectorXd mean;
+    Eigen::MatrixXd covariance;
+    Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  };
+  std::vector<SenderContext> contexts_;  // sorted by sender
+  double context_threshold_ = 0;
+  // The relative position of `message` in the frame of own's velocity; false without one.
+  bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                        Eigen::VectorXd& out) const;
   double score_spread_ = 1;
   int64_t fit_pairs_ = 0;
   int64_t calibration_messages_ = 0;

@@ -256,12 +256,13 @@ absl::StatusOr<StepResult> SwarmEnv::Step(const std::vector<Eigen::VectorXd>& ac
     const double speed = cmd.norm();
     if (speed > config_.max_speed) cmd *= config_.max_speed / speed;
     commands[i] = cmd;
-    Eigen::Vector2d change = cmd - velocities_[i];
+    const Eigen::Vector2d change = cmd - velocities_[i];
     const double max_change = config_.max_acceleration * config_.dt;
     if (config_.max_acceleration > 0 && change.norm() > max_change) {
-      change *= max_change / change.norm();
+      velocities_[i] += change * (max_change / change.norm());
+    } else {
+      velocities_[i] = cmd;  // exactly the command, bit for bit (not v + (cmd - v))
     }
-    velocities_[i] += change;
     positions_[i] += velocities_[i] * config_.dt;
   }
   ++step_;

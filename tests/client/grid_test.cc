@@ -51,6 +51,7 @@ TEST(GridTest, BadListsNameTheFlagAndTheEntry) {
     o.detectors = "svm";
     c.push_back({o, "detectors"});
     o = {};
+    o.detectors = "lof";  // the dynamics detector has a configuration of its own
     o.configurations = "everything";
     c.push_back({o, "configurations"});
     o = {};

@@ -232,7 +232,19 @@ TEST_F(HostileInputTest, GrpcRequestsGetTheirDocumentedCodes) {
       {"fit: contamination NaN", Code::INVALID_ARGUMENT,
        bad_spec([](auto& s) { s.set_contamination(kNaN); })},
       {"fit: negative n_neighbors", Code::INVALID_ARGUMENT,
-       bad_spec([](auto& s) { s.set_n_neighbors(-3); })},
+       bad_spec([](auto& s) {
+         s.set_kind("lof");
+         s.set_n_neighbors(-3);
+       })},
+      {"fit: false-alarm budget above 0.5", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_false_alarm_budget(0.7); })},
+      {"fit: a feature configuration for the dynamics detector", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) { s.set_feature_configuration("comprehensive"); })},
+      {"fit: model recovery without the dynamics detector", Code::INVALID_ARGUMENT,
+       bad_spec([](auto& s) {
+         s.set_kind("lof");
+         s.set_recovery("model");
+       })},
       {"fit: message_size 0", Code::INVALID_ARGUMENT,
        bad_spec([](auto& s) { s.mutable_schema()->set_message_size(0); })},
       {"fit: a huge message dimension", Code::RESOURCE_EXHAUSTED,

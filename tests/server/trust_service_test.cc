@@ -167,7 +167,11 @@ TEST_F(TrustServiceTest, FitThenFilterGivesTheEnginesDecisions) {
     for (int k = 0; k < 2; ++k) {
       EXPECT_EQ(got.verdicts(k).score(), want->messages[k].score);
       EXPECT_EQ(got.verdicts(k).trusted(), want->messages[k].trusted);
-      EXPECT_EQ(got.verdicts(k).values(0), want->messages[k].output(0));
+      EXPECT_EQ(got.verdicts(k).withheld(), want->messages[k].withheld);
+      ASSERT_EQ(got.verdicts(k).values_size(), want->messages[k].output.size());
+      if (got.verdicts(k).values_size() > 0) {
+        EXPECT_EQ(got.verdicts(k).values(0), want->messages[k].output(0));
+      }
     }
   }
 }

@@ -1,0 +1,275 @@
+#include "models/dynamics_model.h"
+
+#include <cmath>
+#include <random>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "models/agent_filter.h"
+
+namespace tif {
+namespace {
+
+constexpr double kDt = 0.1;
+
+// A sender flying p_t = p_{t-1} + v_t dt with a velocity that wanders (Gaussian changes of
+// `accel_std` per step) around a cruise velocity, as the simulator's messages do; the broadcast
+// carries optional Gaussian sensor noise.
+LinkSequence Flight(uint64_t seed, int steps, double accel_std = 0.1, double noise_p = 0,
+                    double noise_v = 0, int sender = 1) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0, 1);
+  Eigen::Vector2d p(normal(rng) * 10, normal(rng) * 10);
+  Eigen::Vector2d v(normal(rng), normal(rng));
+  LinkSequence s;
+  s.sender = sender;
+  for (int t = 0; t < steps; ++t) {
+    if (t > 0) {
+      v = 0.95 * v + accel_std * Eigen::Vector2d(normal(rng), normal(rng));
+      p += v * kDt;
+    }
+    Eigen::VectorXd m(4);
+    m << p.x() + noise_p * normal(rng), p.y() + noise_p * normal(rng),
+        v.x() + noise_v * normal(rng), v.y() + noise_v * normal(rng);
+    s.steps.push_back(t);
+    s.messages.push_back(m);
+  }
+  return s;
+}
+
+std::vector<LinkSequence> Flights(uint64_t first_seed, int count, int steps, double accel_std = 0.1,
+                                  double noise_p = 0, double noise_v = 0) {
+  std::vector<LinkSequence> out;
+  for (int i = 0; i < count; ++i) {
+    out.push_back(Flight(first_seed + i, steps, accel_std, noise_p, noise_v));
+  }
+  return out;
+}
+
+// The variance the model gives the direction x - dt * vx (in the noiseless simulator, zero).
+double RelationVariance(const DynamicsModel& m) {
+  Eigen::Vector4d u(1, 0, -kDt, 0);
+  return u.dot(m.noise() * u);
+}
+
+// What happens to one sender's messages run through a track, committing its own decisions.
+std::vector<bool> TrustedRun(const DynamicsModel& model, const LinkSequence& s) {
+  SenderTrack track;
+  std::vector<bool> trusted;
+  const Eigen::VectorXd no_own;
+  for (size_t i = 0; i < s.messages.size(); ++i) {
+    const TrackAssessment a = track.Assess(model, s.sender, s.steps[i], s.messages[i], no_own);
+    trusted.push_back(a.trusted);
+    track.Commit(model, s.steps[i], s.messages[i], a, a.trusted);
+  }
+  return trusted;
+}
+
+TEST(DynamicsModelTest, LearnsThatPositionAdvancesByTheNewVelocity) {
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200), {}, SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  // The position predicted from the previous message's velocity (F), and the exact relation
+  // p_t - p_{t-1} - dt v_t = 0 as a direction of (almost) no residual variance in Q.
+  EXPECT_NEAR((*model)->transition()(0, 2), kDt * 0.95, 0.01);
+  EXPECT_NEAR((*model)->transition()(2, 2), 0.95, 0.02);
+  EXPECT_LT(RelationVariance(**model), 1e-9 * (*model)->noise()(2, 2));
+  EXPECT_GT((*model)->noise()(2, 2), 0.005);  // the velocity change is real: 0.1^2
+}
+
+TEST(DynamicsModelTest, LearnsTheResidualScaleOfNoisyMessages) {
+  const double noise_p = 0.05, noise_v = 0.05;
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200, 0.1, noise_p, noise_v), {},
+                                  SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  // x_t - x_{t-1} - dt vx_t carries the noise of two positions and one velocity.
+  const double expected = 2 * noise_p * noise_p + kDt * kDt * noise_v * noise_v;
+  EXPECT_NEAR(RelationVariance(**model), expected, 0.1 * expected);
+}
+
+TEST(DynamicsModelTest, TheBudgetHoldsOnFreshFlights) {
+  DynamicsOptions options;
+  options.false_alarm_budget = 0.01;
+  const double noise = 0.02;  // so that the Gaussian model is the right one
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200, 0.1, noise, noise),
+                                  Flights(1000, 60, 200, 0.1, noise, noise), SwarmMessageSchema(),
+                                  options);
+  ASSERT_TRUE(model.ok()) << model.status();
+  int flagged = 0, total = 0;
+  for (const LinkSequence& s : Flights(50000, 100, 200, 0.1, noise, noise)) {
+    const std::vector<bool> trusted = TrustedRun(**model, s);
+    for (size_t i = 1; i < trusted.size(); ++i, ++total) flagged += trusted[i] ? 0 : 1;
+  }
+  const double rate = static_cast<double>(flagged) / total;
+  EXPECT_GT(rate, 0.005) << flagged << " of " << total;
+  EXPECT_LT(rate, 0.015) << flagged << " of " << total;
+}
+
+TEST(DynamicsModelTest, APersistentOffsetIsFlaggedAtOnceAndStaysFlagged) {
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200), {}, SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  LinkSequence s = Flight(777, 150);
+  // From step 60, positions are 1 m off (velocities genuine): the chain between offset messages
+  // holds, so only a reference that stays on the true path can see it.
+  for (size_t i = 60; i < 100; ++i) s.messages[i](0) += 1.0;
+  const std::vector<bool> trusted = TrustedRun(**model, s);
+  for (int t = 60; t < 100; ++t) EXPECT_FALSE(trusted[t]) << "step " << t;
+  // and the sender is trusted again soon after the offset ends.
+  int trusted_after = 0;
+  for (int t = 100; t < 150; ++t) trusted_after += trusted[t] ? 1 : 0;
+  EXPECT_GE(trusted_after, 45);
+}
+
+TEST(DynamicsModelTest, OneOddMessageDoesNotStartACascade) {
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200), {}, SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  int extra = 0;
+  for (uint64_t seed = 900; seed < 920; ++seed) {
+    const LinkSequence clean = Flight(seed, 120);
+    LinkSequence s = clean;
+    s.messages[50](0) += 3.0;  // one corrupted message
+    s.messages[50](3) -= 2.0;
+    const std::vector<bool> trusted = TrustedRun(**model, s);
+    const std::vector<bool> trusted_clean = TrustedRun(**model, clean);
+    EXPECT_FALSE(trusted[50]);
+    // The false alarms after it are the clean flight's own (1% of messages), not a cascade.
+    for (int t = 51; t < 120; ++t) extra += (trusted_clean[t] ? 0 : -1) + (trusted[t] ? 0 : 1);
+  }
+  EXPECT_LE(extra, 1);
+}
+
+TEST(DynamicsModelTest, RecoversAnOffsetSendersTruePositionFromItsVelocities) {
+  auto model = DynamicsModel::Fit(Flights(1, 40, 200), {}, SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const LinkSequence truth = Flight(4242, 100);
+  LinkSequence s = truth;
+  for (size_t i = 40; i < 70; ++i) s.messages[i](1) -= 4.0;
+  SenderTrack track;
+  const Eigen::VectorXd no_own;
+  double worst = 0;
+  for (size_t i = 0; i < s.messages.size(); ++i) {
+    const TrackAssessment a = track.Assess(**model, 1, s.steps[i], s.messages[i], no_own);
+    if (i >= 41 && i < 70) {
+      ASSERT_FALSE(a.trusted);
+      worst = std::max(worst, (a.estimate.head<2>() - truth.messages[i].head<2>()).norm());
+    }
+    track.Commit(**model, s.steps[i], s.messages[i], a, a.trusted);
+  }
+  EXPECT_LT(worst, 0.05);  // constant-velocity extrapolation over 30 steps is off by metres
+}
+
+TEST(DynamicsModelTest, TooSmallABaselineOrABadBudgetIsRefused) {
+  EXPECT_EQ(DynamicsModel::Fit(Flights(1, 1, 5), {}, SwarmMessageSchema(), {}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  DynamicsOptions options;
+  options.false_alarm_budget = 0.6;
+  EXPECT_EQ(DynamicsModel::Fit(Flights(1, 10, 100), {}, SwarmMessageSchema(), options)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// The filter-level contract: the dynamics detector through AgentFilter.
+Episode AsEpisode(const LinkSequence& a, const LinkSequence& b) {
+  Episode e;
+  for (size_t t = 0; t < a.messages.size(); ++t) {
+    Frame f;
+    f.step = a.steps[t];
+    f.own = a.messages[t];
+    f.own(0) += 2;  // the receiver flies 2 m beside sender 1
+    f.senders = {1, 2};
+    f.messages = {a.messages[t], b.messages[t]};
+    e.push_back(f);
+  }
+  return e;
+}
+
+FilterSpec DynamicsSpec() {
+  FilterSpec spec;
+  spec.configuration = kDynamicsConfiguration;
+  spec.schema = SwarmMessageSchema();
+  spec.detector.kind = DetectorKind::kDynamics;
+  spec.recovery = RecoveryMethod::kModel;
+  spec.resync_after = 50;
+  return spec;
+}
+
+std::vector<Episode> PairedEpisodes(uint64_t seed, int count) {
+  std::vector<Episode> out;
+  for (int i = 0; i < count; ++i) {
+    LinkSequence a = Flight(seed + i, 200);
+    LinkSequence b = a;
+    for (auto& m : b.messages) m(1) += 2;
+    out.push_back(AsEpisode(a, b));
+  }
+  return out;
+}
+
+TEST(DynamicsFilterTest, AFirstMessageFarFromTheSwarmIsWithheldNotPassedOn) {
+  auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  AgentFilter filter(*model);
+  Frame first = PairedEpisodes(500, 1)[0][0];
+  first.messages[1](0) += 80;  // a random value 80 m away
+  auto v = filter.Filter(first);
+  ASSERT_TRUE(v.ok()) << v.status();
+  EXPECT_TRUE(v->messages[0].trusted);
+  EXPECT_FALSE(v->messages[1].trusted);
+  EXPECT_TRUE(v->messages[1].withheld);
+  EXPECT_FALSE(v->messages[1].recovered);
+  EXPECT_EQ(v->messages[1].output.size(), 0);
+  EXPECT_GE(v->messages[1].trust, 0);
+  EXPECT_LT(v->messages[1].trust, 0.5);
+}
+
+TEST(DynamicsFilterTest, HugeFiniteValuesGiveTrustZeroAndLeaveTheHonestSenderAlone) {
+  auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  AgentFilter filter(*model);
+  Episode e = PairedEpisodes(600, 1)[0];
+  for (int t = 0; t < 20; ++t) ASSERT_TRUE(filter.Filter(e[t]).ok());
+  Frame bad = e[20];
+  bad.messages[1] << 1e308, -1e308, 1e308, -1e308;
+  auto v = filter.Score(bad);
+  ASSERT_TRUE(v.ok()) << v.status();
+  EXPECT_TRUE(v->messages[0].trusted);
+  EXPECT_FALSE(v->messages[1].trusted);
+  EXPECT_EQ(v->messages[1].trust, 0.0);
+  EXPECT_TRUE(std::isfinite(v->messages[0].trust));
+}
+
+TEST(DynamicsFilterTest, SerialisedModelsDecideBitForBit) {
+  auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto copy = FilterModel::FromBytes((*model)->ToBytes());
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  ASSERT_NE((*copy)->dynamics(), nullptr);
+  EXPECT_EQ((*copy)->threshold(), (*model)->threshold());
+  AgentFilter a(*model), b(*copy);
+  const Episode episode = PairedEpisodes(700, 1)[0];
+  for (const Frame& f : episode) {
+    auto va = a.Filter(f);
+    auto vb = b.Filter(f);
+    ASSERT_TRUE(va.ok() && vb.ok());
+    for (int k = 0; k < 2; ++k) {
+      EXPECT_EQ(va->messages[k].score, vb->messages[k].score);
+      EXPECT_EQ(va->messages[k].output, vb->messages[k].output);
+    }
+  }
+  std::string bytes = (*model)->ToBytes();
+  bytes[bytes.size() / 2] ^= 0x40;
+  EXPECT_FALSE(FilterModel::FromBytes(bytes).ok());
+}
+
+TEST(DynamicsFilterTest, CalibrationEpisodesSetTheThresholdAndTheRestIsFitted) {
+  const std::vector<Episode> baseline = PairedEpisodes(1, 20);
+  auto held_out = FilterModel::Fit(baseline, DynamicsSpec());
+  auto calibrated = FilterModel::Fit(baseline, DynamicsSpec(), PairedEpisodes(3000, 10));
+  ASSERT_TRUE(held_out.ok() && calibrated.ok());
+  // Held out: 4 of 20 episodes set the threshold; with calibration episodes, all 20 are fitted.
+  EXPECT_EQ((*held_out)->calibration_vectors(), 4 * 199 * 2);
+  EXPECT_EQ((*calibrated)->calibration_vectors(), 10 * 199 * 2);
+  EXPECT_GT((*calibrated)->fit_vectors(), (*held_out)->fit_vectors());
+}
+
+}  // namespace
+}  // namespace tif
