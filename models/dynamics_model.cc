@@ -6,6 +6,7 @@
 #include <map>
 
 #include "Eigen/Dense"
+#include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
 
 namespace tif {
@@ -49,7 +50,7 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
   const Eigen::MatrixXd& f = model.transition();
   for (int64_t s = 0; s < steps; ++s) {
     mean = f * mean;
-    cov = f * cov * f.transpose() + model.noise();
+    cov = f * cov * f.transpose() + model.process_noise();
   }
 }
 
@@ -86,9 +87,12 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   TrackAssessment a;
   const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
+  bool replay = false;
   if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
-    a.chained = Mahalanobis(model.noise_ldlt(), message - model.transition() * last_received_) <=
-                model.threshold();
+    replay = !model.repeats_are_normal() && message == last_received_;
+    a.chained = !replay && Mahalanobis(model.noise_ldlt(),
+                                       message - model.transition() * last_received_) <=
+                               model.threshold();
   }
   if (!initialized_) {
     a.recoverable = false;
@@ -106,12 +110,22 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   Eigen::MatrixXd cov;
   Predict(model, step, mean, cov);
   const Eigen::VectorXd r = message - mean;
-  a.distance = Mahalanobis(cov.ldlt(), r);
+  const Eigen::MatrixXd innovation_cov = cov + model.measurement_noise();
+  a.distance = replay ? std::numeric_limits<double>::max()
+                      : Mahalanobis(innovation_cov.ldlt(), r) /
+                            model.HorizonScale(pure_since_ >= 0 ? step - pure_since_ : 1);
   a.trusted = a.distance <= model.threshold();
+  if (model.has_measurement_noise()) {
+    // The state a trusted message moves the track to: a Kalman update (without sensor noise the
+    // message itself, see Commit).
+    const Eigen::MatrixXd gain = cov * innovation_cov.inverse();
+    a.updated_mean = mean + gain * r;
+    a.updated_covariance = cov - gain * cov;
+    a.updated_covariance = 0.5 * (a.updated_covariance + a.updated_covariance.transpose());
+  }
   a.prediction = mean;
   a.covariance = cov;
-  if (model.options().velocity_aided && schema.has_velocity() && anchored_ &&
-      !(a.chained && replayed_)) {
+  if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay) {
     // The velocity block of an untrusted message that follows from the previous one (a
     // position-only compromise such as an offset keeps the chain; noise, replays and random
     // values break it) measures the state, so the track stays on the sender's true path. Only
@@ -149,6 +163,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   const int d = static_cast<int>(message.size());
   // Consecutive untrusted messages that follow from each other: the track may be what is wrong.
   consistent_untrusted_ = !trusted && a.chained ? consistent_untrusted_ + 1 : 0;
+
   last_received_ = message;
   last_received_step_ = step;
   const int resync = model.options().resync_after;
@@ -164,13 +179,20 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   if (trusted || reacquire) {
     // A trusted message that follows from the one before anchors the track (its velocity may
     // then aid it through a compromise); one accepted only against the wide spread of a long
-    // prediction does not, since it may be a corrupted message that got through.
-    anchored_ = trusted && a.chained;
-    replayed_ = false;
+    // prediction does not, since it may be a corrupted message that got through. A sender's
+    // first message (judged by context) anchors it too: context re-acquisition undoes a bad one.
+    anchored_ = trusted && (a.chained || !initialized_);
     initialized_ = true;
     locked_ = true;
-    mean_ = message;
-    cov_ = Eigen::MatrixXd::Zero(d, d);
+    pure_since_ = step;
+    if (trusted && !reacquire && a.updated_mean.size() == d) {
+      mean_ = a.updated_mean;
+      cov_ = a.updated_covariance;
+    } else {
+      mean_ = message;
+      cov_ = model.has_measurement_noise() ? model.measurement_noise()
+                                           : Eigen::MatrixXd::Zero(d, d);
+    }
     step_ = step;
     if (reacquire) consistent_untrusted_ = 0;
     return;
@@ -179,8 +201,8 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   // The step right after the state was a message may break the chain (a compromise's onset).
   const bool onset = locked_;
   anchored_ = anchored_ && (a.aided || onset);
-  replayed_ = replayed_ || (a.aided && !a.chained && !onset);
   locked_ = false;
+  if (a.aided) pure_since_ = -1;
   mean_ = a.prediction;
   cov_ = a.covariance;
   step_ = step;
@@ -257,6 +279,12 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   model->transition_ = f;
   model->noise_ = q;
   model->noise_ldlt_ = q.ldlt();
+  model->IdentifyMeasurementNoise(fit);
+  // Does normal operation ever repeat a message bit for bit? With any sensor noise it does not,
+  // and a repeat is then a replay.
+  int64_t repeats = 0;
+  for (const auto& [x, y] : pairs) repeats += (*x == *y) ? 1 : 0;
+  model->repeats_are_normal_ = repeats > 0;
   if (has_v) {
     const Eigen::LDLT<Eigen::MatrixXd> q_vv =
         q.block(schema.velocity_offset, schema.velocity_offset, p, p).ldlt();
@@ -269,8 +297,48 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
   }
   model->FitContexts(fit);
+  model->FitHorizonScales(fit);
   if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+double DynamicsModel::HorizonScale(int64_t steps) const {
+  if (horizon_scale_.empty() || steps < 1) return 1;
+  return horizon_scale_[std::min<size_t>(static_cast<size_t>(steps), horizon_scale_.size()) - 1];
+}
+
+void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
+  // The k-step prediction's distance to where the sender really went, from many starting
+  // points of the baseline; its 99th percentile against the one-step one is the scale.
+  constexpr int kHorizon = 30;
+  constexpr size_t kStride = 3;
+  horizon_scale_.clear();
+  threshold_ = std::numeric_limits<double>::infinity();
+  std::vector<std::vector<double>> distances(kHorizon);
+  const Eigen::VectorXd no_own;
+  for (const LinkSequence& s : fit) {
+    for (size_t t = 0; t + kHorizon < s.messages.size(); t += kStride) {
+      if (s.steps[t + kHorizon] != s.steps[t] + kHorizon) continue;
+      SenderTrack track;
+      const TrackAssessment first = track.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
+      track.Commit(*this, s.steps[t], s.messages[t], first, true);
+      for (int k = 1; k <= kHorizon; ++k) {
+        const TrackAssessment a =
+            track.Assess(*this, s.sender, s.steps[t + k], s.messages[t + k], no_own);
+        distances[k - 1].push_back(a.distance);
+      }
+    }
+  }
+  if (distances[0].size() < 100) return;
+  const double one_step = ConformalQuantile(distances[0], 0.01);
+  if (!(one_step > 0) || !std::isfinite(one_step)) return;
+  double previous = 1;
+  for (int k = 0; k < kHorizon; ++k) {
+    const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
+    horizon_scale_.push_back(std::isfinite(scale) ? scale : previous);
+    previous = horizon_scale_.back();
+  }
+  horizon_scale_[0] = 1;
 }
 
 void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
@@ -301,6 +369,45 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
   }
   context_threshold_ =
       distances.empty() ? 0 : ConformalQuantile(distances, 1 - options_.context_quantile);
+}
+
+namespace {
+
+// The symmetric part of m with negative eigenvalues set to zero.
+Eigen::MatrixXd PositivePart(const Eigen::MatrixXd& m) {
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(0.5 * (m + m.transpose()));
+  const Eigen::VectorXd values = eigen.eigenvalues().cwiseMax(0.0);
+  return eigen.eigenvectors() * values.asDiagonal() * eigen.eigenvectors().transpose();
+}
+
+}  // namespace
+
+void DynamicsModel::IdentifyMeasurementNoise(const std::vector<LinkSequence>& fit) {
+  // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
+  // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
+  // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
+  const int d = schema_.message_size;
+  Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
+  int64_t count = 0;
+  for (const LinkSequence& s : fit) {
+    for (size_t i = 2; i < s.messages.size(); ++i) {
+      if (s.steps[i] != s.steps[i - 1] + 1 || s.steps[i - 1] != s.steps[i - 2] + 1) continue;
+      const Eigen::VectorXd e1 = s.messages[i] - transition_ * s.messages[i - 1];
+      const Eigen::VectorXd e0 = s.messages[i - 1] - transition_ * s.messages[i - 2];
+      lag1 += e1 * e0.transpose();
+      ++count;
+    }
+  }
+  measurement_ = Eigen::MatrixXd::Zero(d, d);
+  process_ = noise_;
+  if (count < 10 * d) return;
+  lag1 /= static_cast<double>(count);
+  const Eigen::MatrixXd r = PositivePart(-transition_.inverse() * lag1);
+  // Below a millionth of the residual's variance the noise is rounding, not a sensor.
+  if (!(r.trace() > 1e-6 * noise_.trace())) return;
+  measurement_ = r;
+  process_ = PositivePart(noise_ - r - transition_ * r * transition_.transpose());
+  process_.diagonal().array() += std::max(1e-12 * noise_.trace() / d, 1e-24);
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Recalibrated(
@@ -395,6 +502,9 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.U32(static_cast<uint32_t>(options_.resync_after));
   w.Matrix(transition_);
   w.Matrix(noise_);
+  w.Matrix(process_);
+  w.Matrix(measurement_);
+  w.U32(repeats_are_normal_ ? 1 : 0);
   w.F64(threshold_);
   w.F64(velocity_threshold_);
   w.F64(context_bound_);
@@ -404,6 +514,8 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.U32(static_cast<uint32_t>(options_.context_after));
   w.F64(options_.context_quantile);
   w.F64(context_threshold_);
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(horizon_scale_.data(),
+                                             static_cast<Eigen::Index>(horizon_scale_.size())));
   w.U32(static_cast<uint32_t>(contexts_.size()));
   for (const SenderContext& c : contexts_) {
     w.U32(static_cast<uint32_t>(c.sender));
@@ -434,6 +546,12 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   if (!f.ok()) return f.status();
   auto q = r.Matrix();
   if (!q.ok()) return q.status();
+  auto process = r.Matrix();
+  if (!process.ok()) return process.status();
+  auto measurement = r.Matrix();
+  if (!measurement.ok()) return measurement.status();
+  auto repeats = r.U32();
+  if (!repeats.ok()) return repeats.status();
   double values[4];
   for (double& v : values) {
     auto x = r.F64();
@@ -450,6 +568,13 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   if (!context_quantile.ok()) return context_quantile.status();
   auto context_threshold = r.F64();
   if (!context_threshold.ok()) return context_threshold.status();
+
+  auto horizon = r.Vector();
+  if (!horizon.ok()) return horizon.status();
+  if (horizon->size() > 10000 || !horizon->allFinite() || (horizon->array() < 1).any()) {
+    return r.Error("dynamics horizon scales are out of range");
+  }
+  model->horizon_scale_.assign(horizon->data(), horizon->data() + horizon->size());
   auto contexts = r.U32();
   if (!contexts.ok()) return contexts.status();
   if (*contexts > 4096 || *context_after > 1000000 || !(*context_threshold >= 0) ||
@@ -479,7 +604,9 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   model->context_threshold_ = *context_threshold;
   const int d = model->schema_.message_size;
   if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
-      !q->allFinite() || !(*budget > 0 && *budget <= 0.5) || *aided > 1 ||
+      !q->allFinite() || process->rows() != d || process->cols() != d ||
+      measurement->rows() != d || measurement->cols() != d || !process->allFinite() ||
+      !measurement->allFinite() || *repeats > 1 || !(*budget > 0 && *budget <= 0.5) || *aided > 1 ||
       *resync > 1000000 || !(values[0] >= 0) || !(values[1] >= 0) || !(values[2] >= 0) ||
       !(values[3] > 0) || !std::isfinite(values[2]) || !std::isfinite(values[3])) {
     return r.Error("dynamics model fields are out of range");
@@ -495,6 +622,12 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   model->transition_ = *std::move(f);
   model->noise_ = *std::move(q);
   model->noise_ldlt_ = model->noise_.ldlt();
+  model->process_ = *std::move(process);
+  model->measurement_ = *std::move(measurement);
+  model->repeats_are_normal_ = *repeats == 1;
+  if (model->process_.llt().info() != Eigen::Success) {
+    return r.Error("dynamics process noise is not positive definite");
+  }
   model->threshold_ = values[0];
   model->velocity_threshold_ = values[1];
   model->context_bound_ = values[2];

@@ -107,6 +107,9 @@ struct TrackAssessment {
   // The state the track moves to if the message is not trusted (empty for a first message).
   Eigen::VectorXd prediction;
   Eigen::MatrixXd covariance;
+  // With sensor noise: the state if the message is trusted (a Kalman update).
+  Eigen::VectorXd updated_mean;
+  Eigen::MatrixXd updated_covariance;
 };
 
 // Per-(receiver, sender) state. Not thread-safe; owned by one AgentFilter.
@@ -133,9 +136,10 @@ class SenderTrack {
   Eigen::VectorXd last_received_;
   int64_t last_received_step_ = -1;
   int consistent_untrusted_ = 0;
+
   bool locked_ = false;    // the state is a received message (not a prediction)
+  int64_t pure_since_ = -1;  // step of the last trusted update, if only predicted since
   bool anchored_ = false;  // see Assess: velocity aid is allowed
-  bool replayed_ = false;  // the aid used messages that did not follow from their predecessor
 };
 
 // Immutable after Fit; shared as std::shared_ptr<const DynamicsModel>; safe to use concurrently.
@@ -158,6 +162,13 @@ class DynamicsModel {
   const Eigen::MatrixXd& transition() const { return transition_; }  // F
   const Eigen::MatrixXd& noise() const { return noise_; }            // Q (floored)
   const Eigen::LDLT<Eigen::MatrixXd>& noise_ldlt() const { return noise_ldlt_; }
+  // Q split into the state's own change W and the sensor noise R (IdentifyMeasurementNoise);
+  // without sensor noise R = 0 and W = Q.
+  const Eigen::MatrixXd& process_noise() const { return process_; }
+  const Eigen::MatrixXd& measurement_noise() const { return measurement_; }
+  bool has_measurement_noise() const { return measurement_.size() > 0 && measurement_.trace() > 0; }
+  // Whether the baseline ever repeated a message bit for bit (else a repeat is a replay).
+  bool repeats_are_normal() const { return repeats_are_normal_; }
   double threshold() const { return threshold_; }                    // on d2
   double velocity_threshold() const { return velocity_threshold_; }
   double context_bound() const { return context_bound_; }  // 0: no first-message check
@@ -167,6 +178,13 @@ class DynamicsModel {
   double ContextDistance(int sender, const Eigen::VectorXd& message,
                          const Eigen::VectorXd& own) const;
   double context_threshold() const { return context_threshold_; }
+  // How much farther than one step's a prediction k steps ahead is off in normal flight (the
+  // 99th percentile of its distance over the one-step one, learned from the baseline, at least
+  // 1 and non-decreasing): a track that has only predicted since its last trusted message
+  // divides its distance by it. The random walk of the model understates how far a sender goes
+  // while it accelerates for several steps (a start from rest).
+  double HorizonScale(int64_t steps) const;
+
   int64_t fit_pairs() const { return fit_pairs_; }
   int64_t calibration_messages() const { return calibration_messages_; }
   // Scores as the service reports them (higher = more normal): -log(1 + d2); the threshold and
@@ -186,6 +204,10 @@ class DynamicsModel {
   // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`.
   int64_t RunCalibration(const std::vector<LinkSequence>& calibration, double threshold,
                          std::vector<double>& distances) const;
+  // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
+  void IdentifyMeasurementNoise(const std::vector<LinkSequence>& fit);
+  // Sets horizon_scale_ from predictions over the fit sequences.
+  void FitHorizonScales(const std::vector<LinkSequence>& fit);
   // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
   void FitContexts(const std::vector<LinkSequence>& fit);
 
@@ -194,6 +216,9 @@ class DynamicsModel {
   Eigen::MatrixXd transition_;
   Eigen::MatrixXd noise_;
   Eigen::LDLT<Eigen::MatrixXd> noise_ldlt_;
+  Eigen::MatrixXd process_;      // W
+  Eigen::MatrixXd measurement_;  // R
+  bool repeats_are_normal_ = true;
   double threshold_ = 0;
   double velocity_threshold_ = 0;
   double context_bound_ = 0;
@@ -205,6 +230,8 @@ class DynamicsModel {
   };
   std::vector<SenderContext> contexts_;  // sorted by sender
   double context_threshold_ = 0;
+  std::vector<double> horizon_scale_;  // [k - 1] for k steps ahead
+
   // The relative position of `message` in the frame of own's velocity; false without one.
   bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                         Eigen::VectorXd& out) const;
