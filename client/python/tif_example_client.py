@@ -62,8 +62,9 @@ def frame_of(states, step, receiver=0, spoof=None):
 def detector_spec():
     schema = pb.MessageSchema(message_size=4, spatial_dims=2, position_offset=0, velocity_offset=2,
                               dt=DT)
-    return pb.DetectorSpec(kind="lof", feature_configuration="comprehensive", contamination=0.05,
-                           schema=schema, recovery="historical_average")
+    # Everything else left to the service's defaults: the dynamics detector, a false-alarm
+    # budget of 1%, recovery from the detector's track.
+    return pb.DetectorSpec(schema=schema)
 
 
 def fit_requests(swarm, agent, episodes):
