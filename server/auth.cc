@@ -55,8 +55,13 @@ absl::StatusOr<AuthPolicy> AuthPolicy::Parse(absl::string_view text) {
 
 absl::Status AuthPolicy::Authorize(absl::string_view swarm,
                                    absl::string_view authorization) const {
-  absl::string_view token = authorization;
-  if (!absl::ConsumePrefix(&token, "Bearer ") && !absl::ConsumePrefix(&token, "bearer ")) {
+  // "<scheme> <token>": the scheme is case-insensitive (RFC 7235 section 2.1), one or more
+  // spaces follow it.
+  const size_t space = authorization.find(' ');
+  absl::string_view token =
+      space == absl::string_view::npos ? absl::string_view() : authorization.substr(space + 1);
+  if (space == absl::string_view::npos ||
+      !absl::EqualsIgnoreCase(authorization.substr(0, space), "bearer")) {
     return absl::UnauthenticatedError(
         "missing bearer token: send 'authorization: Bearer <token>'");
   }

@@ -513,6 +513,14 @@ TEST(AuthPolicyTest, CodesForMissingInvalidAndForeignTokens) {
   EXPECT_TRUE(policy->Authorize("alpha", "Bearer operator-token-0123456789").ok());
   EXPECT_TRUE(policy->Authorize("", "Bearer operator-token-0123456789").ok());
   EXPECT_THAT(policy->Authorize("alpha", ""), StatusIs(absl::StatusCode::kUnauthenticated));
+  // The scheme is case-insensitive (RFC 7235); the token is not.
+  EXPECT_TRUE(policy->Authorize("alpha", "BEARER alpha-token-0123456789").ok());
+  EXPECT_TRUE(policy->Authorize("alpha", "bEaReR  alpha-token-0123456789").ok());
+  EXPECT_THAT(policy->Authorize("alpha", "Bearer ALPHA-TOKEN-0123456789"),
+              StatusIs(absl::StatusCode::kUnauthenticated));
+  EXPECT_THAT(policy->Authorize("alpha", "Bearer"), StatusIs(absl::StatusCode::kUnauthenticated));
+  EXPECT_THAT(policy->Authorize("alpha", "Bearers alpha-token-0123456789"),
+              StatusIs(absl::StatusCode::kUnauthenticated));
   EXPECT_THAT(policy->Authorize("alpha", "Basic abc"), StatusIs(absl::StatusCode::kUnauthenticated));
   EXPECT_THAT(policy->Authorize("alpha", "Bearer nope-nope-nope-nope"),
               StatusIs(absl::StatusCode::kUnauthenticated));
