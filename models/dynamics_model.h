@@ -17,16 +17,26 @@
 // relations (in the simulator: position change minus dt times the new velocity); a floor of
 // 1e-12 of Q's mean variance keeps it invertible.
 //
+// Sensor noise. Messages are m = s + n with a state s_t = F s_{t-1} + w_t; the residual's
+// lag-one autocovariance gives the noise R (E[e_t e_{t-1}'] = -F R for white noise) and
+// W = Q - R - F R F' the state's own change. Without sensor noise (the noiseless simulator) R = 0
+// and W = Q. Replays: when the baseline never repeats a message bit for bit, an exact repeat of
+// the previous message is a replay (flagged, and never used as evidence of anything).
+//
 // The track (SenderTrack) keeps, per sender, an estimate of its state (mean, covariance):
-//   - predict: mean <- F mean, P <- F P F' + Q, once per elapsed step;
-//   - the message's innovation r = m - mean and its distance d2 = r' P^-1 r;
-//   - trusted (d2 <= threshold): the state becomes the message (mean = m, P = 0), so a clean
-//     sender is always judged against one step of its own motion;
+//   - predict: mean <- F mean, P <- F P F' + W, once per elapsed step;
+//   - the message's innovation r = m - mean and its distance d2 = r' (P + R)^-1 r, divided, while
+//     the track has only predicted since its last trusted message, by the learned horizon scale
+//     (HorizonScale: a sender that accelerates for several steps goes farther than a random walk);
+//   - trusted (d2 <= threshold): a Kalman update (without sensor noise the state becomes the
+//     message, P = 0), so a clean sender is always judged against one step of its own motion;
 //   - untrusted: the state stays the prediction (the reference never goes stale: it moves on
-//     with the sender). With `velocity_aided`, when the message's velocity block on its own is
-//     consistent with the prediction (its marginal distance within velocity_threshold) that
-//     block is used as a measurement of the state, with the noise of a one-step residual, so a
-//     compromise of the positions alone (an offset) leaves the track on the true path;
+//     with the sender). With `velocity_aided`, while the track is anchored (a trusted message
+//     that followed from its predecessor, or a sender's first message, was its last update and
+//     every untrusted step since was aided or was the first), the velocity block of a message
+//     that is not a replay and is within velocity_threshold of the prediction (one step's change)
+//     is a robust measurement of the state (its noise grows with its distance), so a compromise
+//     of the positions alone (an offset) leaves the track on the true path;
 //   - the recovered message (RecoveryMethod::kModel) is the state after that update.
 // The uncertainty grows while a sender is untrusted, so one false alarm does not start a cascade:
 // the next clean message is judged against a two-step prediction with a two-step spread.
