@@ -410,13 +410,6 @@ void DynamicsModel::IdentifyMeasurementNoise(const std::vector<LinkSequence>& fi
   process_.diagonal().array() += std::max(1e-12 * noise_.trace() / d, 1e-24);
 }
 
-absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Recalibrated(
-    const std::vector<LinkSequence>& calibration) const {
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel(*this));
-  if (auto s = model->Calibrate(calibration); !s.ok()) return s;
-  return std::shared_ptr<const DynamicsModel>(std::move(model));
-}
-
 // Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
 // judged against a track (first messages are judged by context instead) and how many were flagged.
 int64_t DynamicsModel::RunCalibration(const std::vector<LinkSequence>& calibration,

@@ -163,9 +163,6 @@ class DynamicsModel {
       const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
       const MessageSchema& schema, const DynamicsOptions& options);
 
-  // The same model with the threshold re-set on `calibration` (closed-loop flights).
-  absl::StatusOr<std::shared_ptr<const DynamicsModel>> Recalibrated(
-      const std::vector<LinkSequence>& calibration) const;
 
   const MessageSchema& schema() const { return schema_; }
   const DynamicsOptions& options() const { return options_; }
