@@ -12,7 +12,8 @@
 namespace tif {
 namespace {
 
-constexpr uint32_t kDynamicsVersion = 1;
+// 2: aided and start scales after the horizon scales. 1 is still read (no aided scales: 1 throughout).
+constexpr uint32_t kDynamicsVersion = 2;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 
 double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
@@ -111,9 +112,12 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   Predict(model, step, mean, cov);
   const Eigen::VectorXd r = message - mean;
   const Eigen::MatrixXd innovation_cov = cov + model.measurement_noise();
+  const int64_t since_trusted = trusted_step_ >= 0 ? step - trusted_step_ : 1;
   a.distance = replay ? std::numeric_limits<double>::max()
                       : Mahalanobis(innovation_cov.ldlt(), r) /
-                            model.HorizonScale(pure_since_ >= 0 ? step - pure_since_ : 1);
+                            (aided_since_trusted_ ? model.AidedScale(since_trusted)
+                                                  : model.HorizonScale(since_trusted)) /
+                            model.StartScale(step - first_step_);
   a.trusted = a.distance <= model.threshold();
   if (model.has_measurement_noise()) {
     // The state a trusted message moves the track to: a Kalman update (without sensor noise the
@@ -182,9 +186,11 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
     // prediction does not, since it may be a corrupted message that got through. A sender's
     // first message (judged by context) anchors it too: context re-acquisition undoes a bad one.
     anchored_ = trusted && (a.chained || !initialized_);
+    if (!initialized_) first_step_ = step;
     initialized_ = true;
     locked_ = true;
-    pure_since_ = step;
+    trusted_step_ = step;
+    aided_since_trusted_ = false;
     if (trusted && !reacquire && a.updated_mean.size() == d) {
       mean_ = a.updated_mean;
       cov_ = a.updated_covariance;
@@ -202,7 +208,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   const bool onset = locked_;
   anchored_ = anchored_ && (a.aided || onset);
   locked_ = false;
-  if (a.aided) pure_since_ = -1;
+  aided_since_trusted_ = aided_since_trusted_ || a.aided;
   mean_ = a.prediction;
   cov_ = a.covariance;
   step_ = step;
@@ -302,43 +308,95 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
 
-double DynamicsModel::HorizonScale(int64_t steps) const {
-  if (horizon_scale_.empty() || steps < 1) return 1;
-  return horizon_scale_[std::min<size_t>(static_cast<size_t>(steps), horizon_scale_.size()) - 1];
+namespace {
+
+double ScaleAt(const std::vector<double>& scales, int64_t steps) {
+  if (scales.empty() || steps < 1) return 1;
+  return scales[std::min<size_t>(static_cast<size_t>(steps), scales.size()) - 1];
 }
+
+}  // namespace
+
+double DynamicsModel::HorizonScale(int64_t steps) const { return ScaleAt(horizon_scale_, steps); }
+double DynamicsModel::AidedScale(int64_t steps) const { return ScaleAt(aided_scale_, steps); }
+double DynamicsModel::StartScale(int64_t age) const { return ScaleAt(start_scale_, age); }
 
 void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
   // The k-step prediction's distance to where the sender really went, from many starting
-  // points of the baseline; its 99th percentile against the one-step one is the scale.
+  // points of the baseline; its 99th percentile against the one-step one is the scale. Twice:
+  // once predicting only, once with every message in between untrusted but aiding the track
+  // (as it does through an offset).
   constexpr int kHorizon = 30;
   constexpr size_t kStride = 3;
   horizon_scale_.clear();
+  aided_scale_.clear();
+  start_scale_.clear();
   threshold_ = std::numeric_limits<double>::infinity();
-  std::vector<std::vector<double>> distances(kHorizon);
+  std::vector<std::vector<double>> predicted(kHorizon), aided(kHorizon), started(kHorizon);
+  std::vector<double> settled;  // one-step distances past the first kHorizon steps
   const Eigen::VectorXd no_own;
+  for (const LinkSequence& s : fit) {
+    // Every message trusted from the first on, as the steps of a fresh flight are.
+    SenderTrack track;
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], no_own);
+      if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
+        const int64_t age = s.steps[i] - s.steps[0];
+        (age <= kHorizon ? started[age - 1] : settled).push_back(a.distance);
+      }
+      track.Commit(*this, s.steps[i], s.messages[i], a, true);
+    }
+  }
   for (const LinkSequence& s : fit) {
     for (size_t t = 0; t + kHorizon < s.messages.size(); t += kStride) {
       if (s.steps[t + kHorizon] != s.steps[t] + kHorizon) continue;
-      SenderTrack track;
-      const TrackAssessment first = track.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
-      track.Commit(*this, s.steps[t], s.messages[t], first, true);
+      SenderTrack pure, carried;
+      const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
+      pure.Commit(*this, s.steps[t], s.messages[t], first, true);
+      carried.Commit(*this, s.steps[t], s.messages[t], first, true);
       for (int k = 1; k <= kHorizon; ++k) {
-        const TrackAssessment a =
-            track.Assess(*this, s.sender, s.steps[t + k], s.messages[t + k], no_own);
-        distances[k - 1].push_back(a.distance);
+        const int64_t step = s.steps[t + k];
+        const Eigen::VectorXd& message = s.messages[t + k];
+        predicted[k - 1].push_back(pure.Assess(*this, s.sender, step, message, no_own).distance);
+        const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
+        aided[k - 1].push_back(a.distance);
+        carried.Commit(*this, step, message, a, false);
       }
     }
   }
-  if (distances[0].size() < 100) return;
-  const double one_step = ConformalQuantile(distances[0], 0.01);
+  if (predicted[0].size() < 100) return;
+  const double one_step = ConformalQuantile(predicted[0], 0.01);
   if (!(one_step > 0) || !std::isfinite(one_step)) return;
-  double previous = 1;
-  for (int k = 0; k < kHorizon; ++k) {
-    const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
-    horizon_scale_.push_back(std::isfinite(scale) ? scale : previous);
-    previous = horizon_scale_.back();
-  }
+  auto scales = [&](const std::vector<std::vector<double>>& distances) {
+    std::vector<double> out;
+    double previous = 1;
+    for (int k = 0; k < kHorizon; ++k) {
+      const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
+      out.push_back(std::isfinite(scale) ? scale : previous);
+      previous = out.back();
+    }
+    return out;
+  };
+  horizon_scale_ = scales(predicted);
   horizon_scale_[0] = 1;
+  aided_scale_ = scales(aided);
+  aided_scale_[0] = 1;
+  if (settled.size() >= 100) {
+    const double steady = ConformalQuantile(settled, 0.01);
+    if (steady > 0 && std::isfinite(steady)) {
+      for (int k = 0; k < kHorizon; ++k) {
+        // Few flights (under 99) give no conformal 99th percentile: their largest then.
+        double upper = ConformalQuantile(started[k], 0.01);
+        if (!std::isfinite(upper) && !started[k].empty()) {
+          upper = *std::max_element(started[k].begin(), started[k].end());
+        }
+        const double scale = started[k].empty() ? 1 : upper / steady;
+        start_scale_.push_back(std::isfinite(scale) ? std::max(1.0, scale) : 1.0);
+      }
+      // Past the last learned age the flight has settled.
+      start_scale_.push_back(1);
+    }
+  }
 }
 
 void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
@@ -509,6 +567,10 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.F64(context_threshold_);
   w.Vector(Eigen::Map<const Eigen::VectorXd>(horizon_scale_.data(),
                                              static_cast<Eigen::Index>(horizon_scale_.size())));
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(aided_scale_.data(),
+                                             static_cast<Eigen::Index>(aided_scale_.size())));
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(start_scale_.data(),
+                                             static_cast<Eigen::Index>(start_scale_.size())));
   w.U32(static_cast<uint32_t>(contexts_.size()));
   for (const SenderContext& c : contexts_) {
     w.U32(static_cast<uint32_t>(c.sender));
@@ -520,9 +582,9 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
   auto version = r.U32();
   if (!version.ok()) return version.status();
-  if (*version != kDynamicsVersion) {
+  if (*version != kDynamicsVersion && *version != 1) {
     return absl::FailedPreconditionError(absl::StrCat(
-        "dynamics model has format version ", *version, ", this build reads ", kDynamicsVersion));
+        "dynamics model has format version ", *version, ", this build reads 1 to ", kDynamicsVersion));
   }
   auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
   auto schema = MessageSchema::Deserialize(r);
@@ -568,6 +630,20 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
     return r.Error("dynamics horizon scales are out of range");
   }
   model->horizon_scale_.assign(horizon->data(), horizon->data() + horizon->size());
+  if (*version >= 2) {
+    auto aided = r.Vector();
+    if (!aided.ok()) return aided.status();
+    if (aided->size() > 10000 || !aided->allFinite() || (aided->array() < 1).any()) {
+      return r.Error("dynamics aided scales are out of range");
+    }
+    model->aided_scale_.assign(aided->data(), aided->data() + aided->size());
+    auto start = r.Vector();
+    if (!start.ok()) return start.status();
+    if (start->size() > 10000 || !start->allFinite() || (start->array() < 1).any()) {
+      return r.Error("dynamics start scales are out of range");
+    }
+    model->start_scale_.assign(start->data(), start->data() + start->size());
+  }
   auto contexts = r.U32();
   if (!contexts.ok()) return contexts.status();
   if (*contexts > 4096 || *context_after > 1000000 || !(*context_threshold >= 0) ||

@@ -141,6 +141,7 @@ class SenderTrack {
 
   bool initialized_ = false;
   int64_t step_ = 0;
+  int64_t first_step_ = 0;  // of the sender's first message
   Eigen::VectorXd mean_;
   Eigen::MatrixXd cov_;
   Eigen::VectorXd last_received_;
@@ -148,7 +149,8 @@ class SenderTrack {
   int consistent_untrusted_ = 0;
 
   bool locked_ = false;    // the state is a received message (not a prediction)
-  int64_t pure_since_ = -1;  // step of the last trusted update, if only predicted since
+  int64_t trusted_step_ = -1;   // step of the last update from a trusted message
+  bool aided_since_trusted_ = false;  // a message's velocity aided the track since then
   bool anchored_ = false;  // see Assess: velocity aid is allowed
 };
 
@@ -191,6 +193,17 @@ class DynamicsModel {
   // divides its distance by it. The random walk of the model understates how far a sender goes
   // while it accelerates for several steps (a start from rest).
   double HorizonScale(int64_t steps) const;
+  // The same for a track that velocity aid carried for k steps (AidedScale): learned by aiding
+  // tracks over the baseline with its own (genuine) velocities, so sensor noise on the aiding
+  // velocity, and a model that integrates it imperfectly, widen the gate by what they cost
+  // instead of turning into false alarms. About 1 on a noiseless simulator.
+  double AidedScale(int64_t steps) const;
+  // How much farther than later ones the one-step distance is k steps after a sender's first
+  // message (the 99th percentiles' ratio, at least 1): flights that start at rest jump to speed
+  // in their first steps, which the steady one-step model calls impossible, and without this a
+  // calibrated threshold spends most of its false-alarm budget on every flight's first second.
+  // About 1 for senders already moving at their first message.
+  double StartScale(int64_t age) const;
 
   int64_t fit_pairs() const { return fit_pairs_; }
   int64_t calibration_messages() const { return calibration_messages_; }
@@ -213,7 +226,7 @@ class DynamicsModel {
                          std::vector<double>& distances) const;
   // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
   void IdentifyMeasurementNoise(const std::vector<LinkSequence>& fit);
-  // Sets horizon_scale_ from predictions over the fit sequences.
+  // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
   void FitHorizonScales(const std::vector<LinkSequence>& fit);
   // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
   void FitContexts(const std::vector<LinkSequence>& fit);
@@ -238,6 +251,8 @@ class DynamicsModel {
   std::vector<SenderContext> contexts_;  // sorted by sender
   double context_threshold_ = 0;
   std::vector<double> horizon_scale_;  // [k - 1] for k steps ahead
+  std::vector<double> aided_scale_;    // [k - 1] for k aided steps
+  std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
   // The relative position of `message` in the frame of own's velocity; false without one.
   bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,

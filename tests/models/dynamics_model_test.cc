@@ -15,16 +15,21 @@ constexpr double kDt = 0.1;
 // A sender flying p_t = p_{t-1} + v_t dt with a velocity that wanders (Gaussian changes of
 // `accel_std` per step) around a cruise velocity, as the simulator's messages do; the broadcast
 // carries optional Gaussian sensor noise.
+// With `from_rest`, the sender hovers at its first message and jumps to its cruise velocity at
+// the next step, as the simulator's drones do when a flight starts.
 LinkSequence Flight(uint64_t seed, int steps, double accel_std = 0.1, double noise_p = 0,
-                    double noise_v = 0, int sender = 1) {
+                    double noise_v = 0, int sender = 1, bool from_rest = false) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal(0, 1);
   Eigen::Vector2d p(normal(rng) * 10, normal(rng) * 10);
   Eigen::Vector2d v(normal(rng), normal(rng));
+  const Eigen::Vector2d cruise = v;
+  if (from_rest) v.setZero();
   LinkSequence s;
   s.sender = sender;
   for (int t = 0; t < steps; ++t) {
     if (t > 0) {
+      if (from_rest && t == 1) v = cruise;
       v = 0.95 * v + accel_std * Eigen::Vector2d(normal(rng), normal(rng));
       p += v * kDt;
     }
@@ -38,10 +43,10 @@ LinkSequence Flight(uint64_t seed, int steps, double accel_std = 0.1, double noi
 }
 
 std::vector<LinkSequence> Flights(uint64_t first_seed, int count, int steps, double accel_std = 0.1,
-                                  double noise_p = 0, double noise_v = 0) {
+                                  double noise_p = 0, double noise_v = 0, bool from_rest = false) {
   std::vector<LinkSequence> out;
   for (int i = 0; i < count; ++i) {
-    out.push_back(Flight(first_seed + i, steps, accel_std, noise_p, noise_v));
+    out.push_back(Flight(first_seed + i, steps, accel_std, noise_p, noise_v, 1, from_rest));
   }
   return out;
 }
@@ -155,6 +160,90 @@ TEST(DynamicsModelTest, RecoversAnOffsetSendersTruePositionFromItsVelocities) {
     track.Commit(**model, s.steps[i], s.messages[i], a, a.trusted);
   }
   EXPECT_LT(worst, 0.05);  // constant-velocity extrapolation over 30 steps is off by metres
+}
+
+TEST(DynamicsModelTest, FlightsThatStartAtRestCostNoFalseAlarmsAtTheStart) {
+  auto model = DynamicsModel::Fit(Flights(1, 120, 100, 0.1, 0, 0, true),
+                                  Flights(1000, 60, 100, 0.1, 0, 0, true), SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  // The jump to cruise speed is hundreds of one-step spreads; the model learns that it is how
+  // flights begin, and only then.
+  EXPECT_GT((*model)->StartScale(1), 10);
+  EXPECT_EQ((*model)->StartScale(60), 1);
+  int flagged_at_start = 0, flagged_later = 0, later = 0;
+  for (const LinkSequence& s : Flights(60000, 100, 100, 0.1, 0, 0, true)) {
+    const std::vector<bool> trusted = TrustedRun(**model, s);
+    for (int t = 1; t <= 5; ++t) flagged_at_start += trusted[t] ? 0 : 1;
+    for (size_t t = 6; t < trusted.size(); ++t, ++later) flagged_later += trusted[t] ? 0 : 1;
+  }
+  EXPECT_LE(flagged_at_start, 5) << "of 500 messages in the first five steps";
+  EXPECT_LT(static_cast<double>(flagged_later) / later, 0.02);
+}
+
+// A sender whose acceleration persists over steps (it ramps towards a new command, as an
+// acceleration-limited drone does), with sensor noise on what it broadcasts.
+std::vector<LinkSequence> RampingFlights(uint64_t first_seed, int count, int steps, double noise) {
+  std::vector<LinkSequence> out;
+  for (int i = 0; i < count; ++i) {
+    std::mt19937_64 rng(first_seed + i);
+    std::normal_distribution<double> normal(0, 1);
+    Eigen::Vector2d p(normal(rng) * 10, normal(rng) * 10), v(normal(rng), normal(rng));
+    Eigen::Vector2d a = Eigen::Vector2d::Zero();
+    LinkSequence s;
+    s.sender = 1;
+    for (int t = 0; t < steps; ++t) {
+      if (t > 0) {
+        a = 0.9 * a + 0.5 * Eigen::Vector2d(normal(rng), normal(rng));
+        v += a * kDt;
+        p += v * kDt;
+      }
+      Eigen::VectorXd m(4);
+      m << p.x() + noise * normal(rng), p.y() + noise * normal(rng), v.x() + noise * normal(rng),
+          v.y() + noise * normal(rng);
+      s.steps.push_back(t);
+      s.messages.push_back(m);
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+TEST(DynamicsModelTest, VelocityAidOnNoisyMessagesDoesNotTurnIntoFalseAlarms) {
+  // Sensor noise on the aiding velocities, and accelerations the one-step model does not
+  // follow, make an aided track drift; the gate learns by how much from the baseline instead of
+  // flagging the genuine messages between offsets.
+  const double noise = 0.05;
+  auto model = DynamicsModel::Fit(RampingFlights(1, 60, 200, noise),
+                                  RampingFlights(1000, 60, 200, noise), SwarmMessageSchema(), {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  std::mt19937_64 rng(5);
+  std::bernoulli_distribution compromised(0.3);
+  int false_alarms = 0, clean = 0, missed = 0, offsets = 0;
+  for (const LinkSequence& truth : RampingFlights(70000, 100, 200, noise)) {
+    LinkSequence s = truth;
+    std::vector<bool> offset(s.messages.size(), false);
+    for (size_t t = 1; t < s.messages.size(); ++t) {
+      offset[t] = compromised(rng);
+      if (offset[t]) s.messages[t](0) += 4.0;  // positions 4 m off, velocities genuine
+    }
+    const std::vector<bool> trusted = TrustedRun(**model, s);
+    for (size_t t = 1; t < trusted.size(); ++t) {
+      if (offset[t]) {
+        ++offsets;
+        missed += trusted[t] ? 1 : 0;
+      } else {
+        ++clean;
+        false_alarms += trusted[t] ? 0 : 1;
+      }
+    }
+  }
+  // Measured: 1.4% missed and 3.7% false alarms, the same decisions as with velocity aid off;
+  // with the aided tracks judged by the one-step gate instead (AidedScale 1), 12.5% false
+  // alarms. The 3.7% are the ramps, which a one-step model (velocity as a random walk) does not
+  // follow over the steps it predicts through; the simulator's realism switch costs less (1.2%
+  // in closed loop, README).
+  EXPECT_LT(static_cast<double>(missed) / offsets, 0.02) << missed << " of " << offsets;
+  EXPECT_LT(static_cast<double>(false_alarms) / clean, 0.05) << false_alarms << " of " << clean;
 }
 
 TEST(DynamicsModelTest, TooSmallABaselineOrABadBudgetIsRefused) {
