@@ -4,7 +4,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
@@ -73,8 +75,16 @@ void SyncDirectoryOf(const std::string& path) {
 
 }  // namespace
 
+bool IsTemporaryName(const std::string& file_name) {
+  return !file_name.empty() && file_name[0] == '~';
+}
+
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents) {
-  const std::string temp = absl::StrCat(path, ".tmp.", ::getpid());
+  static std::atomic<uint64_t> writes{0};
+  const size_t slash = path.rfind('/');
+  const std::string dir = slash == std::string::npos ? std::string() : path.substr(0, slash + 1);
+  const std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
+  const std::string temp = absl::StrCat(dir, "~", name, ".", ::getpid(), ".", writes++);
   const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return ErrnoStatus(errno, "cannot create", temp);
   auto fail = [&](absl::string_view what) {

@@ -451,14 +451,19 @@ void AgentFilter::RecoverFromHistory(int64_t step, MessageVerdict& v) const {
   v.withheld = true;
 }
 
-absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
-    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
+absl::Status AgentFilter::CheckFrame(const Frame& frame) const {
   if (auto s = model_->ValidateFrame(frame); !s.ok()) return s;
   if (started_ && frame.step <= last_step_) {
     return absl::FailedPreconditionError(
         absl::StrCat("step ", frame.step, " is not after the last filtered step ", last_step_,
                      "; reset the agent at an episode boundary"));
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
+    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
+  if (auto s = CheckFrame(frame); !s.ok()) return s;
   if (model_->dynamics() != nullptr) return EvaluateDynamics(frame, assessments);
   Eigen::MatrixXd features = tracker_->Extract(frame);
   const size_t n = frame.messages.size();

@@ -207,6 +207,9 @@ class AgentFilter {
   absl::StatusOr<FrameVerdict> Score(const Frame& frame) const;
   absl::StatusOr<FrameVerdict> Filter(const Frame& frame);
   void Reset();
+  // What Score and Filter check before they change anything: OK exactly when they would accept
+  // `frame` now (the model's layout, and a step after the last one filtered).
+  absl::Status CheckFrame(const Frame& frame) const;
 
   const std::shared_ptr<const FilterModel>& model() const { return model_; }
   // Swaps the model (refit) and resets every sender's state, which belonged to the old features.

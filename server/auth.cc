@@ -53,19 +53,40 @@ absl::StatusOr<AuthPolicy> AuthPolicy::Parse(absl::string_view text) {
   return policy;
 }
 
-absl::Status AuthPolicy::Authorize(absl::string_view swarm,
-                                   absl::string_view authorization) const {
-  // "<scheme> <token>": the scheme is case-insensitive (RFC 7235 section 2.1), one or more
-  // spaces follow it.
+namespace {
+
+// The token of "<scheme> <token>" when the scheme is Bearer (case-insensitive, RFC 7235
+// section 2.1; one or more spaces follow it); false otherwise.
+bool BearerToken(absl::string_view authorization, absl::string_view& token) {
   const size_t space = authorization.find(' ');
-  absl::string_view token =
-      space == absl::string_view::npos ? absl::string_view() : authorization.substr(space + 1);
   if (space == absl::string_view::npos ||
       !absl::EqualsIgnoreCase(authorization.substr(0, space), "bearer")) {
+    return false;
+  }
+  token = absl::StripAsciiWhitespace(authorization.substr(space + 1));
+  return true;
+}
+
+}  // namespace
+
+std::string AuthPolicy::Identity(absl::string_view authorization) const {
+  absl::string_view token;
+  if (!BearerToken(authorization, token)) return "";
+  int found = -1;
+  for (size_t i = 0; i < entries_.size(); ++i) {  // every entry, always, as in Authorize
+    if (ConstantTimeEquals(entries_[i].token, token) && found < 0) found = static_cast<int>(i);
+  }
+  // Entries that share a token are one identity: the first entry with it names them.
+  return found < 0 ? "" : absl::StrCat("token#", found);
+}
+
+absl::Status AuthPolicy::Authorize(absl::string_view swarm,
+                                   absl::string_view authorization) const {
+  absl::string_view token;
+  if (!BearerToken(authorization, token)) {
     return absl::UnauthenticatedError(
         "missing bearer token: send 'authorization: Bearer <token>'");
   }
-  token = absl::StripAsciiWhitespace(token);
   bool known = false, allowed = false;
   for (const Entry& e : entries_) {  // every entry, always: no early exit on a match
     const bool match = ConstantTimeEquals(e.token, token);

@@ -28,6 +28,10 @@ class AuthPolicy {
   // "every swarm" (listing), which only the "*" token may do.
   absl::Status Authorize(absl::string_view swarm, absl::string_view authorization) const;
 
+  // Who presents `authorization`: "token#<n>" for a configured token (n its first line's
+  // entry, never the token), empty for a missing or unknown one, which identifies nobody.
+  std::string Identity(absl::string_view authorization) const;
+
   int num_tokens() const { return static_cast<int>(entries_.size()); }
 
  private:
@@ -49,6 +53,11 @@ struct AuthGate {
     absl::Status s = policy->Authorize(swarm, authorization);
     if (!s.ok() && on_failure) on_failure(s);
     return s;
+  }
+  // The authenticated identity behind `authorization` (AuthPolicy::Identity); empty without a
+  // policy, where a token proves nothing.
+  std::string Identity(absl::string_view authorization) const {
+    return policy == nullptr ? std::string() : policy->Identity(authorization);
   }
 };
 

@@ -13,7 +13,8 @@ namespace {
 
 constexpr char kMagic[] = "TIFSTORE";
 constexpr char kSuffix[] = ".tifm";
-constexpr uint32_t kVersion = 1;
+// 2 adds the generation after fit_seconds; 1 is still read (generation 0: the next one).
+constexpr uint32_t kVersion = 2;
 
 }  // namespace
 
@@ -36,6 +37,7 @@ absl::Status DetectorStore::Save(const tif::v1::Detector& detector,
   w.Bytes(detector.swarm());
   w.Bytes(detector.agent());
   w.F64(detector.fit_seconds());
+  w.U64(detector.generation());
   w.Bytes(model.ToBytes());
   return WriteFileAtomically(PathFor(detector.swarm(), detector.agent()),
                              SealWithChecksum(std::string(kMagic) + w.data()));
@@ -55,8 +57,9 @@ RestoreReport DetectorStore::LoadAll() const {
   for (auto it = std::filesystem::recursive_directory_iterator(root, ec);
        !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
     if (!it->is_regular_file()) continue;
-    if (it->path().filename().string().find(std::string(kSuffix) + ".tmp.") != std::string::npos) {
-      // A temporary of a write that a crash interrupted: the old file (if any) is intact.
+    if (IsTemporaryName(it->path().filename().string())) {
+      // A temporary of a write that a crash interrupted: the old file (if any) is intact. No id
+      // begins with '~', so this is never a detector's file.
       std::error_code ignored;
       std::filesystem::remove(it->path(), ignored);
       continue;
@@ -84,14 +87,19 @@ RestoreReport DetectorStore::LoadAll() const {
     auto version = r.U32();
     auto swarm = version.ok() ? r.Bytes() : absl::StatusOr<std::string>(version.status());
     auto agent = swarm.ok() ? r.Bytes() : absl::StatusOr<std::string>(swarm.status());
-    auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
-    auto model_bytes = seconds.ok() ? r.Bytes() : absl::StatusOr<std::string>(seconds.status());
-    if (!model_bytes.ok()) {
-      fail(model_bytes.status());
+    if (version.ok() && *version != kVersion && *version != 1) {
+      fail(absl::FailedPreconditionError(absl::StrCat("store format version ", *version,
+                                                      ", this build reads 1 and ", kVersion)));
       continue;
     }
-    if (*version != kVersion) {
-      fail(absl::FailedPreconditionError(absl::StrCat("store format version ", *version)));
+    auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
+    absl::StatusOr<uint64_t> generation = uint64_t{0};
+    if (seconds.ok() && *version >= 2) generation = r.U64();
+    if (!seconds.ok()) generation = seconds.status();
+    auto model_bytes =
+        generation.ok() ? r.Bytes() : absl::StatusOr<std::string>(generation.status());
+    if (!model_bytes.ok()) {
+      fail(model_bytes.status());
       continue;
     }
     if (auto s = r.ExpectEnd(); !s.ok()) {
@@ -103,7 +111,7 @@ RestoreReport DetectorStore::LoadAll() const {
       fail(model.status());
       continue;
     }
-    report.detectors.push_back({*swarm, *agent, *seconds, *std::move(model)});
+    report.detectors.push_back({*swarm, *agent, *seconds, *generation, *std::move(model)});
   }
   if (ec) report.skipped.push_back(absl::StrCat(root.string(), ": ", ec.message()));
   return report;

@@ -21,6 +21,7 @@ struct StoredDetector {
   std::string swarm;
   std::string agent;
   double fit_seconds = 0;
+  uint64_t generation = 0;  // 0 in files written before generations were stored
   std::shared_ptr<const FilterModel> model;
 };
 

@@ -12,14 +12,41 @@ std::string Authorization(const grpc::CallbackServerContext* context) {
   return it == md.end() ? std::string() : std::string(it->second.data(), it->second.size());
 }
 
-// Who a stream belongs to, for the per-client quota: the credential if any, else the IP.
-std::string ClientOf(const grpc::CallbackServerContext* context) {
-  const std::string authorization = Authorization(context);
-  if (!authorization.empty()) return "token:" + authorization;
-  std::string peer = context->peer();  // "ipv4:127.0.0.1:5555", "ipv6:[::1]:5555"
-  const size_t colon = peer.rfind(':');
-  return colon == std::string::npos ? peer : peer.substr(0, colon);
+}  // namespace
+
+// Who a stream belongs to, for the per-client quota, from what the server has verified and
+// never from what the client merely claims: a configured bearer token, else a verified client
+// certificate (mutual TLS), else the peer's IP address. A made-up token counts as its IP.
+std::string TrustGrpcService::ClientOf(const grpc::CallbackServerContext* context) const {
+  const std::string identity = auth_.Identity(Authorization(context));
+  if (!identity.empty()) return identity;
+  const auto auth_context = context->auth_context();
+  if (auth_context != nullptr && auth_context->IsPeerAuthenticated()) {
+    const auto names = auth_context->GetPeerIdentity();
+    if (!names.empty()) return absl::StrCat("cert:", std::string(names[0].data(), names[0].size()));
+  }
+  return "ip:" + PeerAddress(context->peer());
 }
+
+std::string TrustGrpcService::ClientOf(absl::string_view authorization,
+                                       const std::string& address) const {
+  const std::string identity = auth_.Identity(authorization);
+  return identity.empty() ? "ip:" + address : identity;
+}
+
+std::string PeerAddress(const std::string& peer) {
+  // "ipv4:127.0.0.1:5555", "ipv6:[::1]:5555", "unix:/path"
+  const size_t scheme = peer.find(':');
+  if (scheme == std::string::npos) return peer;
+  std::string rest = peer.substr(scheme + 1);
+  if (peer.compare(0, scheme, "unix") == 0) return rest;
+  const size_t colon = rest.rfind(':');
+  if (colon != std::string::npos) rest.resize(colon);
+  if (rest.size() >= 2 && rest.front() == '[' && rest.back() == ']') rest = rest.substr(1, rest.size() - 2);
+  return rest;
+}
+
+namespace {
 
 // Refuses a stream past the client's quota: a reactor that finishes at once.
 template <typename Reactor>
@@ -52,12 +79,16 @@ grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
   return reactor;
 }
 
+// A Fit is all or nothing: only a stream the client half-closed is fitted. A read also fails
+// when the client cancels or the deadline expires, and then nothing of it is fitted, stored or
+// served; a cancellation that arrives while the fit runs stops it before it is committed.
 class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
  public:
-  FitReactor(TrustGrpcService* service, TrustCore* core, WorkPool* pool,
-             tif::v1::Detector* response, std::string authorization, StreamQuota* quota,
-             std::string client)
-      : quota_(quota),
+  FitReactor(grpc::CallbackServerContext* context, TrustGrpcService* service, TrustCore* core,
+             WorkPool* pool, tif::v1::Detector* response, std::string authorization,
+             StreamQuota* quota, std::string client)
+      : context_(context),
+        quota_(quota),
         client_(std::move(client)),
         service_(service),
         session_(core->limits()),
@@ -68,9 +99,15 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
   }
 
   void OnReadDone(bool ok) override {
+    if (!ok && context_->IsCancelled()) {
+      Finish(grpc::Status(grpc::StatusCode::CANCELLED,
+                          "the Fit stream was cancelled before it was complete; nothing was fitted"));
+      return;
+    }
     if (!ok) {  // the client half-closed: fit what came
       const bool queued = pool_->Submit([this] {
-        auto detector = service_->FitAndCommit(session_);
+        auto detector =
+            service_->FitAndCommit(session_, [this] { return context_->IsCancelled(); });
         if (detector.ok()) *response_ = *std::move(detector);
         Finish(ToGrpcStatus(detector.status()));  // last use of `this`
       });
@@ -99,6 +136,7 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
   }
 
  private:
+  grpc::CallbackServerContext* context_;
   StreamQuota* quota_;
   std::string client_;
   TrustGrpcService* service_;
@@ -182,13 +220,20 @@ void StreamQuota::Release(const std::string& client) {
   if (it != open_.end() && --it->second <= 0) open_.erase(it);
 }
 
-absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& session) {
+absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(
+    FitSession& session, const std::function<bool()>& abandoned) {
   auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
   if (!fitted.ok()) return fitted.status();
   std::lock_guard<std::mutex> lock(commit_mu_);
+  if (abandoned && abandoned()) {
+    return absl::CancelledError("the call was cancelled during the fit; nothing was committed");
+  }
+  // The generation is part of what is stored, so it is fixed before the save.
+  const uint64_t generation = core_->ReserveGeneration();
   if (persistence_ != nullptr) {
-    const tif::v1::Detector described =
+    tif::v1::Detector described =
         DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds);
+    described.set_generation(generation);
     if (auto s = persistence_->Save(described, *fitted->model); !s.ok()) {
       return absl::Status(s.code(), absl::StrCat("the detector was fitted but could not be "
                                                  "stored, so the previous one (if any) keeps "
@@ -196,7 +241,27 @@ absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(FitSession& ses
     }
   }
   return core_->Install(fitted->swarm, fitted->agent, std::move(fitted->model),
-                        fitted->fit_seconds);
+                        fitted->fit_seconds, generation);
+}
+
+absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitOnPool(FitSession& session,
+                                                             const std::string& client) {
+  if (!streams_.Acquire(client)) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "this client already has ", streams_.max_per_client(),
+        " open fits and streams (the server's limit); close one first"));
+  }
+  auto done = std::make_shared<std::promise<absl::StatusOr<tif::v1::Detector>>>();
+  auto result = done->get_future();
+  const bool queued =
+      fit_pool_->Submit([this, &session, done] { done->set_value(FitAndCommit(session)); });
+  if (!queued) {
+    streams_.Release(client);
+    return absl::ResourceExhaustedError("too many fits are queued on this server; retry later");
+  }
+  auto detector = result.get();  // the session outlives the task: it ends before this returns
+  streams_.Release(client);
+  return detector;
 }
 
 absl::Status TrustGrpcService::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {
@@ -222,8 +287,8 @@ grpc::ServerReadReactor<tif::v1::FitRequest>* TrustGrpcService::Fit(
   if (!streams_.Acquire(client)) {
     return Refused<grpc::ServerReadReactor<tif::v1::FitRequest>>(streams_.max_per_client());
   }
-  return new FitReactor(this, core_, fit_pool_, response, Authorization(context), &streams_,
-                        std::move(client));
+  return new FitReactor(context, this, core_, fit_pool_, response, Authorization(context),
+                        &streams_, std::move(client));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Score(grpc::CallbackServerContext* context,

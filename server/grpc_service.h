@@ -5,6 +5,7 @@
 #define TIF_SERVER_GRPC_SERVICE_H_
 
 #include <functional>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -28,9 +29,9 @@ class DetectorPersistence {
   virtual absl::Status Remove(const std::string& swarm, const std::string& agent) const = 0;
 };
 
-// Open streams (Fit and StreamFilter) per client, so one client cannot hold every reactor. A
-// client is its bearer token when it sends one (behind a proxy every client has the proxy's
-// address), else its IP address. Thread-safe.
+// Open streams (Fit and StreamFilter, and REST fits) per client, so one client cannot hold every
+// reactor. A client is an authenticated identity when there is one (behind a proxy every client
+// has the proxy's address), else its IP address (TrustGrpcService::ClientOf). Thread-safe.
 class StreamQuota {
  public:
   explicit StreamQuota(int max_per_client) : max_(max_per_client) {}
@@ -44,6 +45,10 @@ class StreamQuota {
   std::mutex mu_;
   std::map<std::string, int> open_ ABSL_GUARDED_BY(mu_);
 };
+
+// The host of a gRPC peer string ("ipv4:127.0.0.1:5555" -> "127.0.0.1", "ipv6:[::1]:5555" ->
+// "::1"), as an HTTP server gives a remote address.
+std::string PeerAddress(const std::string& peer);
 
 class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
  public:
@@ -83,11 +88,23 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
                                        tif::v1::ResetAgentResponse* response) override;
 
   // Runs a whole fit: the core's fit, saving, then installing. Used by the Fit reactor and REST.
-  absl::StatusOr<tif::v1::Detector> FitAndCommit(FitSession& session);
+  // When `abandoned` says so after the fit (the caller went away), nothing is committed and the
+  // answer is CANCELLED.
+  absl::StatusOr<tif::v1::Detector> FitAndCommit(FitSession& session,
+                                                 const std::function<bool()>& abandoned = {});
+  // FitAndCommit on the fit pool, for a caller that waits (REST): the same threads, queue limit
+  // and per-client quota as a gRPC Fit. RESOURCE_EXHAUSTED when the queue is full or `client`
+  // already has its quota of open fits and streams.
+  absl::StatusOr<tif::v1::Detector> FitOnPool(FitSession& session, const std::string& client);
+  // The quota key of an HTTP caller (see StreamQuota): its authenticated token, else its
+  // address, the same key a gRPC call from there gets.
+  std::string ClientOf(absl::string_view authorization, const std::string& address) const;
   // Removes the stored file, then the detector. Used by DeleteDetector and REST.
   absl::Status DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request);
 
  private:
+  std::string ClientOf(const grpc::CallbackServerContext* context) const;
+
   TrustCore* core_;
   WorkPool* fit_pool_;
   const DetectorPersistence* persistence_;

@@ -2,9 +2,15 @@
 //
 //   tif-server --grpc_port 50051 --data_dir /var/lib/tif
 //
-// Start-up: the health service reports NOT_SERVING until every persisted detector is restored,
-// then SERVING. SIGTERM/SIGINT: health goes NOT_SERVING, in-flight calls get --shutdown_grace_s
-// to finish, the process exits 0.
+// Start-up: every persisted detector is restored before any port accepts a connection, so a
+// client that reaches the server finds it whole (health SERVING from the first call). A port
+// that is taken (by another tif-server too: no SO_REUSEPORT) is a clear exit 1. SIGTERM/SIGINT
+// (blocked in every thread and taken by sigwait in main, so no handler runs in signal
+// context): health goes NOT_SERVING, in-flight calls get --shutdown_grace_s to finish, the
+// process exits 0.
+#include <pthread.h>
+#include <signal.h>
+
 #include <csignal>
 #include <cstdio>
 #include <memory>
@@ -14,7 +20,6 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
@@ -54,18 +59,15 @@ ABSL_FLAG(int, max_streams_per_client, 64,
 ABSL_FLAG(bool, enable_reflection, false, "serve gRPC server reflection");
 ABSL_FLAG(double, shutdown_grace_s, 5.0, "seconds in-flight calls get on shutdown");
 
-namespace {
-
-absl::Notification* g_stop = nullptr;
-
-void OnSignal(int) {
-  // Notify is async-signal-safe enough here: it only flips an atomic and wakes a futex.
-  if (g_stop != nullptr && !g_stop->HasBeenNotified()) g_stop->Notify();
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
+  // Before any thread starts, so that every thread inherits the mask and only sigwait below
+  // receives the stop signals.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+
   absl::SetProgramUsageMessage("tif-server [flags]: the TIF trust service (gRPC)");
   absl::ParseCommandLine(argc, argv);
   using namespace tif::server;
@@ -81,8 +83,15 @@ int main(int argc, char** argv) {
   core.set_observer(&metrics);
   std::unique_ptr<prometheus::Exposer> exposer;
   if (absl::GetFlag(FLAGS_metrics_port) >= 0) {
-    exposer = std::make_unique<prometheus::Exposer>(
-        absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_metrics_port)));
+    const std::string metrics_address =
+        absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_metrics_port));
+    try {
+      exposer = std::make_unique<prometheus::Exposer>(metrics_address);
+    } catch (const std::exception& e) {  // civetweb's: the port is taken or not allowed
+      std::fprintf(stderr, "tif-server: cannot serve metrics on %s: %s\n",
+                   metrics_address.c_str(), e.what());
+      return 1;
+    }
     exposer->RegisterCollectable(registry);
     std::printf("tif-server: metrics on %s:%d/metrics\n", absl::GetFlag(FLAGS_host).c_str(),
                 exposer->GetListeningPorts().front());
@@ -116,6 +125,21 @@ int main(int argc, char** argv) {
   }
   TrustGrpcService service(&core, &fit_pool, store.get(), auth,
                            absl::GetFlag(FLAGS_max_streams_per_client));
+  if (store) {
+    const RestoreReport report = store->LoadAll();
+    for (const auto& skipped : report.skipped) {
+      std::fprintf(stderr, "tif-server: skipped a stored detector: %s\n", skipped.c_str());
+    }
+    for (const auto& d : report.detectors) {
+      auto installed = core.Install(d.swarm, d.agent, d.model, d.fit_seconds, d.generation);
+      if (!installed.ok()) {
+        std::fprintf(stderr, "tif-server: cannot restore %s/%s: %s\n", d.swarm.c_str(),
+                     d.agent.c_str(), installed.status().ToString().c_str());
+      }
+    }
+    std::printf("tif-server: restored %zu detectors from %s (%zu skipped)\n",
+                report.detectors.size(), data_dir.c_str(), report.skipped.size());
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   if (absl::GetFlag(FLAGS_enable_reflection)) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -131,6 +155,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   builder.AddListeningPort(address, *credentials, &port);
+  // A second server on the same port must fail to start, not share the port's connections.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
   builder.RegisterService(&service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
@@ -142,7 +168,6 @@ int main(int argc, char** argv) {
     return 1;
   }
   auto* health = server->GetHealthCheckService();
-  health->SetServingStatus(false);
   std::printf("tif-server: listening on %s:%d (gRPC%s)\n", absl::GetFlag(FLAGS_host).c_str(), port,
               tls.enabled() ? (tls.client_ca_file.empty() ? ", TLS" : ", mutual TLS") : "");
   RestOptions rest_options;
@@ -162,33 +187,16 @@ int main(int argc, char** argv) {
   }
   std::fflush(stdout);
 
-  if (store) {
-    const RestoreReport report = store->LoadAll();
-    for (const auto& skipped : report.skipped) {
-      std::fprintf(stderr, "tif-server: skipped a stored detector: %s\n", skipped.c_str());
-    }
-    for (const auto& d : report.detectors) {
-      auto installed = core.Install(d.swarm, d.agent, d.model, d.fit_seconds);
-      if (!installed.ok()) {
-        std::fprintf(stderr, "tif-server: cannot restore %s/%s: %s\n", d.swarm.c_str(),
-                     d.agent.c_str(), installed.status().ToString().c_str());
-      }
-    }
-    std::printf("tif-server: restored %zu detectors from %s (%zu skipped)\n",
-                report.detectors.size(), data_dir.c_str(), report.skipped.size());
-  }
   health->SetServingStatus(true);
   rest.set_serving(true);
   std::printf("tif-server: serving\n");
   std::fflush(stdout);
 
-  absl::Notification stop;
-  g_stop = &stop;
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
-  stop.WaitForNotification();
+  int signal = 0;
+  while (sigwait(&stop_signals, &signal) != 0) {
+  }
 
-  std::printf("tif-server: shutting down\n");
+  std::printf("tif-server: shutting down (%s)\n", signal == SIGTERM ? "SIGTERM" : "SIGINT");
   std::fflush(stdout);
   health->SetServingStatus(false);
   rest.set_serving(false);

@@ -131,6 +131,12 @@ void RestServer::Route() {
   http_->set_payload_max_length(options_.max_body_bytes);
   // Without it, keep-alive request/response pairs stall on delayed ACKs (40 ms each).
   http_->set_tcp_nodelay(true);
+  // httplib's default adds SO_REUSEPORT, with which a second server binds the same port and
+  // takes some of its connections; SO_REUSEADDR alone only allows a restart over TIME_WAIT.
+  http_->set_socket_options([](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
 
   http_->Post(agent_path + ":fit", [this](const httplib::Request& req, httplib::Response& res) {
@@ -149,7 +155,8 @@ void RestServer::Route() {
       s = session.Add(r);
     }
     if (!s.ok()) return Reply(res, s, nullptr);
-    auto detector = fits_->FitAndCommit(session);
+    auto detector = fits_->FitOnPool(
+        session, fits_->ClientOf(req.get_header_value("Authorization"), req.remote_addr));
     Reply(res, detector.status(), detector.ok() ? &*detector : nullptr);
   });
   http_->Post(agent_path + ":score", [this](const httplib::Request& req, httplib::Response& res) {

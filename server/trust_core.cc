@@ -1,5 +1,6 @@
 #include "server/trust_core.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "absl/strings/escaping.h"
@@ -117,6 +118,9 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
   spec.detector.seed = p.seed();
   spec.detector.sklearn_exact = p.sklearn_exact();
+  // A service fit runs on one thread of the fit pool: the pool is its parallelism, so that
+  // --fit_threads bounds the CPU that fits take.
+  spec.detector.threads = 1;
   if (auto s = ValidateDetectorSpec(spec.detector); !s.ok()) return WithContext(s, "spec");
   if (!p.has_schema()) {
     return absl::InvalidArgumentError("spec.schema is required: message_size and the offsets");
@@ -302,7 +306,7 @@ tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& age
 absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
                                                      const std::string& agent,
                                                      std::shared_ptr<const FilterModel> model,
-                                                     double fit_seconds) {
+                                                     double fit_seconds, uint64_t generation) {
   if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
   tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds);
@@ -313,13 +317,15 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
   std::shared_ptr<Slot> existing;
   {
     std::lock_guard<std::mutex> lock(mu_);
+    if (generation == 0) generation = next_generation_++;
+    next_generation_ = std::max(next_generation_, generation + 1);
+    d.set_generation(generation);
     auto it = slots_.find({swarm, agent});
     if (it == slots_.end()) {
       if (static_cast<int>(slots_.size()) >= limits_.max_agents) {
         return absl::ResourceExhaustedError(absl::StrCat(
             "the server already hosts ", slots_.size(), " agents (its limit); delete one first"));
       }
-      d.set_generation(next_generation_++);
       {
         std::unique_lock<std::shared_mutex> slot_lock(fresh->mu);
         fresh->filter = std::make_unique<AgentFilter>(model);
@@ -329,7 +335,6 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
       deleted_.erase(Key{swarm, agent});
     } else {
       existing = it->second;
-      d.set_generation(next_generation_++);
     }
   }
   if (existing != nullptr) {
@@ -339,6 +344,11 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
   }
   ObserveCount();
   return d;
+}
+
+uint64_t TrustCore::ReserveGeneration() {
+  std::lock_guard<std::mutex> lock(mu_);
+  return next_generation_++;
 }
 
 absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::string& swarm,
@@ -401,37 +411,55 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
                                                    " agent frames, the limit is ",
                                                    limits_.max_frames_per_request));
   }
-  // Validate everything first so that a bad frame changes no agent's state.
+  // All or nothing: every agent's slot is locked (in one global order, so concurrent requests
+  // cannot deadlock) for the whole request, everything is validated, and only then is any
+  // state changed. Nothing another call does can come between the check and the change.
   std::vector<std::shared_ptr<Slot>> slots;
   std::vector<Frame> frames;
+  std::set<std::string> agents;
   for (const auto& af : r.frames()) {
+    if (!agents.insert(af.agent()).second) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "stream request names agent '", absl::CHexEscape(af.agent().substr(0, 64)),
+          "' twice; send one frame per agent and step"));
+    }
     if (auto s = CheckFrame(af.frame()); !s.ok()) return WithContext(s, af.agent());
     auto slot = Find(r.swarm(), af.agent());
     if (!slot.ok()) return slot.status();
     frames.push_back(FrameFromProto(af.frame()));
     slots.push_back(*std::move(slot));
   }
+  std::vector<size_t> lock_order(slots.size());
+  for (size_t i = 0; i < slots.size(); ++i) lock_order[i] = i;
+  std::sort(lock_order.begin(), lock_order.end(),
+            [&](size_t a, size_t b) { return std::less<Slot*>()(slots[a].get(), slots[b].get()); });
+  std::vector<std::unique_lock<std::shared_mutex>> locks;
+  locks.reserve(slots.size());
+  for (size_t i : lock_order) locks.emplace_back(slots[i]->mu);
   for (size_t i = 0; i < slots.size(); ++i) {
-    std::shared_lock<std::shared_mutex> lock(slots[i]->mu);
     const std::string name = Name(r.swarm(), r.frames(static_cast<int>(i)).agent());
-    if (auto s = slots[i]->filter->model()->ValidateFrame(frames[i]); !s.ok()) {
-      return WithContext(s, name);
-    }
-    if (!r.reset() && !r.score_only() && frames[i].step <= slots[i]->filter->last_step()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          name, ": step ", frames[i].step, " is not after the last filtered step ",
-          slots[i]->filter->last_step(), "; send reset=true at an episode start"));
+    // A reset comes first, so then only the layout can be wrong.
+    const absl::Status s = r.reset() ? slots[i]->filter->model()->ValidateFrame(frames[i])
+                                     : slots[i]->filter->CheckFrame(frames[i]);
+    if (!s.ok()) {
+      return s.code() == absl::StatusCode::kFailedPrecondition
+                 ? absl::FailedPreconditionError(absl::StrCat(
+                       name, ": ", s.message(), " (or send reset=true at an episode start)"))
+                 : WithContext(s, name);
     }
   }
   tif::v1::StreamFilterResponse out;
   for (size_t i = 0; i < slots.size(); ++i) {
     const std::string& agent = r.frames(static_cast<int>(i)).agent();
     const auto started = std::chrono::steady_clock::now();
-    std::unique_lock<std::shared_mutex> lock(slots[i]->mu);
     if (r.reset()) slots[i]->filter->Reset();
     auto verdict = r.score_only() ? slots[i]->filter->Score(frames[i])
                                   : slots[i]->filter->Filter(frames[i]);
-    if (!verdict.ok()) return WithContext(verdict.status(), Name(r.swarm(), agent));
+    if (!verdict.ok()) {
+      // Everything Filter checks was checked above under the same locks.
+      return absl::InternalError(absl::StrCat(Name(r.swarm(), agent), ": validated frame failed: ",
+                                              verdict.status().ToString()));
+    }
     Observe(r.swarm(), *verdict, slots[i]->filter->recovery(), started);
     auto* result = out.add_results();
     result->set_agent(agent);

@@ -98,10 +98,14 @@ class TrustCore {
   // FitModel, then Install: replaces the agent's previous model atomically.
   // RESOURCE_EXHAUSTED past max_agents.
   absl::StatusOr<tif::v1::Detector> Fit(FitSession& session);
-  // Installs an already fitted model (restore from disk). Same checks as Fit.
+  // Installs an already fitted model (restore from disk). Same checks as Fit. `generation` 0
+  // takes the next one; another (a stored detector's, or one from ReserveGeneration) is kept,
+  // and later generations are larger, so a generation never repeats across restarts.
   absl::StatusOr<tif::v1::Detector> Install(const std::string& swarm, const std::string& agent,
                                             std::shared_ptr<const FilterModel> model,
-                                            double fit_seconds);
+                                            double fit_seconds, uint64_t generation = 0);
+  // A generation for a fit that is made durable before it is installed.
+  uint64_t ReserveGeneration();
 
   absl::StatusOr<tif::v1::ScoreResponse> Score(const tif::v1::ScoreRequest& request) const;
   absl::StatusOr<tif::v1::FilterResponse> Filter(const tif::v1::FilterRequest& request);

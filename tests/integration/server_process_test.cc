@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "common/child_process.h"
 #include "common/file_io.h"
 #include "gmock/gmock.h"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -24,6 +25,7 @@ namespace tif {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 using ::tif::testing::ServerProcess;
 
@@ -56,6 +58,7 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
   const auto test = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 1, 990);
 
   std::string first_scores;
+  uint64_t drone_0_generation = 0;
   {
     ServerProcess server(dir);
     ASSERT_GT(server.port(), 0) << server.output();
@@ -75,6 +78,13 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
       auto fitted = fitter.Fit("s1", "drone_" + std::to_string(agent), spec, baseline[agent]);
       ASSERT_TRUE(fitted.ok()) << fitted.status();
     }
+    // A valid id that looks like a temporary file's name is still a detector's.
+    auto odd = fitter.Fit("s1", "x.tifm.tmp.0", spec, baseline[0]);
+    ASSERT_TRUE(odd.ok()) << odd.status();
+    auto refit = fitter.Fit("s1", "drone_0", spec, baseline[0]);
+    ASSERT_TRUE(refit.ok()) << refit.status();
+    drone_0_generation = refit->generation();
+    EXPECT_GE(drone_0_generation, 4u);
     first_scores = ScoreFirstFrames(*stub, test[0][0]);
     ASSERT_FALSE(first_scores.empty());
     EXPECT_EQ(server.Terminate(), 0) << server.output();
@@ -88,7 +98,7 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
   {
     ServerProcess server(dir);
     ASSERT_GT(server.port(), 0) << server.output();
-    EXPECT_THAT(server.output(), HasSubstr("restored 1 detectors"));
+    EXPECT_THAT(server.output(), HasSubstr("restored 2 detectors"));
     EXPECT_THAT(server.output(), HasSubstr("drone_1.tifm"));
     auto stub = tif::v1::TrustService::NewStub(grpc::CreateChannel(
         "127.0.0.1:" + std::to_string(server.port()), grpc::InsecureChannelCredentials()));
@@ -100,9 +110,54 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
     g.set_agent("drone_1");
     tif::v1::Detector d;
     EXPECT_EQ(stub->GetDetector(&ctx, g, &d).error_code(), grpc::StatusCode::NOT_FOUND);
+    // Generations survive the restart and keep increasing.
+    grpc::ClientContext get_ctx;
+    g.set_agent("drone_0");
+    ASSERT_TRUE(stub->GetDetector(&get_ctx, g, &d).ok());
+    EXPECT_EQ(d.generation(), drone_0_generation);
+    grpc::ClientContext odd_ctx;
+    g.set_agent("x.tifm.tmp.0");
+    EXPECT_TRUE(stub->GetDetector(&odd_ctx, g, &d).ok());
+    client::TrustClient fitter("127.0.0.1:" + std::to_string(server.port()));
+    auto refit = fitter.Fit("s1", "drone_0", client::SwarmDetectorSpec(), baseline[0]);
+    ASSERT_TRUE(refit.ok()) << refit.status();
+    EXPECT_GT(refit->generation(), drone_0_generation);
     EXPECT_EQ(server.Terminate(), 0);
   }
   std::filesystem::remove_all(dir);
+}
+
+// A second server on a running one's ports exits 1 with the port named, for each of the three
+// ports: it neither aborts nor shares the port (SO_REUSEPORT) and takes some of its connections.
+TEST(ServerProcessTest, APortInUseIsAClearExitOne) {
+  ServerProcess first("");
+  ASSERT_GT(first.port(), 0) << first.output();
+  ASSERT_GT(first.http_port(), 0);
+  ASSERT_GT(first.metrics_port(), 0);
+  const std::vector<std::pair<std::string, int>> ports = {
+      {"--grpc_port", first.port()}, {"--http_port", first.http_port()},
+      {"--metrics_port", first.metrics_port()}};
+  for (const auto& [flag, port] : ports) {
+    std::vector<std::string> args = {TIF_SERVER_BIN, "--host=127.0.0.1", "--grpc_port=0",
+                                      "--http_port=0", "--metrics_port=0"};
+    args.push_back(flag + "=" + std::to_string(port));
+    auto second = ChildProcess::Start(args);
+    ASSERT_TRUE(second.ok()) << second.status();
+    // It exits by itself: the output closes.
+    second->WaitForOutput("tif-server: serving", std::chrono::seconds(20));
+    EXPECT_THAT(second->output(), Not(HasSubstr("tif-server: serving"))) << flag;
+    EXPECT_THAT(second->output(), HasSubstr(std::to_string(port))) << flag;
+    EXPECT_EQ(second->Terminate(std::chrono::seconds(5)), 1) << flag << ": " << second->output();
+  }
+  // The first server still answers on every port.
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel(first.address(), grpc::InsecureChannelCredentials()));
+  for (int i = 0; i < 12; ++i) {  // connections would have been shared out between the two
+    grpc::ClientContext ctx;
+    grpc::health::v1::HealthCheckResponse r;
+    ASSERT_TRUE(health->Check(&ctx, {}, &r).ok());
+  }
+  EXPECT_EQ(first.Terminate(), 0);
 }
 
 // The evaluation gives the same numbers whether the service runs in the client's process or as

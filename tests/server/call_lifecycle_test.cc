@@ -2,6 +2,7 @@
 // a server shutting down with streams in flight. No crash, no leaked stream, and the agent's
 // state stays consistent (the next call sees exactly the steps that were processed).
 #include <atomic>
+#include <limits>
 #include <thread>
 #include <vector>
 
@@ -88,7 +89,85 @@ TEST_F(CallLifecycleTest, ClientCancelsMidStreamAndTheAgentContinuesWhereItStopp
   EXPECT_EQ(repeat->Finish().error_code(), grpc::StatusCode::FAILED_PRECONDITION);
 }
 
+// Writes a Fit header and the first `frames` frames of Baseline()[1]'s first six episodes.
+bool WriteFitPrefix(grpc::ClientWriter<tif::v1::FitRequest>& writer, const std::string& agent,
+                    size_t frames) {
+  tif::v1::FitRequest header;
+  header.mutable_header()->set_swarm("s");
+  header.mutable_header()->set_agent(agent);
+  *header.mutable_header()->mutable_spec() = client::SwarmDetectorSpec();
+  if (!writer.Write(header)) return false;
+  size_t written = 0;
+  for (int e = 0; e < 6; ++e) {
+    for (const Frame& f : Baseline()[1][e]) {
+      if (written++ == frames) return true;
+      tif::v1::FitRequest r;
+      r.mutable_frame()->set_episode(e);
+      *r.mutable_frame()->mutable_frame() = FrameToProto(f);
+      if (!writer.Write(r)) return false;
+    }
+  }
+  return true;
+}
+
+TEST_F(CallLifecycleTest, ARefusedStreamRequestChangesNoAgent) {
+  ASSERT_TRUE(client_->Fit("s", "b", client::SwarmDetectorSpec(), Baseline()[1]).ok());
+  auto request = [&](std::vector<std::pair<std::string, int>> frames) {
+    tif::v1::StreamFilterRequest r;
+    r.set_swarm("s");
+    for (const auto& [agent, t] : frames) {
+      auto* f = r.add_frames();
+      f->set_agent(agent);
+      *f->mutable_frame() = FrameToProto(Baseline()[agent == "a" ? 0 : 1][1][t]);
+    }
+    return core_.StreamStep(r);
+  };
+  ASSERT_TRUE(request({{"a", 42}, {"b", 42}}).ok());
+  // The same agent twice: refused, and neither agent's step 43 is taken.
+  EXPECT_EQ(request({{"b", 43}, {"a", 43}, {"a", 43}}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // An unknown agent after a good one: refused, and the good one's step is not taken either.
+  EXPECT_EQ(request({{"a", 43}, {"nobody", 43}}).status().code(), absl::StatusCode::kNotFound);
+  // A step out of order for one agent: the other agent's step is not taken.
+  EXPECT_EQ(request({{"a", 43}, {"b", 41}}).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  auto accepted = request({{"a", 43}, {"b", 43}});
+  ASSERT_TRUE(accepted.ok()) << accepted.status();
+  EXPECT_EQ(accepted->results(0).step(), 43);
+}
+
+TEST_F(CallLifecycleTest, ACancelledFitIsNeitherFittedNorServed) {
+  for (size_t frames : {size_t{100}, size_t{700}}) {
+    grpc::ClientContext ctx;
+    tif::v1::Detector d;
+    auto writer = stub_->Fit(&ctx, &d);
+    const std::string agent = absl::StrCat("cancelled_", frames);
+    ASSERT_TRUE(WriteFitPrefix(*writer, agent, frames));
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the server has read them
+    ctx.TryCancel();
+    EXPECT_EQ(writer->Finish().error_code(), grpc::StatusCode::CANCELLED);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // a fit would be done by now
+    grpc::ClientContext get_ctx;
+    tif::v1::GetDetectorRequest get;
+    get.set_swarm("s");
+    get.set_agent(agent);
+    EXPECT_EQ(stub_->GetDetector(&get_ctx, get, &d).error_code(), grpc::StatusCode::NOT_FOUND)
+        << frames << " frames then cancel: " << d.baseline_vectors() << " vectors served";
+  }
+}
+
 TEST_F(CallLifecycleTest, AnExpiredFitDeadlineLeavesAllOrNothing) {
+  // What the whole upload fits to, for comparison.
+  uint64_t whole_vectors = 0;
+  {
+    grpc::ClientContext ctx;
+    tif::v1::Detector d;
+    auto writer = stub_->Fit(&ctx, &d);
+    ASSERT_TRUE(WriteFitPrefix(*writer, "whole", std::numeric_limits<size_t>::max()));
+    writer->WritesDone();
+    ASSERT_TRUE(writer->Finish().ok());
+    whole_vectors = d.baseline_vectors();
+  }
   for (int deadline_ms : {1, 5, 20, 60}) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(deadline_ms));
@@ -121,7 +200,7 @@ TEST_F(CallLifecycleTest, AnExpiredFitDeadlineLeavesAllOrNothing) {
     tif::v1::Detector d;
     const grpc::Status s = stub_->GetDetector(&ctx, get, &d);
     if (s.ok()) {
-      EXPECT_GT(d.baseline_vectors(), 0);
+      EXPECT_EQ(d.baseline_vectors(), whole_vectors) << "a partial upload was fitted";
       grpc::ClientContext score_ctx;
       tif::v1::ScoreRequest r;
       r.set_swarm("s");

@@ -501,55 +501,109 @@ TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
 
 // One client may hold at most max_streams_per_client open streams; closing one frees a place,
 // and other clients (another token) are not affected.
-TEST(StreamQuotaTest, StreamsPerClientAreLimited) {
-  TrustCore core;
-  WorkPool pool(1, 4);
-  TrustGrpcService service(&core, &pool, nullptr, AuthGate{}, /*max_streams_per_client=*/2);
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-  builder.RegisterService(&service);
-  auto server = builder.BuildAndStart();
-  auto stub = tif::v1::TrustService::NewStub(
-      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+// A server whose stream quota is 2 per client, with an optional auth policy.
+struct QuotaServer {
+  explicit QuotaServer(const AuthPolicy* policy) {
+    AuthGate gate;
+    gate.policy = policy;
+    service = std::make_unique<TrustGrpcService>(&core, &pool, nullptr, gate,
+                                                 /*max_streams_per_client=*/2);
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service.get());
+    server = builder.BuildAndStart();
+    stub = tif::v1::TrustService::NewStub(grpc::CreateChannel(
+        "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  }
+  ~QuotaServer() { server->Shutdown(std::chrono::system_clock::now()); }
+
   struct Open {
     grpc::ClientContext ctx;
     std::unique_ptr<grpc::ClientReaderWriter<tif::v1::StreamFilterRequest,
                                              tif::v1::StreamFilterResponse>> stream;
+    // Closes the stream and gives its status.
+    grpc::Status Close() {
+      stream->WritesDone();
+      tif::v1::StreamFilterResponse out;
+      while (stream->Read(&out)) {
+      }
+      return stream->Finish();
+    }
   };
   // A stream is open on the server once it answered a request (an empty one: no frames).
-  auto open = [&](const std::string& token) {
-    auto o = std::make_unique<Open>();
-    if (!token.empty()) o->ctx.AddMetadata("authorization", "Bearer " + token);
-    o->stream = stub->StreamFilter(&o->ctx);
+  std::pair<std::unique_ptr<Open>, bool> OpenAnswered(const std::string& token) {
+    auto o = OpenSilent(token);
     tif::v1::StreamFilterRequest r;
     r.set_swarm("alpha");
     tif::v1::StreamFilterResponse out;
     const bool answered = o->stream->Write(r) && o->stream->Read(&out);
-    return std::make_pair(std::move(o), answered);
-  };
-  auto first = open("");
-  auto second = open("");
+    return {std::move(o), answered};
+  }
+  // A stream that sends nothing: it holds its place from the moment the server admits it.
+  std::unique_ptr<Open> OpenSilent(const std::string& token) {
+    auto o = std::make_unique<Open>();
+    // A stream wrongly admitted must not hang the test.
+    o->ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    if (!token.empty()) o->ctx.AddMetadata("authorization", "Bearer " + token);
+    o->stream = stub->StreamFilter(&o->ctx);
+    return o;
+  }
+
+  TrustCore core;
+  WorkPool pool{1, 4};
+  std::unique_ptr<TrustGrpcService> service;
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+  std::unique_ptr<tif::v1::TrustService::Stub> stub;
+};
+
+TEST(StreamQuotaTest, StreamsPerClientAreLimited) {
+  QuotaServer s(nullptr);
+  auto first = s.OpenAnswered("");
+  auto second = s.OpenAnswered("");
   ASSERT_TRUE(first.second && second.second);
-  auto third = open("");
+  auto third = s.OpenAnswered("");
   EXPECT_FALSE(third.second);
   const grpc::Status refused = third.first->stream->Finish();
   EXPECT_EQ(refused.error_code(), Code::RESOURCE_EXHAUSTED);
   EXPECT_THAT(refused.error_message(), ::testing::HasSubstr("2 open streams"));
-  // Nothing to do with another client's streams (no auth here, so tokens only name clients).
-  auto other = open("another-client-token-123");
-  EXPECT_TRUE(other.second);
+  // Without auth a token proves nothing: a claimed one is still the same client (its address).
+  auto claimed = s.OpenAnswered("another-client-token-123");
+  EXPECT_FALSE(claimed.second);
+  EXPECT_EQ(claimed.first->stream->Finish().error_code(), Code::RESOURCE_EXHAUSTED);
   // Closing one frees its place.
-  first.first->stream->WritesDone();
-  EXPECT_TRUE(first.first->stream->Finish().ok());
+  EXPECT_TRUE(first.first->Close().ok());
   std::this_thread::sleep_for(std::chrono::milliseconds(100));  // OnDone runs after Finish
-  auto again = open("");
+  auto again = s.OpenAnswered("");
   EXPECT_TRUE(again.second);
-  for (auto* o : {second.first.get(), other.first.get(), again.first.get()}) {
-    o->stream->WritesDone();
-    o->stream->Finish();
-  }
-  server->Shutdown();
+  second.first->Close();
+  again.first->Close();
+}
+
+TEST(StreamQuotaTest, TheQuotaIsKeyedByTheAuthenticatedIdentityNotTheClaimedToken) {
+  auto policy = AuthPolicy::Parse("alpha token-of-team-a-000001\nalpha token-of-team-b-000002\n");
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  QuotaServer s(&*policy);
+  // Made-up tokens are all the same client (the address) and are refused at admission once it
+  // has its two streams, not each admitted and refused only at its first message.
+  std::vector<std::unique_ptr<QuotaServer::Open>> made_up;
+  for (int i = 0; i < 2; ++i) made_up.push_back(s.OpenSilent("made-up-token-00000" + std::to_string(i)));
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // the server admits them
+  auto refused = s.OpenSilent("made-up-token-000009");
+  EXPECT_EQ(refused->Close().error_code(), Code::RESOURCE_EXHAUSTED);
+  // A real token is its own client: two streams, and a third refused.
+  auto a1 = s.OpenAnswered("token-of-team-a-000001");
+  auto a2 = s.OpenAnswered("token-of-team-a-000001");
+  EXPECT_TRUE(a1.second && a2.second);
+  auto a3 = s.OpenAnswered("token-of-team-a-000001");
+  EXPECT_FALSE(a3.second);
+  EXPECT_EQ(a3.first->stream->Finish().error_code(), Code::RESOURCE_EXHAUSTED);
+  auto b = s.OpenAnswered("token-of-team-b-000002");
+  EXPECT_TRUE(b.second);
+  for (auto& o : made_up) o->Close();
+  a1.first->Close();
+  a2.first->Close();
+  b.first->Close();
 }
 
 }  // namespace
