@@ -394,6 +394,40 @@ std::string Json(const google::protobuf::Message& m) {
   return out;
 }
 
+TEST(RestFitTest, RestFitsRunOnTheFitPoolUnderItsQueueLimit) {
+  tif::v1::FitBatch batch;
+  *batch.mutable_spec() = SwarmSpec();
+  for (int e = 0; e < 4; ++e) {
+    for (const Frame& f : Data().baseline[0][e]) {
+      auto* bf = batch.add_frames();
+      bf->set_episode(e);
+      *bf->mutable_frame() = ToProto(f);
+    }
+  }
+  for (int queue : {0, 4}) {
+    // A pool that queues nothing refuses every fit, whichever transport asks.
+    TrustCore core;
+    WorkPool pool(1, queue);
+    TrustGrpcService service(&core, &pool);
+    RestServer rest(&core, &service);
+    auto port = rest.Start("127.0.0.1", 0);
+    ASSERT_TRUE(port.ok()) << port.status();
+    rest.set_serving(true);
+    httplib::Client http("127.0.0.1", *port);
+    auto fit = http.Post("/v1/swarms/alpha/agents/drone_0:fit", Json(batch), "application/json");
+    ASSERT_TRUE(fit);
+    if (queue == 0) {
+      EXPECT_EQ(fit->status, 429) << fit->body;
+      EXPECT_THAT(fit->body, HasSubstr("queued"));
+      EXPECT_EQ(core.num_agents(), 0);
+    } else {
+      EXPECT_EQ(fit->status, 200) << fit->body;
+      EXPECT_EQ(core.num_agents(), 1);
+    }
+    rest.Stop();
+  }
+}
+
 TEST_F(RestTest, SameAnswersAsGrpc) {
   // Fit over REST, score over both.
   tif::v1::FitBatch batch;
