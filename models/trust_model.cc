@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "models/autoencoder.h"
@@ -150,9 +151,13 @@ double TrustModel::Score(const Eigen::VectorXd& features) const {
 
 TrustDecision TrustModel::Decide(const Eigen::VectorXd& features) const {
   TrustDecision d;
-  d.score = Score(features);
+  // Values so large that their features overflow (a peer's x = 1e308) have no score: they are
+  // as untrusted as a message can be, never NaN.
+  d.score = features.allFinite() ? Score(features) : -std::numeric_limits<double>::infinity();
+  if (std::isnan(d.score)) d.score = -std::numeric_limits<double>::infinity();
   d.trusted = d.score >= threshold_;
   d.trust = 1.0 / (1.0 + std::exp(-(d.score - threshold_) / spread_));
+  if (!(d.trust >= 0 && d.trust <= 1)) d.trust = d.trusted ? 1 : 0;
   return d;
 }
 

@@ -120,6 +120,36 @@ TEST_F(AgentFilterTest, FalsePositiveRateOnFreshCleanEpisodesIsNearContamination
   EXPECT_LT(fpr, 0.12) << "false-positive rate " << fpr;
 }
 
+TEST_F(AgentFilterTest, HugeValuesFromOneSenderGiveTrustZeroAndLeaveTheOtherAlone) {
+  // Comprehensive features compare each message with the others: 1e308 overflows them to
+  // infinity (NaN trust for everyone without the guard in TrustModel::Decide), 1e150 stays
+  // finite but dwarfs every distance.
+  for (double huge : {1e308, 1e150}) {
+    for (int64_t at : {int64_t{0}, int64_t{30}}) {  // no history yet, and mid-flight
+      AgentFilter filter(*model_);
+      Circles world(3000);
+      for (int64_t t = 0; t < at; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+      const Frame clean = world.At(at);
+      Frame bad = clean;
+      bad.messages[1] << huge, -huge, huge, -huge;
+      auto honest = filter.Score(clean);
+      auto v = filter.Score(bad);
+      ASSERT_TRUE(honest.ok() && v.ok());
+      for (const auto& m : v->messages) {
+        EXPECT_TRUE(m.trust >= 0 && m.trust <= 1) << huge << " at " << at << ": " << m.trust;
+      }
+      EXPECT_FALSE(v->messages[1].trusted);
+      EXPECT_LT(v->messages[1].trust, 1e-6);
+      ASSERT_TRUE(honest->messages[0].trusted) << "the clean frame should pass";
+      // Mid-flight the garbage sender appears to the others as its recovered value. At the
+      // first frame there is nothing to recover it from, and the honest sender's cross-sender
+      // features see the garbage (a limit of these features; the dynamics detector judges each
+      // sender on its own).
+      if (at > 0) EXPECT_TRUE(v->messages[0].trusted) << huge << " at step " << at;
+    }
+  }
+}
+
 // With per-sender features only (T, M): one corrupted sender does not disturb the verdict on the
 // others. (Inter-agent and formation features compare each message with the others of the step,
 // so with them a gross corruption also lowers the other senders' scores.)
