@@ -101,23 +101,38 @@ TEST_F(AgentFilterTest, FitDescribesTheModel) {
   EXPECT_EQ(m.trust_model().calibration_rows(), 6 * 100 * 2);  // 20% of 30 episodes held out
 }
 
-TEST_F(AgentFilterTest, FalsePositiveRateOnFreshCleanEpisodesIsNearContamination) {
+TEST_F(AgentFilterTest, FreshCleanMessagesStayUnderTheContaminationWhileOffsetsAreCaught) {
+  // Both sides: a filter that flags too much fails the first bound, one that never flags (on
+  // these smooth flights the clean rate is 0) fails the second.
   AgentFilter filter(*model_);
-  int flagged = 0, total = 0;
+  std::mt19937_64 rng(77);
+  std::bernoulli_distribution corrupt(0.1);
+  int false_alarms = 0, clean = 0, caught = 0, offsets = 0;
   for (int e = 0; e < 20; ++e) {
     filter.Reset();
     Circles world(1000 + e);
     for (int t = 0; t < 100; ++t) {
-      auto v = filter.Filter(world.At(t));
+      Frame f = world.At(t);
+      std::vector<bool> offset(f.messages.size());
+      for (size_t k = 0; k < f.messages.size(); ++k) {
+        offset[k] = t > 0 && corrupt(rng);
+        if (offset[k]) f.messages[k](0) += 4.0;
+      }
+      auto v = filter.Filter(f);
       ASSERT_TRUE(v.ok()) << v.status();
-      for (const auto& m : v->messages) {
-        flagged += !m.trusted;
-        ++total;
+      for (size_t k = 0; k < v->messages.size(); ++k) {
+        if (offset[k]) {
+          ++offsets;
+          caught += v->messages[k].trusted ? 0 : 1;
+        } else {
+          ++clean;
+          false_alarms += v->messages[k].trusted ? 0 : 1;
+        }
       }
     }
   }
-  const double fpr = static_cast<double>(flagged) / total;
-  EXPECT_LT(fpr, 0.12) << "false-positive rate " << fpr;
+  EXPECT_LT(static_cast<double>(false_alarms) / clean, 0.05) << false_alarms << " of " << clean;
+  EXPECT_GT(static_cast<double>(caught) / offsets, 0.9) << caught << " of " << offsets;
 }
 
 TEST_F(AgentFilterTest, HugeValuesFromOneSenderGiveTrustZeroAndLeaveTheOtherAlone) {

@@ -1,6 +1,7 @@
 #include "models/mlp.h"
 
 #include <random>
+#include <vector>
 
 #include "gtest/gtest.h"
 #include "tests/testing/status_matchers.h"
@@ -120,11 +121,22 @@ TEST(AdamTest, MinimisesAQuadratic) {
 }
 
 TEST(AdamTest, ClipsTheGlobalGradientNorm) {
-  Adam clipped(1, {.learning_rate = 1.0, .max_grad_norm = 1.0});
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(1);
-  EXPECT_DOUBLE_EQ(clipped.Step(Eigen::VectorXd::Constant(1, 100.0), x), 100.0);
-  // The first Adam step moves by lr regardless of scale; clipping shows in the second moment.
-  EXPECT_NEAR(x(0), -1.0, 1e-3);
+  // Clipping rescales the whole gradient to norm 1 (global, not per component) before the
+  // moments see it: the clipped optimiser on raw gradients equals a plain one on gradients
+  // rescaled by hand. A first Adam step moves by lr whatever the scale, so it takes steps of
+  // different norms to tell them apart.
+  const std::vector<Eigen::Vector2d> grads = {{30, 40}, {0.3, -0.1}, {-6, 8}, {0.05, 0.2}};
+  Adam clipped(2, {.learning_rate = 0.1, .max_grad_norm = 1.0});
+  Adam plain(2, {.learning_rate = 0.1, .max_grad_norm = 0.0});
+  Adam unclipped(2, {.learning_rate = 0.1, .max_grad_norm = 0.0});
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(2), y = x, z = x;
+  for (const Eigen::Vector2d& g : grads) {
+    EXPECT_DOUBLE_EQ(clipped.Step(g, x), g.norm());  // the norm before clipping
+    plain.Step(g.norm() > 1 ? Eigen::Vector2d(g / g.norm()) : g, y);
+    unclipped.Step(g, z);
+  }
+  EXPECT_NEAR((x - y).norm(), 0, 1e-9);
+  EXPECT_GT((x - z).norm(), 0.01);  // clipping changed the path
 }
 
 }  // namespace

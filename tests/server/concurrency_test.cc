@@ -4,6 +4,7 @@
 // pool. This is the binary scripts/sanitize runs under ThreadSanitizer: Debian's gRPC is not
 // instrumented, so TSan cannot follow its synchronisation, and these tests call the same code
 // the reactors call, from plain threads.
+#include <array>
 #include <atomic>
 #include <filesystem>
 #include <thread>
@@ -56,9 +57,16 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
   }
   std::atomic<bool> stop{false};
   std::atomic<int> unexpected{0};
-  auto expect = [&](const absl::Status& s) {
-    // A refit or delete racing a call: the documented answers for that moment.
-    if (!s.ok() && s.code() != absl::StatusCode::kFailedPrecondition &&
+  // Successes by operation: score, filter, stream step, reset + list, fit, delete.
+  std::array<std::atomic<int>, 6> succeeded{};
+  auto expect = [&](const absl::Status& s, int operation) {
+    if (s.ok()) {
+      ++succeeded[operation];
+      return;
+    }
+    // A refit or delete racing a call, or two threads' steps on one agent crossing: the
+    // documented answers for that moment.
+    if (s.code() != absl::StatusCode::kFailedPrecondition &&
         s.code() != absl::StatusCode::kNotFound) {
       ++unexpected;
       ADD_FAILURE() << s;
@@ -78,7 +86,7 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
             r.set_swarm("c");
             r.set_agent(agent);
             *r.mutable_frame() = frame;
-            expect(core.Score(r).status());
+            expect(core.Score(r).status(), 0);
             break;
           }
           case 1: {
@@ -87,7 +95,7 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
             r.set_agent(agent);
             *r.mutable_frame() = frame;
             r.mutable_frame()->set_step(step);
-            expect(core.Filter(r).status());
+            expect(core.Filter(r).status(), 1);
             break;
           }
           case 2: {
@@ -98,16 +106,16 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
             f->set_agent(agent);
             *f->mutable_frame() = frame;
             f->mutable_frame()->set_step(step % 50);
-            expect(core.StreamStep(r).status());
+            expect(core.StreamStep(r).status(), 2);
             break;
           }
           case 3: {
             tif::v1::ResetAgentRequest reset;
             reset.set_swarm("c");
             reset.set_agent(agent);
-            expect(core.ResetAgent(reset));
+            expect(core.ResetAgent(reset), 3);
             tif::v1::ListDetectorsRequest list;
-            expect(core.ListDetectors(list).status());
+            expect(core.ListDetectors(list).status(), 3);
             break;
           }
         }
@@ -119,7 +127,7 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
     threads.emplace_back([&, t] {
       for (int i = 0; i < 3; ++i) {
         FitSession s = SessionFor(core.limits(), absl::StrCat("d", (t + i) % 4), i % 3);
-        expect(service.FitAndCommit(s).status());
+        expect(service.FitAndCommit(s).status(), 4);
       }
     });
   }
@@ -128,15 +136,20 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
       tif::v1::DeleteDetectorRequest del;
       del.set_swarm("c");
       del.set_agent("d3");
-      expect(service.DeleteAndCommit(del));
+      expect(service.DeleteAndCommit(del), 5);
       FitSession s = SessionFor(core.limits(), "d3", 0);
-      expect(service.FitAndCommit(s).status());
+      expect(service.FitAndCommit(s).status(), 4);
     }
   });
   std::this_thread::sleep_for(std::chrono::seconds(3));
   stop = true;
   for (auto& t : threads) t.join();
   EXPECT_EQ(unexpected.load(), 0);
+  // Every operation really ran (not only refused): microsecond calls over 3 s, and every fit
+  // and delete, which nothing else races to the same answer.
+  for (int op = 0; op < 4; ++op) EXPECT_GE(succeeded[op].load(), 100) << "operation " << op;
+  EXPECT_EQ(succeeded[4].load(), 2 * 3 + 3);
+  EXPECT_EQ(succeeded[5].load(), 3);
   EXPECT_EQ(core.num_agents(), 4);
   // What is stored is what is served.
   const RestoreReport restored = store.LoadAll();
