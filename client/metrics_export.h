@@ -43,11 +43,12 @@ class EvaluationExporter {
   std::string Exposition() const;
 
  private:
+  struct Families;
   explicit EvaluationExporter(std::string pushgateway);
 
-  std::shared_ptr<prometheus::Registry> totals_;
+  std::shared_ptr<prometheus::Registry> registry_;  // every scenario's metrics
+  std::unique_ptr<Families> families_;
   prometheus::Counter* completed_ = nullptr;
-  std::vector<std::shared_ptr<prometheus::Registry>> scenarios_;
   std::unique_ptr<prometheus::Exposer> exposer_;
   std::string pushgateway_;
 };

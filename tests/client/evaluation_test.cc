@@ -109,9 +109,14 @@ TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
   auto exporter = EvaluationExporter::Create("127.0.0.1:0", "");
   ASSERT_TRUE(exporter.ok()) << exporter.status();
   ASSERT_TRUE((*exporter)->Publish(*result).ok());
+  // A second scenario: its values join the same families (HELP and TYPE once each).
+  ScenarioResult other = *result;
+  other.spec.compromise.rate = 0.3;
+  ASSERT_TRUE((*exporter)->Publish(other).ok());
   const std::string text = (*exporter)->Exposition();
   EXPECT_THAT(text, ::testing::HasSubstr("tif_eval_formation_error_meters{arm=\"tif\""));
-  EXPECT_THAT(text, ::testing::HasSubstr("tif_eval_scenarios_completed_total 1"));
+  EXPECT_THAT(text, ::testing::HasSubstr("rate=\"0.30\""));
+  EXPECT_THAT(text, ::testing::HasSubstr("tif_eval_scenarios_completed_total 2"));
   const std::string path = ::testing::TempDir() + "/tif_eval_metrics.txt";
   ASSERT_TRUE(WriteFileAtomically(path, text).ok());
   EXPECT_EQ(std::system(("/usr/bin/promtool check metrics < " + path).c_str()), 0);
