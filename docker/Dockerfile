@@ -14,7 +14,7 @@ FROM debian:bookworm-slim
 RUN apt-get update \
     && apt-get install -y --no-install-recommends libgrpc++1.51 libprotobuf32 libabsl20220623 \
        libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 libprometheus-cpp-push1.0 \
-       libcpp-httplib0.11 libssl3 ca-certificates \
+       libevent-2.1-7 libevent-openssl-2.1-7 libevent-pthreads-2.1-7 libssl3 ca-certificates \
     && rm -rf /var/lib/apt/lists/* \
     && useradd --system --uid 10001 --home-dir /var/lib/tif --create-home tif
 COPY --from=build /out/bin/ /usr/local/bin/

@@ -244,24 +244,22 @@ absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(
                         fitted->fit_seconds, generation);
 }
 
-absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitOnPool(FitSession& session,
-                                                             const std::string& client) {
+absl::Status TrustGrpcService::RunOnFitPool(const std::string& client,
+                                            std::function<void()> work) {
   if (!streams_.Acquire(client)) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "this client already has ", streams_.max_per_client(),
         " open fits and streams (the server's limit); close one first"));
   }
-  auto done = std::make_shared<std::promise<absl::StatusOr<tif::v1::Detector>>>();
-  auto result = done->get_future();
-  const bool queued =
-      fit_pool_->Submit([this, &session, done] { done->set_value(FitAndCommit(session)); });
+  const bool queued = fit_pool_->Submit([this, client, work = std::move(work)] {
+    work();
+    streams_.Release(client);
+  });
   if (!queued) {
     streams_.Release(client);
     return absl::ResourceExhaustedError("too many fits are queued on this server; retry later");
   }
-  auto detector = result.get();  // the session outlives the task: it ends before this returns
-  streams_.Release(client);
-  return detector;
+  return absl::OkStatus();
 }
 
 absl::Status TrustGrpcService::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {

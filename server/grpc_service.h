@@ -5,7 +5,6 @@
 #define TIF_SERVER_GRPC_SERVICE_H_
 
 #include <functional>
-#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -92,10 +91,10 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
   // answer is CANCELLED.
   absl::StatusOr<tif::v1::Detector> FitAndCommit(FitSession& session,
                                                  const std::function<bool()>& abandoned = {});
-  // FitAndCommit on the fit pool, for a caller that waits (REST): the same threads, queue limit
-  // and per-client quota as a gRPC Fit. RESOURCE_EXHAUSTED when the queue is full or `client`
-  // already has its quota of open fits and streams.
-  absl::StatusOr<tif::v1::Detector> FitOnPool(FitSession& session, const std::string& client);
+  // Runs `work` (a REST fit) on the fit pool: the same threads, queue limit and per-client
+  // quota as a gRPC Fit, the quota held while it runs. RESOURCE_EXHAUSTED, and `work` is not
+  // run, when the queue is full or `client` already has its quota of open fits and streams.
+  absl::Status RunOnFitPool(const std::string& client, std::function<void()> work);
   // The quota key of an HTTP caller (see StreamQuota): its authenticated token, else its
   // address, the same key a gRPC call from there gets.
   std::string ClientOf(absl::string_view authorization, const std::string& address) const;

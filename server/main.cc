@@ -29,8 +29,9 @@
 #include "server/auth.h"
 #include "server/detector_store.h"
 #include "server/grpc_service.h"
-#include "prometheus/exposer.h"
 #include "prometheus/registry.h"
+#include "prometheus/text_serializer.h"
+#include "server/http_server.h"
 #include "server/metrics.h"
 #include "server/rest_service.h"
 #include "server/tls.h"
@@ -81,20 +82,27 @@ int main(int argc, char** argv) {
   auto registry = std::make_shared<prometheus::Registry>();
   ServiceMetrics metrics(registry);
   core.set_observer(&metrics);
-  std::unique_ptr<prometheus::Exposer> exposer;
+  // /metrics on the same event-driven HTTP server as REST: idle scrapers cost no thread.
+  HttpServer metrics_http({}, [registry](const HttpRequest& req, HttpResponder respond) {
+    HttpResponse res;
+    if (req.method != "GET" || req.path != "/metrics") {
+      res.status = 404;
+      res.content_type = "text/plain";
+      res.body = "only GET /metrics is served here\n";
+    } else {
+      res.content_type = "text/plain; version=0.0.4";
+      res.body = prometheus::TextSerializer().Serialize(registry->Collect());
+    }
+    respond(std::move(res));
+  });
   if (absl::GetFlag(FLAGS_metrics_port) >= 0) {
-    const std::string metrics_address =
-        absl::StrCat(absl::GetFlag(FLAGS_host), ":", absl::GetFlag(FLAGS_metrics_port));
-    try {
-      exposer = std::make_unique<prometheus::Exposer>(metrics_address);
-    } catch (const std::exception& e) {  // civetweb's: the port is taken or not allowed
-      std::fprintf(stderr, "tif-server: cannot serve metrics on %s: %s\n",
-                   metrics_address.c_str(), e.what());
+    auto metrics_port = metrics_http.Start(absl::GetFlag(FLAGS_host), absl::GetFlag(FLAGS_metrics_port));
+    if (!metrics_port.ok()) {
+      std::fprintf(stderr, "tif-server: metrics: %s\n", metrics_port.status().ToString().c_str());
       return 1;
     }
-    exposer->RegisterCollectable(registry);
     std::printf("tif-server: metrics on %s:%d/metrics\n", absl::GetFlag(FLAGS_host).c_str(),
-                exposer->GetListeningPorts().front());
+                *metrics_port);
   }
   WorkPool fit_pool(absl::GetFlag(FLAGS_fit_threads), absl::GetFlag(FLAGS_max_queued_fits));
 

@@ -1,9 +1,11 @@
 #include "server/rest_service.h"
 
+#include <regex>
+#include <utility>
+
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
-#include "httplib.h"
 #include "server/status_convert.h"
 
 namespace tif::server {
@@ -70,28 +72,31 @@ std::string ValidUtf8(absl::string_view text) {
   return out;
 }
 
-void Reply(httplib::Response& res, const absl::Status& status, const pb::Message* body) {
+HttpResponse Reply(const absl::Status& status, const pb::Message* body) {
+  HttpResponse res;
   if (!status.ok()) {
     res.status = ToHttpStatus(status.code());
-    std::string message;
     pb::util::JsonPrintOptions o;
     // Build {"code": ..., "message": ...} with a Struct so the message is escaped correctly.
     pb::Struct error;
     (*error.mutable_fields())["code"].set_string_value(absl::StatusCodeToString(status.code()));
     (*error.mutable_fields())["message"].set_string_value(ValidUtf8(status.message()));
-    (void)pb::util::MessageToJsonString(error, &message, o);
-    res.set_content(message, "application/json");
-    return;
+    (void)pb::util::MessageToJsonString(error, &res.body, o);
+    return res;
   }
-  std::string json = "{}";
+  res.body = "{}";
   if (body != nullptr) {
     pb::util::JsonPrintOptions o;
     o.preserve_proto_field_names = false;
-    json.clear();
-    (void)pb::util::MessageToJsonString(*body, &json, o);
+    res.body.clear();
+    (void)pb::util::MessageToJsonString(*body, &res.body, o);
   }
-  res.status = 200;
-  res.set_content(json, "application/json");
+  return res;
+}
+
+template <typename Result>
+HttpResponse Reply(const absl::StatusOr<Result>& result) {
+  return Reply(result.status(), result.ok() ? &*result : nullptr);
 }
 
 // The path's swarm/agent win; a body that names others is refused.
@@ -109,164 +114,169 @@ absl::Status BindTarget(Request& r, const std::string& swarm, const std::string&
 
 }  // namespace
 
-absl::Status RestServer::Authorize(const httplib::Request& req, const std::string& swarm) const {
-  return fits_->auth().Check(swarm, req.get_header_value("Authorization"));
+// One route: a method and a path pattern whose groups are the path's parameters.
+struct RestServer::RouteEntry {
+  std::string method;
+  std::regex pattern;
+  std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)> handle;
+};
+
+absl::Status RestServer::Authorize(const HttpRequest& req, const std::string& swarm) const {
+  return fits_->auth().Check(swarm, req.Header("Authorization"));
 }
 
 RestServer::RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options)
     : core_(core), fits_(fits), options_(std::move(options)) {
-  if (!options_.tls_cert_file.empty()) {
-    http_ = std::make_unique<httplib::SSLServer>(
-        options_.tls_cert_file.c_str(), options_.tls_key_file.c_str(),
-        options_.tls_client_ca_file.empty() ? nullptr : options_.tls_client_ca_file.c_str());
-  } else {
-    http_ = std::make_unique<httplib::Server>();
-  }
-  Route();
+  HttpServerOptions http;
+  http.max_body_bytes = options_.max_body_bytes;
+  http.timeout_seconds = options_.timeout_seconds;
+  http.tls_cert_file = options_.tls_cert_file;
+  http.tls_key_file = options_.tls_key_file;
+  http.tls_client_ca_file = options_.tls_client_ca_file;
+  http_ = std::make_unique<HttpServer>(
+      http, [this](const HttpRequest& req, HttpResponder respond) { Dispatch(req, respond); });
+  AddRoutes();
 }
 
 RestServer::~RestServer() { Stop(); }
 
-void RestServer::Route() {
-  http_->set_payload_max_length(options_.max_body_bytes);
-  // Without it, keep-alive request/response pairs stall on delayed ACKs (40 ms each).
-  http_->set_tcp_nodelay(true);
-  // httplib's default adds SO_REUSEPORT, with which a second server binds the same port and
-  // takes some of its connections; SO_REUSEADDR alone only allows a restart over TIME_WAIT.
-  http_->set_socket_options([](socket_t sock) {
-    int yes = 1;
-    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
-  });
-  const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
-
-  http_->Post(agent_path + ":fit", [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::FitBatch batch;
-    if (auto s = ParseJson(req.body, &batch); !s.ok()) return Reply(res, s, nullptr);
-    FitSession session(core_->limits());
-    tif::v1::FitRequest header;
-    header.mutable_header()->set_swarm(req.matches[1]);
-    header.mutable_header()->set_agent(req.matches[2]);
-    *header.mutable_header()->mutable_spec() = batch.spec();
-    absl::Status s = session.Add(header);
-    for (int i = 0; s.ok() && i < batch.frames_size(); ++i) {
-      tif::v1::FitRequest r;
-      *r.mutable_frame() = batch.frames(i);
-      s = session.Add(r);
+void RestServer::Dispatch(const HttpRequest& req, HttpResponder& respond) const {
+  // Longer than any valid route (ids are at most 128 characters).
+  if (req.path.size() > 8192) {
+    HttpResponse res = Reply(absl::InvalidArgumentError("the request path is too long"), nullptr);
+    res.status = 414;
+    return respond(std::move(res));
+  }
+  std::smatch match;
+  for (const auto& route : routes_) {
+    if (route.method == req.method && std::regex_match(req.path, match, route.pattern)) {
+      return route.handle(req, match, respond);
     }
-    if (!s.ok()) return Reply(res, s, nullptr);
-    auto detector = fits_->FitOnPool(
-        session, fits_->ClientOf(req.get_header_value("Authorization"), req.remote_addr));
-    Reply(res, detector.status(), detector.ok() ? &*detector : nullptr);
-  });
-  http_->Post(agent_path + ":score", [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::ScoreRequest r;
-    absl::Status s = ParseJson(req.body, &r);
-    if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
-    if (!s.ok()) return Reply(res, s, nullptr);
-    auto out = core_->Score(r);
-    Reply(res, out.status(), out.ok() ? &*out : nullptr);
-  });
-  http_->Post(agent_path + ":filter", [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::FilterRequest r;
-    absl::Status s = ParseJson(req.body, &r);
-    if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
-    if (!s.ok()) return Reply(res, s, nullptr);
-    auto out = core_->Filter(r);
-    Reply(res, out.status(), out.ok() ? &*out : nullptr);
-  });
-  http_->Post(agent_path + ":reset", [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::ResetAgentRequest r;
-    absl::Status s = ParseJson(req.body, &r);
-    if (s.ok()) s = BindTarget(r, req.matches[1], req.matches[2]);
-    if (s.ok()) s = core_->ResetAgent(r);
-    Reply(res, s, nullptr);
-  });
-  http_->Get(agent_path, [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::GetDetectorRequest r;
-    r.set_swarm(req.matches[1]);
-    r.set_agent(req.matches[2]);
-    auto out = core_->GetDetector(r);
-    Reply(res, out.status(), out.ok() ? &*out : nullptr);
-  });
-  http_->Delete(agent_path, [this](const httplib::Request& req, httplib::Response& res) {
-    if (auto s = Authorize(req, req.matches[1]); !s.ok()) return Reply(res, s, nullptr);
-    tif::v1::DeleteDetectorRequest r;
-    r.set_swarm(req.matches[1]);
-    r.set_agent(req.matches[2]);
-    Reply(res, fits_->DeleteAndCommit(r), nullptr);
-  });
-  http_->Get(R"(/v1/swarms/([^/:]+)/agents)",
-             [this](const httplib::Request& req, httplib::Response& res) {
-               if (auto s = Authorize(req, req.matches[1]); !s.ok()) {
-                 return Reply(res, s, nullptr);
-               }
-               tif::v1::ListDetectorsRequest r;
-               r.set_swarm(req.matches[1]);
-               auto out = core_->ListDetectors(r);
-               Reply(res, out.status(), out.ok() ? &*out : nullptr);
-             });
-  http_->Get("/v1/detectors", [this](const httplib::Request& req, httplib::Response& res) {
-    tif::v1::ListDetectorsRequest r;
-    if (req.has_param("swarm")) r.set_swarm(req.get_param_value("swarm"));
-    if (auto s = Authorize(req, r.swarm()); !s.ok()) return Reply(res, s, nullptr);
-    auto out = core_->ListDetectors(r);
-    Reply(res, out.status(), out.ok() ? &*out : nullptr);
-  });
-  http_->Post(R"(/v1/swarms/([^/:]+):streamStep)",
-              [this](const httplib::Request& req, httplib::Response& res) {
-                if (auto s = Authorize(req, req.matches[1]); !s.ok()) {
-                  return Reply(res, s, nullptr);
-                }
-                tif::v1::StreamFilterRequest r;
-                absl::Status s = ParseJson(req.body, &r);
-                if (s.ok() && !r.swarm().empty() && r.swarm() != req.matches[1].str()) {
-                  s = absl::InvalidArgumentError("the body names another swarm than the path");
-                }
-                if (!s.ok()) return Reply(res, s, nullptr);
-                r.set_swarm(req.matches[1]);
-                auto out = core_->StreamStep(r);
-                Reply(res, out.status(), out.ok() ? &*out : nullptr);
-              });
-  http_->Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
+  }
+  respond(Reply(absl::NotFoundError(absl::StrCat("no route for ", req.method, " ", req.path)),
+                nullptr));
+}
+
+void RestServer::AddRoutes() {
+  const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
+  auto add = [this](std::string method, const std::string& pattern, auto handle) {
+    routes_.push_back({std::move(method), std::regex(pattern), std::move(handle)});
+  };
+  add("POST", agent_path + ":fit",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        const std::string swarm = m[1], agent = m[2];
+        if (auto s = Authorize(req, swarm); !s.ok()) return respond(Reply(s, nullptr));
+        // Parsing a large baseline and fitting it take seconds: both run on the fit pool, under
+        // its queue limit and the client's quota, and the answer comes from there.
+        auto body = std::make_shared<std::string>(req.body);
+        const absl::Status queued = fits_->RunOnFitPool(
+            fits_->ClientOf(req.Header("Authorization"), req.remote_address),
+            [this, body, swarm, agent, respond] {
+              tif::v1::FitBatch batch;
+              if (auto s = ParseJson(*body, &batch); !s.ok()) return respond(Reply(s, nullptr));
+              FitSession session(core_->limits());
+              tif::v1::FitRequest header;
+              header.mutable_header()->set_swarm(swarm);
+              header.mutable_header()->set_agent(agent);
+              *header.mutable_header()->mutable_spec() = batch.spec();
+              absl::Status s = session.Add(header);
+              for (int i = 0; s.ok() && i < batch.frames_size(); ++i) {
+                tif::v1::FitRequest r;
+                *r.mutable_frame() = batch.frames(i);
+                s = session.Add(r);
+              }
+              if (!s.ok()) return respond(Reply(s, nullptr));
+              respond(Reply(fits_->FitAndCommit(session)));
+            });
+        if (!queued.ok()) respond(Reply(queued, nullptr));
+      });
+  add("POST", agent_path + ":score",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::ScoreRequest r;
+        absl::Status s = ParseJson(req.body, &r);
+        if (s.ok()) s = BindTarget(r, m[1], m[2]);
+        if (!s.ok()) return respond(Reply(s, nullptr));
+        respond(Reply(core_->Score(r)));
+      });
+  add("POST", agent_path + ":filter",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::FilterRequest r;
+        absl::Status s = ParseJson(req.body, &r);
+        if (s.ok()) s = BindTarget(r, m[1], m[2]);
+        if (!s.ok()) return respond(Reply(s, nullptr));
+        respond(Reply(core_->Filter(r)));
+      });
+  add("POST", agent_path + ":reset",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::ResetAgentRequest r;
+        absl::Status s = ParseJson(req.body, &r);
+        if (s.ok()) s = BindTarget(r, m[1], m[2]);
+        if (s.ok()) s = core_->ResetAgent(r);
+        respond(Reply(s, nullptr));
+      });
+  add("GET", agent_path,
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::GetDetectorRequest r;
+        r.set_swarm(m[1]);
+        r.set_agent(m[2]);
+        respond(Reply(core_->GetDetector(r)));
+      });
+  add("DELETE", agent_path,
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::DeleteDetectorRequest r;
+        r.set_swarm(m[1]);
+        r.set_agent(m[2]);
+        respond(Reply(fits_->DeleteAndCommit(r), nullptr));
+      });
+  add("GET", R"(/v1/swarms/([^/:]+)/agents)",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::ListDetectorsRequest r;
+        r.set_swarm(m[1]);
+        respond(Reply(core_->ListDetectors(r)));
+      });
+  add("GET", "/v1/detectors",
+      [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
+        tif::v1::ListDetectorsRequest r;
+        std::string swarm;
+        if (req.QueryParam("swarm", swarm)) r.set_swarm(swarm);
+        if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
+        respond(Reply(core_->ListDetectors(r)));
+      });
+  add("POST", R"(/v1/swarms/([^/:]+):streamStep)",
+      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        tif::v1::StreamFilterRequest r;
+        absl::Status s = ParseJson(req.body, &r);
+        if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {
+          s = absl::InvalidArgumentError("the body names another swarm than the path");
+        }
+        if (!s.ok()) return respond(Reply(s, nullptr));
+        r.set_swarm(m[1]);
+        respond(Reply(core_->StreamStep(r)));
+      });
+  add("GET", "/healthz", [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
     const bool serving = serving_.load();
+    HttpResponse res;
     res.status = serving ? 200 : 503;
-    res.set_content(serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})",
-                    "application/json");
-  });
-  http_->set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-    if (!res.body.empty()) return;
-    absl::Status s = res.status == 404
-                         ? absl::NotFoundError(absl::StrCat("no route for ", req.method, " ",
-                                                            req.path))
-                     : res.status == 413
-                         ? absl::InvalidArgumentError("request body exceeds the server's limit")
-                         : absl::InvalidArgumentError(absl::StrCat("HTTP error ", res.status));
-    const int code = res.status;
-    Reply(res, s, nullptr);
-    res.status = code;
+    res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
+    respond(std::move(res));
   });
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
-  if (!http_->is_valid()) {
-    return absl::UnavailableError("REST server cannot start: the TLS certificate or key did not load");
-  }
-  const int bound = port == 0 ? http_->bind_to_any_port(host) : (http_->bind_to_port(host, port) ? port : -1);
-  if (bound <= 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", host, ":", port, " (REST)"));
-  }
-  thread_ = std::thread([this] { http_->listen_after_bind(); });
+  auto bound = http_->Start(host, port);
+  if (!bound.ok()) return absl::UnavailableError(absl::StrCat(bound.status().message(), " (REST)"));
   return bound;
 }
 
 void RestServer::Stop() {
-  if (http_) http_->stop();
-  if (thread_.joinable()) thread_.join();
+  if (http_) http_->Stop();
 }
 
 }  // namespace tif::server

@@ -19,21 +19,18 @@
 #include <atomic>
 #include <memory>
 #include <string>
-#include <thread>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "server/grpc_service.h"
+#include "server/http_server.h"
 #include "server/trust_core.h"
-
-namespace httplib {
-class Server;
-struct Request;
-}
 
 namespace tif::server {
 
 struct RestOptions {
   size_t max_body_bytes = 64u << 20;
+  double timeout_seconds = 10;  // reading a request, writing an answer, an idle connection
   // HTTPS when set (the same files as gRPC's TLS); a client CA requires client certificates.
   std::string tls_cert_file;
   std::string tls_key_file;
@@ -46,22 +43,24 @@ class RestServer {
   RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options = {});
   ~RestServer();
 
-  // Binds and serves on its own thread; returns the bound port (port 0 picks a free one).
-  // UNAVAILABLE when the port is taken or the TLS files do not load.
+  // Binds and serves on its own event-loop thread (server/http_server.h); returns the bound port
+  // (port 0 picks a free one). UNAVAILABLE when the port is taken or the TLS files do not load.
   absl::StatusOr<int> Start(const std::string& host, int port);
   void Stop();
   void set_serving(bool serving) { serving_ = serving; }
 
  private:
-  void Route();
-  absl::Status Authorize(const httplib::Request& req, const std::string& swarm) const;
+  struct RouteEntry;
+  void AddRoutes();
+  void Dispatch(const HttpRequest& req, HttpResponder& respond) const;
+  absl::Status Authorize(const HttpRequest& req, const std::string& swarm) const;
 
   TrustCore* core_;
   TrustGrpcService* fits_;
   RestOptions options_;
-  std::unique_ptr<httplib::Server> http_;
-  std::thread thread_;
+  std::vector<RouteEntry> routes_;
   std::atomic<bool> serving_{false};
+  std::unique_ptr<HttpServer> http_;  // last: stopped before the routes it calls go
 };
 
 }  // namespace tif::server

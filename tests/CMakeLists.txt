@@ -28,7 +28,8 @@ tif_test(server_test
 
 tif_test(integration_test
   SOURCES integration/server_process_test.cc
-  LIBS tif_client tif_server tif_proto tif_health_proto tif_sim tif_models tif_common)
+  LIBS tif_client tif_server tif_proto tif_health_proto tif_sim tif_models tif_common
+    PkgConfig::HTTPLIB)
 target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
 add_dependencies(integration_test tif-server)
 

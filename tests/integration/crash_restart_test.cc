@@ -4,6 +4,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <filesystem>
 #include <map>
@@ -11,6 +12,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
@@ -100,10 +102,28 @@ std::string TempDir(const std::string& name) {
   return dir;
 }
 
+// Ids of every shape the id rule allows ([A-Za-z0-9_.-], 1..128 characters, not "." or ".."),
+// among them ones that look like the store's own file names.
+const std::vector<std::string>& AgentIds() {
+  static const auto* ids = new std::vector<std::string>{
+      "drone_0", "x.tifm.tmp.0", "-", "...", "_", std::string(128, 'Z'), "9.tifm", "a-b_c.d"};
+  return *ids;
+}
+
+uint64_t GenerationOf(tif::v1::TrustService::Stub& stub, const std::string& agent) {
+  grpc::ClientContext ctx;
+  tif::v1::GetDetectorRequest get;
+  get.set_swarm("crash");
+  get.set_agent(agent);
+  tif::v1::Detector d;
+  return stub.GetDetector(&ctx, get, &d).ok() ? d.generation() : 0;
+}
+
 // 24 cycles of: start the server on the data dir, check every detector whose Fit ever returned
-// OK is back with bit-identical scores, start fits of new and existing agents on 3 threads, and
-// kill -9 the server after a random delay (often while fits are in flight). A detector is lost
-// when its last OK fit is not served after the restart (or is served with other scores).
+// OK is back with bit-identical scores and its generation, start fits of new and existing agents
+// (ids of every allowed shape) on 3 threads, and kill -9 the server after a random delay (often
+// while fits are in flight). A detector is lost when its last OK fit is not served after the
+// restart (or is served with other scores); a generation must never go back.
 TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
   const std::string dir = TempDir("tif_crash");
   const auto& reference = ReferenceScores();
@@ -111,7 +131,10 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
   // agent -> variant of its last acknowledged fit; in-flight fits: agent -> variant attempted.
   std::map<std::string, int> acknowledged;
   std::map<std::string, int> unknown;  // agents whose last fit was cut: outcome not known
+  std::map<std::string, uint64_t> generation;  // of the last acknowledged fit
+  uint64_t highest_generation = 0;             // of any acknowledged fit so far
   int cycles = 0, fits_ok = 0, fits_cut = 0, lost = 0, half_written = 0, checked = 0;
+  int generations_back = 0;
   for (int cycle = 0; cycle < 24; ++cycle) {
     ServerProcess server(dir);
     ASSERT_GT(server.port(), 0) << server.output();
@@ -125,8 +148,14 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
         ADD_FAILURE() << "cycle " << cycle << ": " << agent << " (variant " << variant
                       << ") is not served as acknowledged";
       }
+      if (generation.count(agent) && GenerationOf(*stub, agent) != generation[agent]) {
+        ++generations_back;
+        ADD_FAILURE() << "cycle " << cycle << ": " << agent << " has generation "
+                      << GenerationOf(*stub, agent) << ", acknowledged " << generation[agent];
+      }
     }
-    // Fits on three threads; agents 0..7 so refits of existing agents happen too.
+    // Fits on three threads; eight agents, so refits of existing agents happen too.
+    const uint64_t cycle_floor = highest_generation;
     std::mutex mu;
     std::map<std::string, int> attempted;
     std::atomic<bool> stop{false};
@@ -138,7 +167,7 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
         // No retries: a fit cut by the kill must report failure, not wait for the restart.
         client::TrustClient c(server.address(), "", client::RetryPolicy{1});
         while (!stop.load()) {
-          const std::string agent = absl::StrCat("drone_", local() % 8);
+          const std::string agent = AgentIds()[local() % AgentIds().size()];
           const int variant = static_cast<int>(local() % kVariants);
           {
             std::lock_guard<std::mutex> lock(mu);
@@ -152,10 +181,21 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
             acknowledged[agent] = variant;
             unknown.erase(agent);
             ++fits_ok;
+            // A refit gets a larger generation than the agent's last, and any fit after a
+            // restart one larger than every fit acknowledged before it.
+            if ((generation.count(agent) && d->generation() <= generation[agent]) ||
+                d->generation() <= cycle_floor) {
+              ++generations_back;
+              ADD_FAILURE() << agent << ": generation " << d->generation() << " after "
+                            << (generation.count(agent) ? generation[agent] : cycle_floor);
+            }
+            highest_generation = std::max(highest_generation, d->generation());
+            generation[agent] = d->generation();
           } else {
             ++fits_cut;
             // The outcome of a cut fit is unknown: the old or the new detector may serve.
             acknowledged.erase(agent);
+            generation.erase(agent);
             unknown[agent] = variant;
           }
         }
@@ -195,14 +235,19 @@ TEST(CrashRestartTest, KillNineNeverLosesAnAcknowledgedDetector) {
         for (const auto& [v, ref] : reference) {
           if (scores == ref) acknowledged[agent] = v;
         }
+        generation[agent] = GenerationOf(*check_stub, agent);
+        highest_generation = std::max(highest_generation, generation[agent]);
       }
     }
     unknown.clear();
     check.Kill();
   }
   std::printf("crash-restart: %d kill -9 cycles, %d fits acknowledged, %d cut by the kill, "
-              "%d detector checks after restarts, %d lost, %d half-written files\n",
-              cycles, fits_ok, fits_cut, checked, lost, half_written);
+              "%d detector checks after restarts, %d lost, %d half-written files, %d generations "
+              "gone back (highest %llu)\n",
+              cycles, fits_ok, fits_cut, checked, lost, half_written, generations_back,
+              static_cast<unsigned long long>(highest_generation));
+  EXPECT_EQ(generations_back, 0);
   EXPECT_GE(cycles, 20);
   EXPECT_GE(fits_ok, cycles);
   EXPECT_GT(fits_cut, 0) << "no fit was ever in flight at a kill: the test did not test that";

@@ -1,9 +1,14 @@
 // tif-server as a process: it starts, reports SERVING on the standard health service, persists
 // fits in --data_dir, exits 0 on SIGTERM, and a restart on the same directory serves every
 // detector with bit-identical scores while a corrupt file is reported and skipped.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 
@@ -20,6 +25,8 @@
 #include "sim/mappo_policy.h"
 #include "tests/testing/server_process.h"
 #include "tif/v1/trust_service.grpc.pb.h"
+// Last: httplib.h pulls in <resolv.h>, whose _res macro breaks Eigen headers included after it.
+#include "httplib.h"
 
 namespace tif {
 namespace {
@@ -158,6 +165,92 @@ TEST(ServerProcessTest, APortInUseIsAClearExitOne) {
     ASSERT_TRUE(health->Check(&ctx, {}, &r).ok());
   }
   EXPECT_EQ(first.Terminate(), 0);
+}
+
+// A TCP connection to 127.0.0.1:port that sends `preface` and then nothing; -1 on failure.
+int IdleConnection(int port, const std::string& preface) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return -1;
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0 ||
+      (!preface.empty() && ::send(fd, preface.data(), preface.size(), MSG_NOSIGNAL) < 0)) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+double Percentile99(std::vector<double> ms) {
+  std::sort(ms.begin(), ms.end());
+  return ms[std::min(ms.size() - 1, static_cast<size_t>(0.99 * ms.size()))];
+}
+
+// Idle and slow clients cost the server sockets, not threads: with 1,000 idle HTTP connections
+// (some mid-request) on the REST and metrics ports and 200 half-open gRPC connections, a
+// control client's REST, gRPC and /metrics requests still answer promptly.
+TEST(ServerProcessTest, IdleConnectionsDoNotDelayOtherClients) {
+  ServerProcess server("", {"--shutdown_grace_s=0.5"});
+  ASSERT_GT(server.port(), 0) << server.output();
+  std::vector<int> idle;
+  for (int i = 0; i < 1000; ++i) {
+    // Silent connections, and ones that stopped in the middle of their headers.
+    const int port = i % 4 == 3 ? server.metrics_port() : server.http_port();
+    idle.push_back(IdleConnection(port, i % 2 == 0 ? "" : "POST /v1/detectors HTTP/1.1\r\nHost: x"));
+  }
+  for (int i = 0; i < 200; ++i) {
+    idle.push_back(IdleConnection(server.port(), i % 2 == 0 ? "" : "PRI * HTTP/2.0\r\n\r\nSM"));
+  }
+  const int opened = static_cast<int>(std::count_if(idle.begin(), idle.end(), [](int fd) { return fd >= 0; }));
+  EXPECT_EQ(opened, 1200);
+  httplib::Client rest("127.0.0.1", server.http_port());
+  httplib::Client metrics("127.0.0.1", server.metrics_port());
+  rest.set_connection_timeout(2);
+  metrics.set_connection_timeout(2);
+  auto health = grpc::health::v1::Health::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  // One untimed call each first: connecting is not what is measured.
+  ASSERT_TRUE(rest.Get("/healthz"));
+  ASSERT_TRUE(metrics.Get("/metrics"));
+  {
+    grpc::ClientContext ctx;
+    grpc::health::v1::HealthCheckResponse r;
+    ASSERT_TRUE(health->Check(&ctx, {}, &r).ok());
+  }
+  std::vector<double> rest_ms, grpc_ms, metrics_ms;
+  auto timed = [](auto call, std::vector<double>& out) {
+    const auto started = std::chrono::steady_clock::now();
+    const bool ok = call();
+    out.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count());
+    return ok;
+  };
+  for (int i = 0; i < 200; ++i) {
+    EXPECT_TRUE(timed([&] {
+      auto r = rest.Get("/v1/detectors");
+      return r && r->status == 200;
+    }, rest_ms)) << "REST request " << i;
+    EXPECT_TRUE(timed([&] {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+      grpc::health::v1::HealthCheckResponse r;
+      return health->Check(&ctx, {}, &r).ok();
+    }, grpc_ms)) << "gRPC request " << i;
+    EXPECT_TRUE(timed([&] {
+      auto r = metrics.Get("/metrics");
+      return r && r->status == 200;
+    }, metrics_ms)) << "metrics request " << i;
+  }
+  std::printf("with %d idle connections: p99 REST %.2f ms, gRPC %.2f ms, /metrics %.2f ms\n",
+              opened, Percentile99(rest_ms), Percentile99(grpc_ms), Percentile99(metrics_ms));
+  EXPECT_LT(Percentile99(rest_ms), 50);
+  EXPECT_LT(Percentile99(grpc_ms), 50);
+  EXPECT_LT(Percentile99(metrics_ms), 50);
+  for (int fd : idle) {
+    if (fd >= 0) ::close(fd);
+  }
+  EXPECT_EQ(server.Terminate(), 0);
 }
 
 // The evaluation gives the same numbers whether the service runs in the client's process or as

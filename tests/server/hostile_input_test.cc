@@ -1,6 +1,13 @@
 // Malformed and hostile requests, table-driven, over gRPC and REST against one in-process server
 // with tight limits: every request gets its documented status, the server stays up, and a
 // control request gives byte for byte the answer it gave before the first hostile one.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <functional>
 #include <limits>
 #include <string>
@@ -101,6 +108,7 @@ class HostileInputTest : public ::testing::Test {
     rest_ = new RestServer(core_, service_, rest_options);
     auto rest_port = rest_->Start("127.0.0.1", 0);
     ASSERT_TRUE(rest_port.ok());
+    rest_port_ = *rest_port;
     rest_->set_serving(true);
     http_ = new httplib::Client("127.0.0.1", *rest_port);
     // Two fitted agents: drone_0 for the control request (Score never changes state), drone_1
@@ -170,6 +178,7 @@ class HostileInputTest : public ::testing::Test {
   static std::shared_ptr<grpc::Channel>* channel_;
   static tif::v1::TrustService::Stub* stub_;
   static RestServer* rest_;
+  static int rest_port_;
   static httplib::Client* http_;
   static std::string* control_;
 };
@@ -181,6 +190,7 @@ grpc::Server* HostileInputTest::server_;
 std::shared_ptr<grpc::Channel>* HostileInputTest::channel_;
 tif::v1::TrustService::Stub* HostileInputTest::stub_;
 RestServer* HostileInputTest::rest_;
+int HostileInputTest::rest_port_ = 0;
 httplib::Client* HostileInputTest::http_;
 std::string* HostileInputTest::control_;
 
@@ -501,6 +511,97 @@ TEST_F(HostileInputTest, RestRequestsGetTheirDocumentedStatuses) {
 
 // One client may hold at most max_streams_per_client open streams; closing one frees a place,
 // and other clients (another token) are not affected.
+// Sends `bytes` on a fresh connection to the REST port (half-closing when `half_close`) and
+// returns everything answered until the server closes or `wait` passes, with the time the first
+// byte of the answer took (`wait` when none came).
+struct Exchange {
+  std::string answer;
+  double first_byte_s;  // `wait` when nothing came
+  double closed_s;      // when the server closed the connection; `wait` when it did not
+};
+Exchange RawExchange(int port, const std::string& bytes, bool half_close,
+                     std::chrono::milliseconds wait) {
+  const auto started = std::chrono::steady_clock::now();
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string answer;
+  double first_byte_s = std::chrono::duration<double>(wait).count();
+  double closed_s = first_byte_s;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+      ::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(bytes.size())) {
+    if (half_close) ::shutdown(fd, SHUT_WR);
+    char buffer[4096];
+    while (true) {
+      const auto left = wait - (std::chrono::steady_clock::now() - started);
+      if (left <= std::chrono::milliseconds(0)) break;
+      pollfd p{fd, POLLIN, 0};
+      if (::poll(&p, 1, static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(left).count())) <= 0) break;
+      const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
+      if (n <= 0) {
+        closed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+        break;
+      }
+      if (answer.empty()) {
+        first_byte_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      }
+      answer.append(buffer, static_cast<size_t>(n));
+    }
+  }
+  ::close(fd);
+  return {answer, first_byte_s, closed_s};
+}
+
+int CountOf(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST_F(HostileInputTest, HttpFramingIsStrictAndPipelinedRequestsAreAllAnswered) {
+  const std::string get = "GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n";
+  // Three requests in one write: three answers, in order.
+  auto pipelined = RawExchange(rest_port_, get + get + get, false, std::chrono::milliseconds(1500));
+  EXPECT_EQ(CountOf(pipelined.answer, "HTTP/1.1 200"), 3) << pipelined.answer;
+  const std::string post = "POST /v1/swarms/alpha/agents/drone_0:score HTTP/1.1\r\nHost: t\r\n";
+  // RFC 7230 3.3.3: conflicting lengths, or a length with chunked coding, are refused.
+  auto twice = RawExchange(
+      rest_port_, post + "Content-Length: 2\r\nContent-Length: 3\r\n\r\n{}", false,
+      std::chrono::seconds(3));
+  EXPECT_EQ(twice.answer.rfind("HTTP/1.1 400", 0), 0u) << twice.answer;
+  EXPECT_LT(twice.first_byte_s, 1.0);
+  auto both = RawExchange(
+      rest_port_,
+      post + "Content-Length: 2\r\nTransfer-Encoding: chunked\r\n\r\n2\r\n{}\r\n0\r\n\r\n", false,
+      std::chrono::seconds(3));
+  EXPECT_EQ(both.answer.rfind("HTTP/1.1 400", 0), 0u) << both.answer;
+  // A negative length is refused at once, not after the read timeout.
+  auto negative = RawExchange(rest_port_, post + "Content-Length: -1\r\n\r\n", false, std::chrono::seconds(3));
+  EXPECT_EQ(negative.answer.rfind("HTTP/1.1 400", 0), 0u) << negative.answer;
+  EXPECT_LT(negative.first_byte_s, 1.0);
+  // A body past the limit is refused from its Content-Length (and read off, so a client that
+  // sends it all still gets the answer); an absurd one within the limit fails parsing quickly.
+  const std::string large_body(2 * kMaxReceiveBytes, '1');
+  auto large = RawExchange(
+      rest_port_, post + "Content-Length: " + std::to_string(large_body.size()) + "\r\n\r\n" +
+                      large_body, false, std::chrono::seconds(3));
+  EXPECT_EQ(large.answer.rfind("HTTP/1.1 413", 0), 0u) << large.answer.substr(0, 200);
+  EXPECT_LT(large.first_byte_s, 1.0);
+  const std::string absurd_body(kMaxReceiveBytes - 1024, '[');
+  auto absurd = RawExchange(
+      rest_port_, post + "Content-Length: " + std::to_string(absurd_body.size()) + "\r\n\r\n" +
+                      absurd_body, false, std::chrono::seconds(3));
+  EXPECT_EQ(absurd.answer.rfind("HTTP/1.1 400", 0), 0u) << absurd.answer.substr(0, 200);
+  EXPECT_LT(absurd.first_byte_s, 1.0);
+  // A body shorter than announced, from a client that closed its side: no request, no wait.
+  auto short_body = RawExchange(rest_port_, post + "Content-Length: 100\r\n\r\n{}",
+                                           true, std::chrono::seconds(3));
+  EXPECT_LT(short_body.closed_s, 1.0) << short_body.answer;
+  EXPECT_EQ(Control(), *control_);
+}
+
 // A server whose stream quota is 2 per client, with an optional auth policy.
 struct QuotaServer {
   explicit QuotaServer(const AuthPolicy* policy) {
