@@ -25,6 +25,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
+#include "client/channel_security.h"
 #include "client/trust_client.h"
 #include "common/child_process.h"
 #include "grpcpp/grpcpp.h"
@@ -42,6 +43,10 @@ ABSL_FLAG(double, duration_s, 60, "measured seconds (after the warm-up)");
 ABSL_FLAG(double, warmup_s, 10, "seconds of load before measuring");
 ABSL_FLAG(double, max_rss_growth, -1, "fail when memory grows more than this share (-1: off)");
 ABSL_FLAG(std::string, policy, "models/policy_3drones.tifp", "policy that flies the recordings");
+ABSL_FLAG(std::string, token_file, "", "file whose first line is the bearer token (or TIF_TOKEN)");
+ABSL_FLAG(std::string, tls_ca, "", "PEM CA that verifies --server: TLS");
+ABSL_FLAG(std::string, tls_cert, "", "PEM client certificate for mutual TLS (with --tls_key)");
+ABSL_FLAG(std::string, tls_key, "", "PEM key of --tls_cert");
 
 namespace tif {
 namespace {
@@ -94,7 +99,12 @@ struct Workload {
   sim::SwarmBaseline baseline;  // for Fit
   sim::SwarmBaseline flights;   // replayed
   int agents = 4;
+  std::string token;            // bearer token, empty for none
 };
+
+void Authorize(grpc::ClientContext& context, const Workload& w) {
+  if (!w.token.empty()) context.AddMetadata("authorization", "Bearer " + w.token);
+}
 
 struct Run {
   std::atomic<bool> measuring{false};
@@ -112,6 +122,7 @@ class StreamDriver final
   StreamDriver(tif::v1::TrustService::Stub* stub, const Workload* w, Run* run, int client)
       : w_(w), run_(run), swarm_(absl::StrCat("load-", client)) {
     context_.AddMetadata(client::kSwarmRoutingHeader, swarm_);
+    Authorize(context_, *w_);
     stub->async()->StreamFilter(&context_, this);
     Next();
     StartCall();
@@ -218,6 +229,7 @@ class UnaryDriver {
     }
     auto* call = new Call;
     call->context.AddMetadata(client::kSwarmRoutingHeader, swarm_);
+    Authorize(call->context, *w_);
     call->request.set_swarm(swarm_);
     call->request.set_agent("probe");
     const auto& episode = w_->flights[n_ % 3][0];
@@ -281,6 +293,15 @@ int Main() {
   }
   Workload w;
   w.agents = absl::GetFlag(FLAGS_agents_per_client);
+  auto token = client::ResolveToken(absl::GetFlag(FLAGS_token_file), "");
+  auto credentials = client::ChannelCredentialsFor(
+      {absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert), absl::GetFlag(FLAGS_tls_key)});
+  if (!token.ok() || !credentials.ok()) {
+    std::fprintf(stderr, "load_tool: %s\n",
+                 (!token.ok() ? token.status() : credentials.status()).ToString().c_str());
+    return 1;
+  }
+  w.token = *token;
   w.baseline = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 6, 61000);
   w.flights = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 4, 62000);
   const int clients = absl::GetFlag(FLAGS_clients);
@@ -288,7 +309,7 @@ int Main() {
               address.c_str());
   std::fflush(stdout);
   {
-    client::TrustClient fitter(address);
+    client::TrustClient fitter(address, w.token, client::RetryPolicy{}, *credentials);
     for (int c = 0; c < clients; ++c) {
       for (int a = 0; a <= w.agents; ++a) {
         const std::string agent = a < w.agents ? absl::StrCat("drone_", a) : "probe";
@@ -308,7 +329,7 @@ int Main() {
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
   for (int c = 0; c < clients; ++c) {
     stubs.push_back(tif::v1::TrustService::NewStub(
-        grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args)));
+        grpc::CreateCustomChannel(address, *credentials, args)));
   }
   std::vector<std::unique_ptr<StreamDriver>> streams;
   std::vector<std::unique_ptr<UnaryDriver>> unaries;

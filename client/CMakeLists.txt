@@ -1,3 +1,9 @@
+# Channel credentials and token resolution for every shipped gRPC client (tif-health too).
+add_library(tif_channel_security channel_security.cc)
+target_include_directories(tif_channel_security PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(tif_channel_security PUBLIC gRPC::grpc++ absl::statusor PRIVATE tif_common
+  absl::strings)
+
 add_library(tif_client
   baseline_filters.cc
   detection_metrics.cc
@@ -10,7 +16,7 @@ add_library(tif_client
   run.cc
   trust_client.cc
 )
-target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server
+target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server tif_channel_security
   prometheus-cpp::core prometheus-cpp::pull prometheus-cpp::push)
 target_link_libraries(tif_client PRIVATE tif_common absl::str_format nlohmann_json::nlohmann_json)
 

@@ -22,6 +22,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "client/channel_security.h"
 #include "client/evaluation.h"
 #include "client/grid.h"
 #include "client/metrics_export.h"
@@ -31,7 +32,12 @@
 #include "common/file_io.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
-ABSL_FLAG(std::string, token, "", "bearer token for the service");
+ABSL_FLAG(std::string, token, "",
+          "bearer token for the service (visible in process lists: prefer --token_file or TIF_TOKEN)");
+ABSL_FLAG(std::string, token_file, "", "file whose first line is the bearer token");
+ABSL_FLAG(std::string, tls_ca, "", "PEM CA that verifies the server: TLS to --server");
+ABSL_FLAG(std::string, tls_cert, "", "PEM client certificate for mutual TLS (with --tls_key)");
+ABSL_FLAG(std::string, tls_key, "", "PEM key of --tls_cert");
 ABSL_FLAG(std::string, metrics_address, "127.0.0.1:9465",
           "expose per-scenario metrics here while running (empty: off)");
 ABSL_FLAG(std::string, pushgateway, "", "push each scenario's metrics to this host:port");
@@ -154,7 +160,15 @@ int Main() {
     address = embedded->address();
     std::printf("tif-client: embedded trust service on %s\n", address.c_str());
   }
-  TrustClient client(address, absl::GetFlag(FLAGS_token));
+  auto token = ResolveToken(absl::GetFlag(FLAGS_token_file), absl::GetFlag(FLAGS_token));
+  if (!token.ok()) return Fail(token.status());
+  // The embedded server speaks plaintext on loopback; TLS is for --server.
+  ChannelSecurity security{absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert),
+                           absl::GetFlag(FLAGS_tls_key)};
+  if (embedded != nullptr) security = {};
+  auto credentials = ChannelCredentialsFor(security);
+  if (!credentials.ok()) return Fail(credentials.status());
+  TrustClient client(address, *token, RetryPolicy{}, *credentials);
   Evaluator evaluator(config, &*policy, &client, options);
   std::printf("tif-client: recording %d clean baseline episodes...\n", options.baseline_episodes);
   std::fflush(stdout);

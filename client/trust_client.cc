@@ -32,18 +32,21 @@ tif::v1::DetectorSpec SwarmDetectorSpec(double dt) {
 namespace {
 
 // Reconnect quickly after a restart: gRPC's default reconnect backoff grows to two minutes.
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address) {
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
+                                           std::shared_ptr<grpc::ChannelCredentials> credentials) {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  return grpc::CreateCustomChannel(
+      address, credentials != nullptr ? credentials : grpc::InsecureChannelCredentials(), args);
 }
 
 }  // namespace
 
-TrustClient::TrustClient(const std::string& address, std::string token, RetryPolicy retry)
-    : channel_(MakeChannel(address)),
+TrustClient::TrustClient(const std::string& address, std::string token, RetryPolicy retry,
+                         std::shared_ptr<grpc::ChannelCredentials> credentials)
+    : channel_(MakeChannel(address, std::move(credentials))),
       stub_(tif::v1::TrustService::NewStub(channel_)),
       token_(std::move(token)),
       retry_(retry) {}

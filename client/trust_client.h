@@ -46,8 +46,10 @@ struct RetryPolicy {
 
 class TrustClient {
  public:
-  // `token` is sent as a bearer token when non-empty.
-  TrustClient(const std::string& address, std::string token = "", RetryPolicy retry = {});
+  // `token` is sent as a bearer token when non-empty; `credentials` null means plaintext
+  // (client/channel_security.h makes TLS and mutual-TLS ones).
+  TrustClient(const std::string& address, std::string token = "", RetryPolicy retry = {},
+              std::shared_ptr<grpc::ChannelCredentials> credentials = nullptr);
 
   // Runs `call` until it returns anything but UNAVAILABLE or the attempts run out, sleeping
   // with backoff in between; `what` names the call in the retry messages on stderr.

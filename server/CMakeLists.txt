@@ -24,4 +24,5 @@ target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl
   absl::flags_parse absl::flags_usage absl::synchronization absl::time)
 
 add_executable(tif-health health_main.cc)
-target_link_libraries(tif-health PRIVATE tif_health_proto absl::flags absl::flags_parse)
+target_link_libraries(tif-health PRIVATE tif_health_proto tif_channel_security absl::flags
+  absl::flags_parse)

@@ -32,7 +32,7 @@ spec:
           command: ["/usr/local/bin/tif-client"]
           args: ["--flagfile=/usr/share/tif/configs/full.flags",
                  "--policy=/usr/share/tif/policy_3drones.tifp",
-                 "--server=tif:50051", "--token=$(TIF_TOKEN)",
+                 "--server=tif:50051",
                  "--shard=$(JOB_COMPLETION_INDEX)/8",
                  "--out=/results/shard-$(JOB_COMPLETION_INDEX)",
                  "--pushgateway=pushgateway:9091", "--metrics_address="]
@@ -41,6 +41,7 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: metadata.annotations['batch.kubernetes.io/job-completion-index']
+            # tif-client reads its bearer token from TIF_TOKEN: never on the command line.
             - name: TIF_TOKEN
               valueFrom:
                 secretKeyRef: {name: tif-client-token, key: token}
