@@ -81,10 +81,12 @@ def service():
                 f" / ignoring(grpc_code) group_left() "
                 f"sum(rate(grpc_server_handled_total{{{m}}}[{rate}]))", "{{grpc_code}}")],
               12, 0, description="Share of finished calls that ended with each non-OK code."),
-        panel(3, "Latency percentiles (unary and streaming calls)", "s",
+        panel(3, "Unary call latency percentiles", "s",
               [(f"histogram_quantile({q}, sum by (le) "
-                f"(rate(grpc_server_handling_seconds_bucket{{{m}}}[{rate}])))", f"p{int(q * 100)}")
-               for q in (0.5, 0.9, 0.99)], 0, 8),
+                f"(rate(grpc_server_handling_seconds_bucket{{{m}, grpc_type=\"unary\"}}[{rate}])))",
+                f"p{int(q * 100)}")
+               for q in (0.5, 0.9, 0.99)], 0, 8,
+              description="Unary calls only: a stream's handling time is its whole lifetime."),
         panel(4, "Per-frame scoring latency", "s",
               [(f"histogram_quantile({q}, sum by (le) (rate(tif_score_latency_seconds_bucket[{rate}])))",
                 f"p{int(q * 100)}") for q in (0.5, 0.99)], 12, 8,
@@ -100,6 +102,12 @@ def service():
         panel(8, "Calls started per second", "reqps",
               [(f"sum by (grpc_type) (rate(grpc_server_started_total{{{m}}}[{rate}]))",
                 "{{grpc_type}}")], 0, 24),
+        panel(9, "REST requests per second by route and status", "reqps",
+              [(f"sum by (route, code) (rate(tif_http_requests_total[{rate}]))",
+                "{{route}} {{code}}")], 12, 24),
+        panel(10, "REST latency p99 by route", "s",
+              [(f"histogram_quantile(0.99, sum by (le, route) "
+                f"(rate(tif_http_request_duration_seconds_bucket[{rate}])))", "{{route}}")], 0, 32),
     ]
     return dashboard("tif-service", "TIF trust service: health",
                      "Traffic, errors and latency of the trust service's gRPC API.", panels,

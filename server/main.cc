@@ -183,6 +183,9 @@ int main(int argc, char** argv) {
   rest_options.tls_cert_file = tls.cert_file;
   rest_options.tls_key_file = tls.key_file;
   rest_options.tls_client_ca_file = tls.client_ca_file;
+  rest_options.on_answer = [&metrics](const std::string& route, int status, double seconds) {
+    metrics.HttpHandled(route, status, seconds);
+  };
   RestServer rest(&core, &service, rest_options);
   if (absl::GetFlag(FLAGS_http_port) >= 0) {
     auto http_port = rest.Start(absl::GetFlag(FLAGS_host), absl::GetFlag(FLAGS_http_port));

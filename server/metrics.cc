@@ -89,6 +89,14 @@ ServiceMetrics::ServiceMetrics(std::shared_ptr<prometheus::Registry> registry, i
                     .Name("grpc_server_handling_seconds")
                     .Help("Time from the start of an RPC to its status, seconds.")
                     .Register(*registry_)),
+      http_requests_(prometheus::BuildCounter()
+                         .Name("tif_http_requests_total")
+                         .Help("REST requests answered, by route template and HTTP status.")
+                         .Register(*registry_)),
+      http_duration_(prometheus::BuildHistogram()
+                         .Name("tif_http_request_duration_seconds")
+                         .Help("Time from a REST request's arrival to its answer, seconds.")
+                         .Register(*registry_)),
       scored_(prometheus::BuildCounter()
                   .Name("tif_messages_scored_total")
                   .Help("Received messages scored, by swarm and trust decision.")
@@ -130,6 +138,11 @@ void ServiceMetrics::RpcStarted(const std::string& type, const std::string& serv
                                 const std::string& method) {
   started_.Add({{"grpc_type", type}, {"grpc_service", service}, {"grpc_method", method}})
       .Increment();
+}
+
+void ServiceMetrics::HttpHandled(const std::string& route, int status, double seconds) {
+  http_requests_.Add({{"route", route}, {"code", std::to_string(status)}}).Increment();
+  http_duration_.Add({{"route", route}}, LatencyBuckets()).Observe(seconds);
 }
 
 void ServiceMetrics::RpcHandled(const std::string& type, const std::string& service,

@@ -35,6 +35,9 @@ class ServiceMetrics final : public CoreObserver {
   void RpcStarted(const std::string& type, const std::string& service, const std::string& method);
   void RpcHandled(const std::string& type, const std::string& service, const std::string& method,
                   int code, double seconds);
+  // One REST request answered: `route` is its template ("POST /v1/swarms/{swarm}/agents/
+  // {agent}:score", or "unmatched"), `status` the HTTP status.
+  void HttpHandled(const std::string& route, int status, double seconds);
 
   // CoreObserver
   void OnVerdicts(const std::string& swarm, int trusted, int untrusted, int recovered,
@@ -54,6 +57,8 @@ class ServiceMetrics final : public CoreObserver {
   prometheus::Family<prometheus::Counter>& started_;
   prometheus::Family<prometheus::Counter>& handled_;
   prometheus::Family<prometheus::Histogram>& handling_;
+  prometheus::Family<prometheus::Counter>& http_requests_;
+  prometheus::Family<prometheus::Histogram>& http_duration_;
   prometheus::Family<prometheus::Counter>& scored_;
   prometheus::Family<prometheus::Counter>& recoveries_;
   prometheus::Family<prometheus::Counter>& auth_failures_;

@@ -1,5 +1,6 @@
 #include "server/rest_service.h"
 
+#include <chrono>
 #include <regex>
 #include <utility>
 
@@ -116,6 +117,7 @@ absl::Status BindTarget(Request& r, const std::string& swarm, const std::string&
 
 // One route: a method and a path pattern whose groups are the path's parameters.
 struct RestServer::RouteEntry {
+  std::string name;  // "POST /v1/swarms/{swarm}/agents/{agent}:score": the metrics label
   std::string method;
   std::regex pattern;
   std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)> handle;
@@ -140,27 +142,45 @@ RestServer::RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions opti
 
 RestServer::~RestServer() { Stop(); }
 
-void RestServer::Dispatch(const HttpRequest& req, HttpResponder& respond) const {
+void RestServer::Dispatch(const HttpRequest& req, HttpResponder& answer) const {
+  const RouteEntry* route = nullptr;
+  std::smatch match;
+  if (req.path.size() <= 8192) {
+    for (const auto& r : routes_) {
+      if (r.method == req.method && std::regex_match(req.path, match, r.pattern)) {
+        route = &r;
+        break;
+      }
+    }
+  }
+  HttpResponder respond = answer;
+  if (options_.on_answer) {
+    respond = [answer, on_answer = options_.on_answer,
+               name = route != nullptr ? route->name : std::string("unmatched"),
+               started = std::chrono::steady_clock::now()](HttpResponse res) {
+      on_answer(name, res.status,
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+      answer(std::move(res));
+    };
+  }
   // Longer than any valid route (ids are at most 128 characters).
   if (req.path.size() > 8192) {
     HttpResponse res = Reply(absl::InvalidArgumentError("the request path is too long"), nullptr);
     res.status = 414;
     return respond(std::move(res));
   }
-  std::smatch match;
-  for (const auto& route : routes_) {
-    if (route.method == req.method && std::regex_match(req.path, match, route.pattern)) {
-      return route.handle(req, match, respond);
-    }
-  }
+  if (route != nullptr) return route->handle(req, match, respond);
   respond(Reply(absl::NotFoundError(absl::StrCat("no route for ", req.method, " ", req.path)),
                 nullptr));
 }
 
 void RestServer::AddRoutes() {
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
-  auto add = [this](std::string method, const std::string& pattern, auto handle) {
-    routes_.push_back({std::move(method), std::regex(pattern), std::move(handle)});
+  const std::string agent_name = "/v1/swarms/{swarm}/agents/{agent}";
+  auto add = [this](std::string method, const std::string& pattern, auto handle,
+                    const std::string& name) {
+    routes_.push_back(
+        {method + " " + name, std::move(method), std::regex(pattern), std::move(handle)});
   };
   add("POST", agent_path + ":fit",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
@@ -189,7 +209,7 @@ void RestServer::AddRoutes() {
               respond(Reply(fits_->FitAndCommit(session)));
             });
         if (!queued.ok()) respond(Reply(queued, nullptr));
-      });
+      }, agent_name + ":fit");
   add("POST", agent_path + ":score",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -198,7 +218,7 @@ void RestServer::AddRoutes() {
         if (s.ok()) s = BindTarget(r, m[1], m[2]);
         if (!s.ok()) return respond(Reply(s, nullptr));
         respond(Reply(core_->Score(r)));
-      });
+      }, agent_name + ":score");
   add("POST", agent_path + ":filter",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -207,7 +227,7 @@ void RestServer::AddRoutes() {
         if (s.ok()) s = BindTarget(r, m[1], m[2]);
         if (!s.ok()) return respond(Reply(s, nullptr));
         respond(Reply(core_->Filter(r)));
-      });
+      }, agent_name + ":filter");
   add("POST", agent_path + ":reset",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -216,7 +236,7 @@ void RestServer::AddRoutes() {
         if (s.ok()) s = BindTarget(r, m[1], m[2]);
         if (s.ok()) s = core_->ResetAgent(r);
         respond(Reply(s, nullptr));
-      });
+      }, agent_name + ":reset");
   add("GET", agent_path,
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -224,7 +244,7 @@ void RestServer::AddRoutes() {
         r.set_swarm(m[1]);
         r.set_agent(m[2]);
         respond(Reply(core_->GetDetector(r)));
-      });
+      }, agent_name);
   add("DELETE", agent_path,
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -232,14 +252,14 @@ void RestServer::AddRoutes() {
         r.set_swarm(m[1]);
         r.set_agent(m[2]);
         respond(Reply(fits_->DeleteAndCommit(r), nullptr));
-      });
+      }, agent_name);
   add("GET", R"(/v1/swarms/([^/:]+)/agents)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
         tif::v1::ListDetectorsRequest r;
         r.set_swarm(m[1]);
         respond(Reply(core_->ListDetectors(r)));
-      });
+      }, "/v1/swarms/{swarm}/agents");
   add("GET", "/v1/detectors",
       [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
         tif::v1::ListDetectorsRequest r;
@@ -247,7 +267,7 @@ void RestServer::AddRoutes() {
         if (req.QueryParam("swarm", swarm)) r.set_swarm(swarm);
         if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
         respond(Reply(core_->ListDetectors(r)));
-      });
+      }, "/v1/detectors");
   add("POST", R"(/v1/swarms/([^/:]+):streamStep)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
@@ -259,14 +279,14 @@ void RestServer::AddRoutes() {
         if (!s.ok()) return respond(Reply(s, nullptr));
         r.set_swarm(m[1]);
         respond(Reply(core_->StreamStep(r)));
-      });
+      }, "/v1/swarms/{swarm}:streamStep");
   add("GET", "/healthz", [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
     const bool serving = serving_.load();
     HttpResponse res;
     res.status = serving ? 200 : 503;
     res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
     respond(std::move(res));
-  });
+  }, "/healthz");
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {

@@ -17,6 +17,7 @@
 #define TIF_SERVER_REST_SERVICE_H_
 
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -31,6 +32,9 @@ namespace tif::server {
 struct RestOptions {
   size_t max_body_bytes = 64u << 20;
   double timeout_seconds = 10;  // reading a request, writing an answer, an idle connection
+  // Told about every answer (for metrics): the route template ("unmatched" when none), the HTTP
+  // status and the seconds from arrival to answer. Called from the thread that answers.
+  std::function<void(const std::string& route, int status, double seconds)> on_answer;
   // HTTPS when set (the same files as gRPC's TLS); a client CA requires client certificates.
   std::string tls_cert_file;
   std::string tls_key_file;

@@ -152,14 +152,22 @@ def main():
         with open(tokens, "w") as f:
             f.write(f"* {TOKEN}\n")
         grpc_port = free_port()
+        http_port = free_port()
         procs.start("tif-server", [os.path.join(bin_dir, "tif-server"), "--host=127.0.0.1",
-                                   f"--grpc_port={grpc_port}", "--http_port=-1",
+                                   f"--grpc_port={grpc_port}", f"--http_port={http_port}",
                                    f"--metrics_port={ports['server_metrics']}",
                                    f"--auth_token_file={tokens}"])
         wait_for("Pushgateway", lambda: urllib.request.urlopen(f"http://{pushgateway}/-/ready").status == 200)
         wait_for("Prometheus", lambda: urllib.request.urlopen(f"http://{prometheus}/-/ready").status == 200)
         wait_for("tif-server", lambda: "serving" in procs.log("tif-server"))
 
+        # REST traffic for the REST panels.
+        for path in ("/healthz", "/v1/detectors"):
+            request = urllib.request.Request(f"http://127.0.0.1:{http_port}{path}",
+                                             headers={"Authorization": f"Bearer {TOKEN}"})
+            with urllib.request.urlopen(request, timeout=10) as answer:
+                if answer.status != 200:
+                    problems.append(f"REST {path} answered {answer.status}")
         # A call with a wrong token, so the rejected-credentials panel and the error ratio have
         # something to show.
         sys.path.insert(0, stubs)

@@ -374,7 +374,11 @@ class RestTest : public TrustServiceTest {
  protected:
   void SetUp() override {
     TrustServiceTest::SetUp();
-    rest_ = std::make_unique<RestServer>(core_.get(), service_.get());
+    RestOptions options;
+    options.on_answer = [this](const std::string& route, int status, double seconds) {
+      metrics_->HttpHandled(route, status, seconds);
+    };
+    rest_ = std::make_unique<RestServer>(core_.get(), service_.get(), options);
     auto port = rest_->Start("127.0.0.1", 0);
     ASSERT_TRUE(port.ok()) << port.status();
     rest_->set_serving(true);
@@ -480,6 +484,10 @@ TEST_F(RestTest, MetricsAreExposedAndPassPromtool) {
   }
   tif::v1::ScoreResponse out;
   EXPECT_FALSE(Score("nobody", ToProto(Data().test[0][0][0]), &out).ok());
+  // REST traffic is counted by route template and status.
+  ASSERT_TRUE(http_->Get("/healthz"));
+  ASSERT_TRUE(http_->Get("/v1/swarms/alpha/agents/nobody"));
+  ASSERT_TRUE(http_->Get("/v2/nothing"));
   httplib::Client scrape("127.0.0.1", exposer.GetListeningPorts().front());
   auto res = scrape.Get("/metrics");
   ASSERT_TRUE(res);
@@ -492,6 +500,11 @@ TEST_F(RestTest, MetricsAreExposedAndPassPromtool) {
   EXPECT_THAT(text, HasSubstr("tif_fitted_detectors 1"));
   EXPECT_THAT(text, HasSubstr("tif_fit_duration_seconds_count 1"));
   EXPECT_THAT(text, HasSubstr("tif_build_info"));
+  EXPECT_THAT(text, HasSubstr(R"(tif_http_requests_total{code="200",route="GET /healthz"} 1)"));
+  EXPECT_THAT(text, HasSubstr(
+      R"(tif_http_requests_total{code="404",route="GET /v1/swarms/{swarm}/agents/{agent}"} 1)"));
+  EXPECT_THAT(text, HasSubstr(R"(tif_http_requests_total{code="404",route="unmatched"} 1)"));
+  EXPECT_THAT(text, HasSubstr("tif_http_request_duration_seconds_bucket"));
   const std::string path = ::testing::TempDir() + "/tif_metrics.txt";
   ASSERT_TRUE(WriteFileAtomically(path, text).ok());
   const std::string command = "/usr/bin/promtool check metrics < " + path + " 2>&1";
