@@ -1,10 +1,10 @@
 #include "models/lof.h"
 
 #include <algorithm>
-#include <thread>
 
 #include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
+#include "common/parallel.h"
 #include "models/percentile.h"
 
 namespace tif {
@@ -27,17 +27,6 @@ absl::Status ValidateFitInput(const Eigen::MatrixXd& x, const LofOptions& o) {
   if (x.cols() < 1) return absl::InvalidArgumentError("baseline vectors have no features");
   if (!x.allFinite()) return absl::InvalidArgumentError("baseline holds NaN or Inf values");
   return absl::OkStatus();
-}
-
-template <typename Fn>
-void ParallelRange(int n, int threads, const Fn& fn) {
-  const int workers = std::max(1, std::min(threads, n / 256 + 1));
-  std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) {
-    pool.emplace_back([&, w] { fn(n * w / workers, n * (w + 1) / workers); });
-  }
-  fn(0, n / workers);
-  for (auto& t : pool) t.join();
 }
 
 }  // namespace
@@ -70,7 +59,8 @@ absl::Status Lof::ComputeTrainingStatistics(const Eigen::MatrixXd& points,
   // Neighbours of every training point among the others (k of them, row-major n x k).
   std::vector<int> neighbors(static_cast<size_t>(n) * k);
   std::vector<double> distances(static_cast<size_t>(n) * k);
-  ParallelRange(n, options.threads, [&](int begin, int end) {
+  // A thread per 256 points at most: below that, starting one costs more than it saves.
+  ParallelRanges(n, std::max(1, std::min(options.threads, n / 256 + 1)), [&](int begin, int end) {
     std::vector<Neighbor> found;
     for (int i = begin; i < end; ++i) {
       tree_.Query(points.col(i).data(), k + 1, &found);

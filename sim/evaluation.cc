@@ -2,9 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <thread>
 
 #include "absl/strings/str_format.h"
+#include "common/parallel.h"
 
 namespace tif::sim {
 namespace {
@@ -57,10 +57,7 @@ absl::StatusOr<std::vector<EpisodeMetrics>> RunEpisodes(const SwarmConfig& confi
       results[e] = acc.Finish();
     }
   };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < workers; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
+  RunOnThreads(workers, work);
   for (const auto& s : statuses) {
     if (!s.ok()) return s;
   }

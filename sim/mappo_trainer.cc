@@ -4,9 +4,9 @@
 #include <cmath>
 #include <numbers>
 #include <random>
-#include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "common/parallel.h"
 #include "sim/episode_metrics.h"
 
 namespace tif::sim {
@@ -21,23 +21,6 @@ uint64_t SplitMix64(uint64_t x) {
 
 uint64_t EpisodeSeed(uint64_t run_seed, int64_t episode) {
   return SplitMix64(SplitMix64(run_seed) ^ static_cast<uint64_t>(episode));
-}
-
-// Runs fn(i) for i in [0, n) on up to `threads` threads, i assigned round-robin.
-template <typename Fn>
-void ParallelFor(int n, int threads, const Fn& fn) {
-  const int workers = std::max(1, std::min(n, threads));
-  if (workers == 1) {
-    for (int i = 0; i < n; ++i) fn(i);
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (int w = 0; w < workers; ++w) {
-    pool.emplace_back([&, w] {
-      for (int i = w; i < n; i += workers) fn(i);
-    });
-  }
-  for (auto& t : pool) t.join();
 }
 
 constexpr double kHalfLog2Pi = 0.91893853320467274178;  // 0.5 * log(2 pi)
