@@ -245,15 +245,18 @@ absl::StatusOr<tif::v1::Detector> TrustGrpcService::FitAndCommit(
 }
 
 absl::Status TrustGrpcService::RunOnFitPool(const std::string& client,
-                                            std::function<void()> work) {
+                                            std::function<std::function<void()>()> work) {
   if (!streams_.Acquire(client)) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "this client already has ", streams_.max_per_client(),
         " open fits and streams (the server's limit); close one first"));
   }
   const bool queued = fit_pool_->Submit([this, client, work = std::move(work)] {
-    work();
+    const std::function<void()> answer = work();
+    // The quota is released before the caller hears the answer: once it has, the service may
+    // be gone (a test that stops the server, a shutdown).
     streams_.Release(client);
+    answer();
   });
   if (!queued) {
     streams_.Release(client);

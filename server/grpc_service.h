@@ -92,9 +92,11 @@ class TrustGrpcService final : public tif::v1::TrustService::CallbackService {
   absl::StatusOr<tif::v1::Detector> FitAndCommit(FitSession& session,
                                                  const std::function<bool()>& abandoned = {});
   // Runs `work` (a REST fit) on the fit pool: the same threads, queue limit and per-client
-  // quota as a gRPC Fit, the quota held while it runs. RESOURCE_EXHAUSTED, and `work` is not
-  // run, when the queue is full or `client` already has its quota of open fits and streams.
-  absl::Status RunOnFitPool(const std::string& client, std::function<void()> work);
+  // quota as a gRPC Fit, the quota held while it runs. `work` returns what answers the caller,
+  // which runs after the quota is released (and must not touch the service). RESOURCE_EXHAUSTED,
+  // and `work` is not run, when the queue is full or `client` already has its quota.
+  absl::Status RunOnFitPool(const std::string& client,
+                            std::function<std::function<void()>()> work);
   // The quota key of an HTTP caller (see StreamQuota): its authenticated token, else its
   // address, the same key a gRPC call from there gets.
   std::string ClientOf(absl::string_view authorization, const std::string& address) const;

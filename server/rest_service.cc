@@ -191,9 +191,12 @@ void RestServer::AddRoutes() {
         auto body = std::make_shared<std::string>(req.body);
         const absl::Status queued = fits_->RunOnFitPool(
             fits_->ClientOf(req.Header("Authorization"), req.remote_address),
-            [this, body, swarm, agent, respond] {
+            [this, body, swarm, agent, respond]() -> std::function<void()> {
+              auto answer = [respond](HttpResponse res) {
+                return [respond, res = std::move(res)] { respond(res); };
+              };
               tif::v1::FitBatch batch;
-              if (auto s = ParseJson(*body, &batch); !s.ok()) return respond(Reply(s, nullptr));
+              if (auto s = ParseJson(*body, &batch); !s.ok()) return answer(Reply(s, nullptr));
               FitSession session(core_->limits());
               tif::v1::FitRequest header;
               header.mutable_header()->set_swarm(swarm);
@@ -205,8 +208,8 @@ void RestServer::AddRoutes() {
                 *r.mutable_frame() = batch.frames(i);
                 s = session.Add(r);
               }
-              if (!s.ok()) return respond(Reply(s, nullptr));
-              respond(Reply(fits_->FitAndCommit(session)));
+              if (!s.ok()) return answer(Reply(s, nullptr));
+              return answer(Reply(fits_->FitAndCommit(session)));
             });
         if (!queued.ok()) respond(Reply(queued, nullptr));
       }, agent_name + ":fit");
