@@ -104,7 +104,9 @@ int main(int argc, char** argv) {
     std::printf("tif-server: metrics on %s:%d/metrics\n", absl::GetFlag(FLAGS_host).c_str(),
                 *metrics_port);
   }
-  WorkPool fit_pool(absl::GetFlag(FLAGS_fit_threads), absl::GetFlag(FLAGS_max_queued_fits));
+  // Owned by pointer so that it drains (its tasks use the service) before the service goes.
+  auto fit_pool = std::make_unique<WorkPool>(absl::GetFlag(FLAGS_fit_threads),
+                                             absl::GetFlag(FLAGS_max_queued_fits));
 
   // A write past a file-size limit (or a full quota) must fail with EFBIG and be reported by
   // Fit, not kill the server.
@@ -131,7 +133,7 @@ int main(int argc, char** argv) {
     auth.on_failure = [&metrics](const absl::Status& s) { metrics.AuthFailed(s); };
     std::printf("tif-server: bearer-token auth on, %d tokens\n", policy->num_tokens());
   }
-  TrustGrpcService service(&core, &fit_pool, store.get(), auth,
+  TrustGrpcService service(&core, fit_pool.get(), store.get(), auth,
                            absl::GetFlag(FLAGS_max_streams_per_client));
   if (store) {
     const RestoreReport report = store->LoadAll();
@@ -216,6 +218,7 @@ int main(int argc, char** argv) {
                    std::chrono::milliseconds(
                        static_cast<int64_t>(1000 * absl::GetFlag(FLAGS_shutdown_grace_s))));
   server->Wait();
+  fit_pool.reset();  // fits still queued finish (and are stored) while the service exists
   std::printf("tif-server: stopped\n");
   return 0;
 }
