@@ -29,7 +29,7 @@
 #include "client/trust_client.h"
 #include "common/child_process.h"
 #include "grpcpp/grpcpp.h"
-#include "server/trust_core.h"
+#include "proto/convert.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tif/v1/trust_service.grpc.pb.h"
@@ -175,7 +175,7 @@ class StreamDriver final
     for (int a = 0; a < w_->agents; ++a) {
       auto* f = request_.add_frames();
       f->set_agent(absl::StrCat("drone_", a));
-      *f->mutable_frame() = server::FrameToProto(w_->flights[a % 3][episode][t]);
+      *f->mutable_frame() = convert::FrameToProto(w_->flights[a % 3][episode][t]);
       messages_in_request_ += f->frame().messages_size();
     }
     ++step_;
@@ -233,7 +233,7 @@ class UnaryDriver {
     call->request.set_swarm(swarm_);
     call->request.set_agent("probe");
     const auto& episode = w_->flights[n_ % 3][0];
-    *call->request.mutable_frame() = server::FrameToProto(episode[n_ % episode.size()]);
+    *call->request.mutable_frame() = convert::FrameToProto(episode[n_ % episode.size()]);
     ++n_;
     call->sent = Clock::now();
     stub_->async()->Score(&call->context, &call->request, &call->response,

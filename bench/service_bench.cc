@@ -33,7 +33,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-tif::v1::Frame ToProto(const Frame& f) { return server::FrameToProto(f); }
+tif::v1::Frame ToProto(const Frame& f) { return convert::FrameToProto(f); }
 
 struct Percentiles {
   double p50, p90, p99;
@@ -64,7 +64,8 @@ int Main() {
 
   server::TrustCore core;
   server::WorkPool pool(2, 16);
-  server::TrustGrpcService service(&core, &pool);
+  server::ServiceCore core_service(&core, &pool);
+  server::TrustGrpcService service(&core_service);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;

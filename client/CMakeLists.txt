@@ -16,10 +16,10 @@ add_library(tif_client
   run.cc
   trust_client.cc
 )
-target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_server tif_channel_security
+target_link_libraries(tif_client PUBLIC tif_sim tif_models tif_proto tif_proto_convert tif_channel_security
   prometheus-cpp::core prometheus-cpp::pull prometheus-cpp::push)
 target_link_libraries(tif_client PRIVATE tif_common absl::str_format nlohmann_json::nlohmann_json)
 
 add_executable(tif-client tif_client_main.cc)
-target_link_libraries(tif-client PRIVATE tif_client tif_common absl::flags absl::flags_parse
+target_link_libraries(tif-client PRIVATE tif_client tif_embedded_server tif_common absl::flags absl::flags_parse
   absl::flags_usage absl::str_format)

@@ -30,6 +30,7 @@
 #include "client/results_io.h"
 #include "client/run.h"
 #include "common/file_io.h"
+#include "server/embedded_server.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
 ABSL_FLAG(std::string, token, "",
@@ -71,6 +72,8 @@ ABSL_FLAG(std::string, merge, "",
 
 namespace tif::client {
 namespace {
+
+using server::EmbeddedServer;
 
 int Fail(const absl::Status& s) {
   std::fprintf(stderr, "tif-client: %s\n", s.ToString().c_str());

@@ -17,7 +17,7 @@ absl::Status FromGrpc(const grpc::Status& s) {
 
 }  // namespace
 
-using server::FrameToProto;
+using convert::FrameToProto;
 
 tif::v1::DetectorSpec SwarmDetectorSpec(double dt) {
   tif::v1::DetectorSpec spec;
@@ -145,19 +145,6 @@ absl::Status TrustClient::Stream::Close() {
   closed_ = true;
   stream_->WritesDone();
   return FromGrpc(stream_->Finish());
-}
-
-EmbeddedServer::EmbeddedServer() {
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-  builder.RegisterService(&service_);
-  server_ = builder.BuildAndStart();
-  address_ = absl::StrCat("127.0.0.1:", port);
-}
-
-EmbeddedServer::~EmbeddedServer() {
-  if (server_) server_->Shutdown();
 }
 
 absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {

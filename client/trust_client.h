@@ -1,6 +1,6 @@
-// The simulation client's side of the trust service: a gRPC client (remote server, or the
-// embedded one), and the TIF arm as an inbox filter that sends each whole swarm step through one
-// StreamFilter request.
+// The simulation client's side of the trust service: a gRPC client (a remote server, or the
+// embedded one of server/embedded_server.h), and the TIF arm as an inbox filter that sends each
+// whole swarm step through one StreamFilter request.
 #ifndef TIF_CLIENT_TRUST_CLIENT_H_
 #define TIF_CLIENT_TRUST_CLIENT_H_
 
@@ -17,9 +17,7 @@
 #include "client/baseline_filters.h"
 #include "grpcpp/grpcpp.h"
 #include "models/agent_filter.h"
-#include "server/grpc_service.h"
-#include "server/trust_core.h"
-#include "server/work_pool.h"
+#include "proto/convert.h"
 #include "tif/v1/trust_service.grpc.pb.h"
 
 namespace tif::client {
@@ -94,21 +92,6 @@ class TrustClient {
   std::string token_;
   RetryPolicy retry_;
   mutable std::atomic<int> retries_{0};
-};
-
-// The service in this process on 127.0.0.1 (a free port): the embedded default of tif-client.
-class EmbeddedServer {
- public:
-  EmbeddedServer();
-  ~EmbeddedServer();
-  const std::string& address() const { return address_; }
-
- private:
-  server::TrustCore core_;
-  server::WorkPool pool_{2, 64};
-  server::TrustGrpcService service_{&core_, &pool_};
-  std::unique_ptr<grpc::Server> server_;
-  std::string address_;
 };
 
 // The TIF arm: agent i of `swarm` is "drone_<i>"; every step is one StreamFilter request with

@@ -73,7 +73,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       }
       case 4: {
         tif::v1::DetectorSpec spec;
-        if (spec.ParseFromArray(body, static_cast<int>(n))) (void)tif::server::SpecFromProto(spec);
+        if (spec.ParseFromArray(body, static_cast<int>(n))) (void)tif::convert::SpecFromProto(spec);
         break;
       }
     }

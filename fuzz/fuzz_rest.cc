@@ -12,7 +12,7 @@
 #include "fuzz/fuzz_common.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
-#include "server/grpc_service.h"
+#include "server/service_core.h"
 #include "server/rest_service.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
@@ -24,8 +24,8 @@ namespace {
 struct Service {
   tif::server::TrustCore core;
   tif::server::WorkPool pool{1, 4};
-  tif::server::TrustGrpcService fits{&core, &pool};
-  tif::server::RestServer rest{&core, &fits, [] {
+  tif::server::ServiceCore service{&core, &pool};
+  tif::server::RestServer rest{&service, [] {
                                  tif::server::RestOptions o;
                                  o.max_body_bytes = 1 << 16;
                                  return o;

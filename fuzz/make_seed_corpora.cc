@@ -7,7 +7,7 @@
 
 #include "common/file_io.h"
 #include "fuzz/fuzz_common.h"
-#include "server/trust_core.h"
+#include "proto/convert.h"
 #include "tif/v1/trust_service.pb.h"
 
 namespace {
@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
       for (int t = 0; t < 40; t += 2) {
         tif::v1::FitRequest r;
         r.mutable_frame()->set_episode(e);
-        *r.mutable_frame()->mutable_frame() = tif::server::FrameToProto(flights[e][t]);
+        *r.mutable_frame()->mutable_frame() = tif::convert::FrameToProto(flights[e][t]);
         fit += Framed(0, r);
       }
     }
@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
     tif::v1::ScoreRequest score;
     score.set_swarm("s");
     score.set_agent("a");
-    *score.mutable_frame() = tif::server::FrameToProto(flights[1][3]);
+    *score.mutable_frame() = tif::convert::FrameToProto(flights[1][3]);
     tif::v1::FilterRequest filter;
     filter.set_swarm("s");
     filter.set_agent("a");

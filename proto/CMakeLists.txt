@@ -41,3 +41,10 @@ add_custom_command(
 add_custom_target(tif_python_stubs ALL
   DEPENDS ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2.py
           ${TIF_PYTHON_OUT}/tif/v1/trust_service_pb2_grpc.py)
+
+# Conversions between the contract and the engine's types (proto/convert.h): what a client
+# needs to speak the contract, without the server.
+add_library(tif_proto_convert convert.cc)
+target_include_directories(tif_proto_convert PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(tif_proto_convert PUBLIC tif_proto tif_models absl::statusor
+  PRIVATE absl::strings)

@@ -12,7 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "models/agent_filter.h"
-#include "server/grpc_service.h"
+#include "server/service_core.h"
 #include "tif/v1/trust_service.pb.h"
 
 namespace tif::server {

@@ -133,8 +133,9 @@ int main(int argc, char** argv) {
     auth.on_failure = [&metrics](const absl::Status& s) { metrics.AuthFailed(s); };
     std::printf("tif-server: bearer-token auth on, %d tokens\n", policy->num_tokens());
   }
-  TrustGrpcService service(&core, fit_pool.get(), store.get(), auth,
-                           absl::GetFlag(FLAGS_max_streams_per_client));
+  ServiceCore service(&core, fit_pool.get(), store.get(), auth,
+                      absl::GetFlag(FLAGS_max_streams_per_client));
+  TrustGrpcService grpc_service(&service);
   if (store) {
     const RestoreReport report = store->LoadAll();
     for (const auto& skipped : report.skipped) {
@@ -168,7 +169,7 @@ int main(int argc, char** argv) {
   // A second server on the same port must fail to start, not share the port's connections.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
-  builder.RegisterService(&service);
+  builder.RegisterService(&grpc_service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(metrics.InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
@@ -188,7 +189,7 @@ int main(int argc, char** argv) {
   rest_options.on_answer = [&metrics](const std::string& route, int status, double seconds) {
     metrics.HttpHandled(route, status, seconds);
   };
-  RestServer rest(&core, &service, rest_options);
+  RestServer rest(&service, rest_options);
   if (absl::GetFlag(FLAGS_http_port) >= 0) {
     auto http_port = rest.Start(absl::GetFlag(FLAGS_host), absl::GetFlag(FLAGS_http_port));
     if (!http_port.ok()) {

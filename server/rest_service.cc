@@ -123,12 +123,23 @@ struct RestServer::RouteEntry {
   std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)> handle;
 };
 
-absl::Status RestServer::Authorize(const HttpRequest& req, const std::string& swarm) const {
-  return fits_->auth().Check(swarm, req.Header("Authorization"));
+namespace {
+
+Caller CallerOf(const HttpRequest& req) {
+  Caller caller;
+  caller.authorization = req.Header("Authorization");
+  caller.address = req.remote_address;
+  return caller;
 }
 
-RestServer::RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options)
-    : core_(core), fits_(fits), options_(std::move(options)) {
+}  // namespace
+
+absl::Status RestServer::Authorize(const HttpRequest& req, const std::string& swarm) const {
+  return service_->Authorize(CallerOf(req), swarm);
+}
+
+RestServer::RestServer(ServiceCore* service, RestOptions options)
+    : service_(service), options_(std::move(options)) {
   HttpServerOptions http;
   http.max_body_bytes = options_.max_body_bytes;
   http.timeout_seconds = options_.timeout_seconds;
@@ -174,6 +185,21 @@ void RestServer::Dispatch(const HttpRequest& req, HttpResponder& answer) const {
                 nullptr));
 }
 
+template <typename Request, typename Call>
+void RestServer::AddAgentCall(const std::string& verb, Call call) {
+  routes_.push_back(
+      {"POST /v1/swarms/{swarm}/agents/{agent}" + verb, "POST",
+       std::regex(R"(/v1/swarms/([^/:]+)/agents/([^/:]+))" + verb),
+       [this, call](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+         Request r;
+         absl::Status s = ParseJson(req.body, &r);
+         if (s.ok()) s = BindTarget(r, m[1], m[2]);
+         if (!s.ok()) return respond(Reply(s, nullptr));
+         respond(call(*service_, r));
+       }});
+}
+
 void RestServer::AddRoutes() {
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
   const std::string agent_name = "/v1/swarms/{swarm}/agents/{agent}";
@@ -189,15 +215,14 @@ void RestServer::AddRoutes() {
         // Parsing a large baseline and fitting it take seconds: both run on the fit pool, under
         // its queue limit and the client's quota, and the answer comes from there.
         auto body = std::make_shared<std::string>(req.body);
-        const absl::Status queued = fits_->RunOnFitPool(
-            fits_->ClientOf(req.Header("Authorization"), req.remote_address),
-            [this, body, swarm, agent, respond]() -> std::function<void()> {
+        const absl::Status queued = service_->RunFit(
+            CallerOf(req), [this, body, swarm, agent, respond]() -> std::function<void()> {
               auto answer = [respond](HttpResponse res) {
                 return [respond, res = std::move(res)] { respond(res); };
               };
               tif::v1::FitBatch batch;
               if (auto s = ParseJson(*body, &batch); !s.ok()) return answer(Reply(s, nullptr));
-              FitSession session(core_->limits());
+              FitSession session(service_->limits());
               tif::v1::FitRequest header;
               header.mutable_header()->set_swarm(swarm);
               header.mutable_header()->set_agent(agent);
@@ -209,44 +234,29 @@ void RestServer::AddRoutes() {
                 s = session.Add(r);
               }
               if (!s.ok()) return answer(Reply(s, nullptr));
-              return answer(Reply(fits_->FitAndCommit(session)));
+              return answer(Reply(service_->FitAndCommit(session)));
             });
         if (!queued.ok()) respond(Reply(queued, nullptr));
       }, agent_name + ":fit");
-  add("POST", agent_path + ":score",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        tif::v1::ScoreRequest r;
-        absl::Status s = ParseJson(req.body, &r);
-        if (s.ok()) s = BindTarget(r, m[1], m[2]);
-        if (!s.ok()) return respond(Reply(s, nullptr));
-        respond(Reply(core_->Score(r)));
-      }, agent_name + ":score");
-  add("POST", agent_path + ":filter",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        tif::v1::FilterRequest r;
-        absl::Status s = ParseJson(req.body, &r);
-        if (s.ok()) s = BindTarget(r, m[1], m[2]);
-        if (!s.ok()) return respond(Reply(s, nullptr));
-        respond(Reply(core_->Filter(r)));
-      }, agent_name + ":filter");
-  add("POST", agent_path + ":reset",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        tif::v1::ResetAgentRequest r;
-        absl::Status s = ParseJson(req.body, &r);
-        if (s.ok()) s = BindTarget(r, m[1], m[2]);
-        if (s.ok()) s = core_->ResetAgent(r);
-        respond(Reply(s, nullptr));
-      }, agent_name + ":reset");
+  AddAgentCall<tif::v1::ScoreRequest>(
+      ":score", [](ServiceCore& service, const tif::v1::ScoreRequest& r) {
+        return Reply(service.core().Score(r));
+      });
+  AddAgentCall<tif::v1::FilterRequest>(
+      ":filter", [](ServiceCore& service, const tif::v1::FilterRequest& r) {
+        return Reply(service.core().Filter(r));
+      });
+  AddAgentCall<tif::v1::ResetAgentRequest>(
+      ":reset", [](ServiceCore& service, const tif::v1::ResetAgentRequest& r) {
+        return Reply(service.core().ResetAgent(r), nullptr);
+      });
   add("GET", agent_path,
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
         tif::v1::GetDetectorRequest r;
         r.set_swarm(m[1]);
         r.set_agent(m[2]);
-        respond(Reply(core_->GetDetector(r)));
+        respond(Reply(service_->core().GetDetector(r)));
       }, agent_name);
   add("DELETE", agent_path,
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
@@ -254,14 +264,14 @@ void RestServer::AddRoutes() {
         tif::v1::DeleteDetectorRequest r;
         r.set_swarm(m[1]);
         r.set_agent(m[2]);
-        respond(Reply(fits_->DeleteAndCommit(r), nullptr));
+        respond(Reply(service_->DeleteAndCommit(r), nullptr));
       }, agent_name);
   add("GET", R"(/v1/swarms/([^/:]+)/agents)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
         tif::v1::ListDetectorsRequest r;
         r.set_swarm(m[1]);
-        respond(Reply(core_->ListDetectors(r)));
+        respond(Reply(service_->core().ListDetectors(r)));
       }, "/v1/swarms/{swarm}/agents");
   add("GET", "/v1/detectors",
       [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
@@ -269,7 +279,7 @@ void RestServer::AddRoutes() {
         std::string swarm;
         if (req.QueryParam("swarm", swarm)) r.set_swarm(swarm);
         if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
-        respond(Reply(core_->ListDetectors(r)));
+        respond(Reply(service_->core().ListDetectors(r)));
       }, "/v1/detectors");
   add("POST", R"(/v1/swarms/([^/:]+):streamStep)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
@@ -281,7 +291,7 @@ void RestServer::AddRoutes() {
         }
         if (!s.ok()) return respond(Reply(s, nullptr));
         r.set_swarm(m[1]);
-        respond(Reply(core_->StreamStep(r)));
+        respond(Reply(service_->core().StreamStep(r)));
       }, "/v1/swarms/{swarm}:streamStep");
   add("GET", "/healthz", [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
     const bool serving = serving_.load();

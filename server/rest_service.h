@@ -1,5 +1,6 @@
-// REST/JSON next to gRPC, calling the same TrustCore (and the same fit-and-persist path), with
-// the protobuf JSON mapping and strict parsing (unknown fields are errors). Routes:
+// REST/JSON next to gRPC, calling the same service core (server/service_core.h: the same auth,
+// quota, fit pool and fit-and-persist path) and knowing nothing of gRPC, with the protobuf JSON
+// mapping and strict parsing (unknown fields are errors). Routes:
 //   POST   /v1/swarms/{swarm}/agents/{agent}:fit      FitBatch        -> Detector
 //   POST   /v1/swarms/{swarm}/agents/{agent}:score    ScoreRequest    -> ScoreResponse
 //   POST   /v1/swarms/{swarm}/agents/{agent}:filter   FilterRequest   -> FilterResponse
@@ -10,7 +11,7 @@
 //   GET    /v1/detectors                                              -> ListDetectorsResponse
 //   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
 //   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
-// Authentication is the gRPC service's AuthGate, with the "Authorization: Bearer" header.
+// Authentication is the core's, with the "Authorization: Bearer" header.
 // The path names the swarm and agent; a body that names different ones is a 400. Errors are
 // {"code": "INVALID_ARGUMENT", "message": "..."} with the HTTP status mapped from the code.
 #ifndef TIF_SERVER_REST_SERVICE_H_
@@ -23,9 +24,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "server/grpc_service.h"
 #include "server/http_server.h"
-#include "server/trust_core.h"
+#include "server/service_core.h"
 
 namespace tif::server {
 
@@ -44,7 +44,7 @@ struct RestOptions {
 class RestServer {
  public:
   // Not owned; must outlive the server.
-  RestServer(TrustCore* core, TrustGrpcService* fits, RestOptions options = {});
+  RestServer(ServiceCore* service, RestOptions options = {});
   ~RestServer();
 
   // Binds and serves on its own event-loop thread (server/http_server.h); returns the bound port
@@ -58,9 +58,11 @@ class RestServer {
   void AddRoutes();
   void Dispatch(const HttpRequest& req, HttpResponder& respond) const;
   absl::Status Authorize(const HttpRequest& req, const std::string& swarm) const;
+  // A route whose body is `Request` naming one agent, answered by `call` on the core.
+  template <typename Request, typename Call>
+  void AddAgentCall(const std::string& verb, Call call);
 
-  TrustCore* core_;
-  TrustGrpcService* fits_;
+  ServiceCore* service_;
   RestOptions options_;
   std::vector<RouteEntry> routes_;
   std::atomic<bool> serving_{false};

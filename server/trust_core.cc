@@ -5,8 +5,14 @@
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert.h"
 
 namespace tif::server {
+
+using convert::FrameFromProto;
+using convert::SpecFromProto;
+using convert::SpecToProto;
+
 namespace {
 
 std::string Name(const std::string& swarm, const std::string& agent) {
@@ -85,117 +91,6 @@ absl::Status ValidateId(const std::string& id, const std::string& field) {
     return absl::InvalidArgumentError(absl::StrCat(field, " may not be '.' or '..'"));
   }
   return absl::OkStatus();
-}
-
-absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
-  FilterSpec spec;
-  auto kind = DetectorKindByName(p.kind().empty() ? "dynamics" : p.kind());
-  if (!kind.ok()) return WithContext(kind.status(), "spec.kind");
-  spec.detector.kind = *kind;
-  const bool dynamics = *kind == DetectorKind::kDynamics;
-  if (dynamics) {
-    if (!p.feature_configuration().empty() &&
-        p.feature_configuration() != kDynamicsConfiguration) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "spec.feature_configuration: the dynamics detector uses none; got '",
-          p.feature_configuration(), "', expected empty or '", kDynamicsConfiguration, "'"));
-    }
-    spec.configuration = kDynamicsConfiguration;
-  } else {
-    spec.configuration =
-        p.feature_configuration().empty() ? "comprehensive" : p.feature_configuration();
-    if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
-      return WithContext(c.status(), "spec.feature_configuration");
-    }
-  }
-  spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
-  spec.detector.false_alarm_budget = p.has_false_alarm_budget() ? p.false_alarm_budget() : 0.01;
-  if (!(spec.detector.false_alarm_budget > 0 && spec.detector.false_alarm_budget <= 0.5)) {
-    return absl::InvalidArgumentError(absl::StrCat("spec.false_alarm_budget is ",
-                                                   spec.detector.false_alarm_budget,
-                                                   ", expected (0, 0.5]"));
-  }
-  spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
-  spec.detector.seed = p.seed();
-  spec.detector.sklearn_exact = p.sklearn_exact();
-  // A service fit runs on one thread of the fit pool: the pool is its parallelism, so that
-  // --fit_threads bounds the CPU that fits take.
-  spec.detector.threads = 1;
-  if (auto s = ValidateDetectorSpec(spec.detector); !s.ok()) return WithContext(s, "spec");
-  if (!p.has_schema()) {
-    return absl::InvalidArgumentError("spec.schema is required: message_size and the offsets");
-  }
-  const auto& ps = p.schema();
-  spec.schema.message_size = ps.message_size();
-  spec.schema.spatial_dims = ps.spatial_dims() == 0 ? 2 : ps.spatial_dims();
-  spec.schema.position_offset = ps.has_position_offset() ? ps.position_offset() : -1;
-  spec.schema.velocity_offset = ps.has_velocity_offset() ? ps.velocity_offset() : -1;
-  spec.schema.dt = ps.dt() == 0 ? 0.1 : ps.dt();
-  if (auto s = ValidateSchema(spec.schema); !s.ok()) return WithContext(s, "spec");
-  spec.calibration_fraction = p.has_calibration_fraction() ? p.calibration_fraction() : 0.2;
-  auto reference = TemporalReferenceByName(
-      p.temporal_reference().empty() ? "last_trusted" : p.temporal_reference());
-  if (!reference.ok()) return WithContext(reference.status(), "spec.temporal_reference");
-  spec.temporal_reference = *reference;
-  auto recovery = RecoveryMethodByName(
-      !p.recovery().empty() ? p.recovery() : dynamics ? "model" : "historical_average");
-  if (!recovery.ok()) return WithContext(recovery.status(), "spec.recovery");
-  if (*recovery == RecoveryMethod::kModel && !dynamics) {
-    return absl::InvalidArgumentError(
-        "spec.recovery: 'model' needs kind 'dynamics' (it recovers from that detector's state)");
-  }
-  spec.recovery = *recovery;
-  spec.history_window = p.history_window() == 0 ? 5 : p.history_window();
-  spec.resync_after = p.has_resync_after() ? p.resync_after() : dynamics ? 50 : 10;
-  return spec;
-}
-
-tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {
-  tif::v1::DetectorSpec p;
-  p.set_kind(DetectorKindName(spec.detector.kind));
-  p.set_feature_configuration(spec.configuration);
-  p.set_contamination(spec.detector.contamination);
-  p.set_false_alarm_budget(spec.detector.false_alarm_budget);
-  p.set_n_neighbors(spec.detector.n_neighbors);
-  p.set_seed(spec.detector.seed);
-  p.set_sklearn_exact(spec.detector.sklearn_exact);
-  auto* s = p.mutable_schema();
-  s->set_message_size(spec.schema.message_size);
-  s->set_spatial_dims(spec.schema.spatial_dims);
-  if (spec.schema.has_position()) s->set_position_offset(spec.schema.position_offset);
-  if (spec.schema.has_velocity()) s->set_velocity_offset(spec.schema.velocity_offset);
-  s->set_dt(spec.schema.dt);
-  p.set_calibration_fraction(spec.calibration_fraction);
-  p.set_temporal_reference(TemporalReferenceName(spec.temporal_reference));
-  p.set_recovery(RecoveryMethodName(spec.recovery));
-  p.set_history_window(spec.history_window);
-  p.set_resync_after(spec.resync_after);
-  return p;
-}
-
-Frame FrameFromProto(const tif::v1::Frame& p) {
-  Frame f;
-  f.step = p.step();
-  f.own = Eigen::Map<const Eigen::VectorXd>(p.own().data(), p.own_size());
-  f.senders.reserve(p.messages_size());
-  f.messages.reserve(p.messages_size());
-  for (const auto& m : p.messages()) {
-    f.senders.push_back(m.sender());
-    f.messages.push_back(Eigen::Map<const Eigen::VectorXd>(m.values().data(), m.values_size()));
-  }
-  return f;
-}
-
-tif::v1::Frame FrameToProto(const Frame& f) {
-  tif::v1::Frame p;
-  p.set_step(f.step);
-  p.mutable_own()->Add(f.own.data(), f.own.data() + f.own.size());
-  for (size_t k = 0; k < f.messages.size(); ++k) {
-    auto* m = p.add_messages();
-    m->set_sender(f.senders[k]);
-    m->mutable_values()->Add(f.messages[k].data(), f.messages[k].data() + f.messages[k].size());
-  }
-  return p;
 }
 
 absl::Status FitSession::Add(const tif::v1::FitRequest& request) {

@@ -155,12 +155,6 @@ absl::Status ValidateId(const std::string& id, const std::string& field);
 tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& agent,
                                 const FilterModel& model, double fit_seconds);
 
-// Conversions between the contract and the engine, with every default filled in.
-absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& spec);
-tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec);
-Frame FrameFromProto(const tif::v1::Frame& frame);
-tif::v1::Frame FrameToProto(const Frame& frame);
-
 }  // namespace tif::server
 
 #endif  // TIF_SERVER_TRUST_CORE_H_

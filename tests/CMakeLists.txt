@@ -37,7 +37,7 @@ add_dependencies(integration_test tif-server)
 
 tif_test(client_test
   SOURCES client/evaluation_test.cc client/grid_test.cc
-  LIBS tif_client)
+  LIBS tif_client tif_embedded_server)
 
 add_test(NAME deployment_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/deployment_check.sh ${PROJECT_SOURCE_DIR}

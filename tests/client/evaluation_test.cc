@@ -4,11 +4,14 @@
 #include "client/detection_metrics.h"
 #include "client/metrics_export.h"
 #include "common/file_io.h"
+#include "server/embedded_server.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace tif::client {
 namespace {
+
+using server::EmbeddedServer;
 
 // An inbox of receiver `receiver` whose other messages have the given (compromised, flagged).
 sim::Inbox MakeInbox(int receiver, const std::vector<std::pair<bool, bool>>& truth_and_flag) {

@@ -7,11 +7,14 @@
 #include "client/results_io.h"
 #include "client/run.h"
 #include "common/file_io.h"
+#include "server/embedded_server.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace tif::client {
 namespace {
+
+using server::EmbeddedServer;
 
 using ::testing::HasSubstr;
 

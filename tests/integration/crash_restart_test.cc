@@ -24,6 +24,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "server/trust_core.h"
+#include "server/embedded_server.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tests/testing/recordings.h"
@@ -66,7 +67,7 @@ std::string ProbeScores(tif::v1::TrustService::Stub& stub, const std::string& sw
     tif::v1::ScoreRequest r;
     r.set_swarm(swarm);
     r.set_agent(agent);
-    *r.mutable_frame() = server::FrameToProto(GetRecordings().probe[0][0][t]);
+    *r.mutable_frame() = convert::FrameToProto(GetRecordings().probe[0][0][t]);
     tif::v1::ScoreResponse response;
     if (!stub.Score(&ctx, r, &response).ok()) return "";
     out += response.SerializeAsString();
@@ -83,7 +84,7 @@ std::unique_ptr<tif::v1::TrustService::Stub> StubFor(const ServerProcess& server
 const std::map<int, std::string>& ReferenceScores() {
   static const auto* ref = [] {
     auto* out = new std::map<int, std::string>;
-    client::EmbeddedServer embedded;
+    server::EmbeddedServer embedded;
     client::TrustClient c(embedded.address());
     auto stub = tif::v1::TrustService::NewStub(
         grpc::CreateChannel(embedded.address(), grpc::InsecureChannelCredentials()));

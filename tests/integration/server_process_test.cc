@@ -21,6 +21,7 @@
 #include "client/evaluation.h"
 #include "client/trust_client.h"
 #include "server/trust_core.h"
+#include "server/embedded_server.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tests/testing/server_process.h"
@@ -36,7 +37,7 @@ using ::testing::Not;
 
 using ::tif::testing::ServerProcess;
 
-tif::v1::Frame ToProto(const Frame& f) { return server::FrameToProto(f); }
+tif::v1::Frame ToProto(const Frame& f) { return convert::FrameToProto(f); }
 
 // Scores of drone_0 of swarm s1 for the first 50 frames of `episode`, serialised back to back;
 // empty if any call fails.
@@ -274,7 +275,7 @@ TEST(ServerProcessTest, RemoteAndEmbeddedEvaluationsAgree) {
   ASSERT_GT(server.port(), 0) << server.output();
   auto remote = evaluate(server.address());
   ASSERT_TRUE(remote.ok()) << remote.status();
-  client::EmbeddedServer embedded;
+  server::EmbeddedServer embedded;
   auto local = evaluate(embedded.address());
   ASSERT_TRUE(local.ok()) << local.status();
   ASSERT_EQ(remote->arms.size(), local->arms.size());

@@ -19,13 +19,14 @@
 namespace tif::server {
 namespace {
 
+using convert::FrameToProto;
+
 const sim::SwarmBaseline& Baseline() { return tif::testing::PolicyFlights(6, 5500); }
 
 class CallLifecycleTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    service_ = std::make_unique<TrustGrpcService>(&core_, &pool_, nullptr, AuthGate{},
-                                                  /*max_streams_per_client=*/4);
+    service_ = std::make_unique<TrustGrpcService>(&core_service_);
     grpc::ServerBuilder builder;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
     builder.RegisterService(service_.get());
@@ -51,6 +52,7 @@ class CallLifecycleTest : public ::testing::Test {
 
   TrustCore core_;
   WorkPool pool_{2, 8};
+  ServiceCore core_service_{&core_, &pool_, nullptr, AuthGate{}, /*max_streams_per_client=*/4};
   std::unique_ptr<TrustGrpcService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;

@@ -14,13 +14,15 @@
 #include "client/trust_client.h"
 #include "gtest/gtest.h"
 #include "server/detector_store.h"
-#include "server/grpc_service.h"
+#include "server/service_core.h"
 #include "server/trust_core.h"
 #include "server/work_pool.h"
 #include "tests/testing/recordings.h"
 
 namespace tif::server {
 namespace {
+
+using convert::FrameToProto;
 
 const sim::SwarmBaseline& Baseline() { return tif::testing::PolicyFlights(6, 5300); }
 
@@ -50,7 +52,7 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
   TrustCore core;
   WorkPool pool(2, 16);
   DetectorStore store(dir);
-  TrustGrpcService service(&core, &pool, &store);
+  ServiceCore service(&core, &pool, &store);
   for (int a = 0; a < 4; ++a) {
     FitSession s = SessionFor(core.limits(), absl::StrCat("d", a), a % 3);
     ASSERT_TRUE(service.FitAndCommit(s).ok());

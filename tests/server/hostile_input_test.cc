@@ -32,6 +32,8 @@
 namespace tif::server {
 namespace {
 
+using convert::FrameToProto;
+
 using Code = grpc::StatusCode;
 using tif::v1::FitRequest;
 
@@ -93,7 +95,8 @@ class HostileInputTest : public ::testing::Test {
     limits.max_frames_per_request = 64;
     core_ = new TrustCore(limits);
     pool_ = new WorkPool(2, 8);
-    service_ = new TrustGrpcService(core_, pool_);
+    core_service_ = new ServiceCore(core_, pool_);
+    service_ = new TrustGrpcService(core_service_);
     grpc::ServerBuilder builder;
     int port = 0;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
@@ -105,7 +108,7 @@ class HostileInputTest : public ::testing::Test {
     stub_ = tif::v1::TrustService::NewStub(*channel_).release();
     RestOptions rest_options;
     rest_options.max_body_bytes = kMaxReceiveBytes;
-    rest_ = new RestServer(core_, service_, rest_options);
+    rest_ = new RestServer(core_service_, rest_options);
     auto rest_port = rest_->Start("127.0.0.1", 0);
     ASSERT_TRUE(rest_port.ok());
     rest_port_ = *rest_port;
@@ -173,6 +176,7 @@ class HostileInputTest : public ::testing::Test {
 
   static TrustCore* core_;
   static WorkPool* pool_;
+  static ServiceCore* core_service_;
   static TrustGrpcService* service_;
   static grpc::Server* server_;
   static std::shared_ptr<grpc::Channel>* channel_;
@@ -185,6 +189,7 @@ class HostileInputTest : public ::testing::Test {
 
 TrustCore* HostileInputTest::core_;
 WorkPool* HostileInputTest::pool_;
+ServiceCore* HostileInputTest::core_service_;
 TrustGrpcService* HostileInputTest::service_;
 grpc::Server* HostileInputTest::server_;
 std::shared_ptr<grpc::Channel>* HostileInputTest::channel_;
@@ -607,8 +612,9 @@ struct QuotaServer {
   explicit QuotaServer(const AuthPolicy* policy) {
     AuthGate gate;
     gate.policy = policy;
-    service = std::make_unique<TrustGrpcService>(&core, &pool, nullptr, gate,
+    core_service = std::make_unique<ServiceCore>(&core, &pool, nullptr, gate,
                                                  /*max_streams_per_client=*/2);
+    service = std::make_unique<TrustGrpcService>(core_service.get());
     grpc::ServerBuilder builder;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
     builder.RegisterService(service.get());
@@ -652,6 +658,7 @@ struct QuotaServer {
 
   TrustCore core;
   WorkPool pool{1, 4};
+  std::unique_ptr<ServiceCore> core_service;
   std::unique_ptr<TrustGrpcService> service;
   std::unique_ptr<grpc::Server> server;
   int port = 0;
@@ -667,7 +674,7 @@ TEST(StreamQuotaTest, StreamsPerClientAreLimited) {
   EXPECT_FALSE(third.second);
   const grpc::Status refused = third.first->stream->Finish();
   EXPECT_EQ(refused.error_code(), Code::RESOURCE_EXHAUSTED);
-  EXPECT_THAT(refused.error_message(), ::testing::HasSubstr("2 open streams"));
+  EXPECT_THAT(refused.error_message(), ::testing::HasSubstr("2 open fits and streams"));
   // Without auth a token proves nothing: a claimed one is still the same client (its address).
   auto claimed = s.OpenAnswered("another-client-token-123");
   EXPECT_FALSE(claimed.second);

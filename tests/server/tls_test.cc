@@ -55,7 +55,7 @@ class TlsTest : public ::testing::Test {
     TlsOptions tls{d + "/server.pem", d + "/server.key", d + "/ca.pem"};
     auto credentials = MakeServerCredentials(tls);
     ASSERT_TRUE(credentials.ok()) << credentials.status();
-    service_ = std::make_unique<TrustGrpcService>(&core_, &pool_);
+    service_ = std::make_unique<TrustGrpcService>(&core_service_);
     grpc::EnableDefaultHealthCheckService(true);  // what tif-health asks, as in tif-server
     grpc::ServerBuilder builder;
     builder.AddListeningPort("127.0.0.1:0", *credentials, &port_);
@@ -66,7 +66,7 @@ class TlsTest : public ::testing::Test {
     rest_options.tls_cert_file = tls.cert_file;
     rest_options.tls_key_file = tls.key_file;
     rest_options.tls_client_ca_file = tls.client_ca_file;
-    rest_ = std::make_unique<RestServer>(&core_, service_.get(), rest_options);
+    rest_ = std::make_unique<RestServer>(&core_service_, rest_options);
     auto rest_port = rest_->Start("127.0.0.1", 0);
     ASSERT_TRUE(rest_port.ok()) << rest_port.status();
     rest_port_ = *rest_port;
@@ -92,6 +92,7 @@ class TlsTest : public ::testing::Test {
   static std::string* dir_;
   TrustCore core_;
   WorkPool pool_{1, 4};
+  ServiceCore core_service_{&core_, &pool_};
   std::unique_ptr<TrustGrpcService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<RestServer> rest_;

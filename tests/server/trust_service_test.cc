@@ -28,6 +28,9 @@
 namespace tif::server {
 namespace {
 
+using convert::FrameToProto;
+using convert::SpecFromProto;
+
 using ::testing::HasSubstr;
 
 tif::v1::Frame ToProto(const Frame& f) { return FrameToProto(f); }
@@ -66,7 +69,8 @@ class TrustServiceTest : public ::testing::Test {
     limits.max_baseline_vectors = 50'000;
     core_ = std::make_unique<TrustCore>(limits);
     pool_ = std::make_unique<WorkPool>(2, 8);
-    service_ = std::make_unique<TrustGrpcService>(core_.get(), pool_.get(), nullptr, auth_);
+    core_service_ = std::make_unique<ServiceCore>(core_.get(), pool_.get(), nullptr, auth_);
+    service_ = std::make_unique<TrustGrpcService>(core_service_.get());
     registry_ = std::make_shared<prometheus::Registry>();
     metrics_ = std::make_unique<ServiceMetrics>(registry_);
     core_->set_observer(metrics_.get());
@@ -136,6 +140,7 @@ class TrustServiceTest : public ::testing::Test {
   std::unique_ptr<ServiceMetrics> metrics_;
   std::unique_ptr<TrustCore> core_;
   std::unique_ptr<WorkPool> pool_;
+  std::unique_ptr<ServiceCore> core_service_;
   std::unique_ptr<TrustGrpcService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::shared_ptr<grpc::Channel> channel_;
@@ -378,7 +383,7 @@ class RestTest : public TrustServiceTest {
     options.on_answer = [this](const std::string& route, int status, double seconds) {
       metrics_->HttpHandled(route, status, seconds);
     };
-    rest_ = std::make_unique<RestServer>(core_.get(), service_.get(), options);
+    rest_ = std::make_unique<RestServer>(core_service_.get(), options);
     auto port = rest_->Start("127.0.0.1", 0);
     ASSERT_TRUE(port.ok()) << port.status();
     rest_->set_serving(true);
@@ -412,8 +417,8 @@ TEST(RestFitTest, RestFitsRunOnTheFitPoolUnderItsQueueLimit) {
     // A pool that queues nothing refuses every fit, whichever transport asks.
     TrustCore core;
     WorkPool pool(1, queue);
-    TrustGrpcService service(&core, &pool);
-    RestServer rest(&core, &service);
+    ServiceCore service(&core, &pool);
+    RestServer rest(&service);
     auto port = rest.Start("127.0.0.1", 0);
     ASSERT_TRUE(port.ok()) << port.status();
     rest.set_serving(true);

@@ -1,0 +1,126 @@
+#include "server/service_core.h"
+
+#include <memory>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace tif::server {
+
+bool StreamQuota::Acquire(const std::string& client) {
+  std::lock_guard<std::mutex> lock(mu_);
+  int& open = open_[client];
+  if (max_ > 0 && open >= max_) {
+    if (open == 0) open_.erase(client);
+    return false;
+  }
+  ++open;
+  return true;
+}
+
+void StreamQuota::Release(const std::string& client) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = open_.find(client);
+  if (it != open_.end() && --it->second <= 0) open_.erase(it);
+}
+
+StreamLease& StreamLease::operator=(StreamLease&& other) noexcept {
+  if (this != &other) {
+    Release();
+    quota_ = other.quota_;
+    client_ = std::move(other.client_);
+    other.quota_ = nullptr;
+  }
+  return *this;
+}
+
+void StreamLease::Release() {
+  if (quota_ != nullptr) quota_->Release(client_);
+  quota_ = nullptr;
+}
+
+absl::Status ServiceCore::Authorize(const Caller& caller, const std::string& swarm) const {
+  return auth_.Check(swarm, caller.authorization);
+}
+
+std::string ServiceCore::QuotaKey(const Caller& caller) const {
+  std::string identity = auth_.Identity(caller.authorization);
+  if (!identity.empty()) return identity;
+  if (!caller.certificate_identity.empty()) return "cert:" + caller.certificate_identity;
+  return "ip:" + caller.address;
+}
+
+absl::StatusOr<StreamLease> ServiceCore::OpenStream(const Caller& caller) {
+  std::string client = QuotaKey(caller);
+  if (!streams_.Acquire(client)) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("this client already has ", streams_.max_per_client(),
+                     " open fits and streams (the server's limit); close one first"));
+  }
+  return StreamLease(&streams_, std::move(client));
+}
+
+absl::Status ServiceCore::SubmitFit(std::function<void()> task) {
+  if (!fit_pool_->Submit(std::move(task))) {
+    return absl::ResourceExhaustedError("too many fits are queued on this server; retry later");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<tif::v1::Detector> ServiceCore::FitAndCommit(
+    FitSession& session, const std::function<bool()>& abandoned) {
+  auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
+  if (!fitted.ok()) return fitted.status();
+  std::lock_guard<std::mutex> lock(commit_mu_);
+  if (abandoned && abandoned()) {
+    return absl::CancelledError("the call was cancelled during the fit; nothing was committed");
+  }
+  // The generation is part of what is stored, so it is fixed before the save.
+  const uint64_t generation = core_->ReserveGeneration();
+  if (persistence_ != nullptr) {
+    tif::v1::Detector described =
+        DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds);
+    described.set_generation(generation);
+    if (auto s = persistence_->Save(described, *fitted->model); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("the detector was fitted but could not be "
+                                                 "stored, so the previous one (if any) keeps "
+                                                 "serving: ", s.message()));
+    }
+  }
+  return core_->Install(fitted->swarm, fitted->agent, std::move(fitted->model),
+                        fitted->fit_seconds, generation);
+}
+
+absl::Status ServiceCore::RunFit(const Caller& caller,
+                                 std::function<std::function<void()>()> work) {
+  auto lease = OpenStream(caller);
+  if (!lease.ok()) return lease.status();
+  // std::function needs a copyable callable; the lease lives in a shared slot.
+  auto held = std::make_shared<StreamLease>(*std::move(lease));
+  return SubmitFit([held, work = std::move(work)] {
+    const std::function<void()> answer = work();
+    // The quota is released before the caller hears the answer: once it has, the service may
+    // be gone (a test that stops the server, a shutdown).
+    held->Release();
+    answer();
+  });
+}
+
+absl::Status ServiceCore::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {
+  std::lock_guard<std::mutex> lock(commit_mu_);
+  // Only a detector that exists is deleted; the NOT_FOUND / FAILED_PRECONDITION answers are the
+  // core's.
+  tif::v1::GetDetectorRequest get;
+  get.set_swarm(request.swarm());
+  get.set_agent(request.agent());
+  if (auto d = core_->GetDetector(get); !d.ok()) return d.status();
+  if (persistence_ != nullptr) {
+    if (auto s = persistence_->Remove(request.swarm(), request.agent()); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("the stored detector could not be removed, so "
+                                                 "it keeps serving: ", s.message()));
+    }
+  }
+  return core_->DeleteDetector(request);
+}
+
+}  // namespace tif::server
