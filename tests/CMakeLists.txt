@@ -70,3 +70,9 @@ set_tests_properties(soak PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
 tif_test(concurrency_test
   SOURCES server/concurrency_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common)
+
+# DESIGN.md's layering, on the sources' includes (the core transport-free, the adapters apart,
+# the client library without the server).
+add_test(NAME layering
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/layering_check.py
+          ${PROJECT_SOURCE_DIR})

@@ -7,11 +7,15 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <thread>
+#include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "common/child_process.h"
 #include "common/file_io.h"
 #include "gmock/gmock.h"
@@ -21,7 +25,10 @@
 #include "client/evaluation.h"
 #include "client/trust_client.h"
 #include "server/trust_core.h"
+#include "server/detector_store.h"
 #include "server/embedded_server.h"
+#include "server/service_core.h"
+#include "server/work_pool.h"
 #include "sim/baseline_recorder.h"
 #include "sim/mappo_policy.h"
 #include "tests/testing/server_process.h"
@@ -137,6 +144,113 @@ TEST(ServerProcessTest, PersistRestartAndShutDownCleanly) {
 
 // A second server on a running one's ports exits 1 with the port named, for each of the three
 // ports: it neither aborts nor shares the port (SO_REUSEPORT) and takes some of its connections.
+// A free TCP port on loopback (bound and released: a test that must know the port before the
+// server prints it).
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof(a);
+  const bool ok = bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0 &&
+                  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &length) == 0;
+  close(fd);
+  return ok ? ntohs(a.sin_port) : 0;
+}
+
+// From the first moment the gRPC port accepts, health says SERVING only once every stored
+// detector is restored: a load balancer that trusts the health check never sends a call to a
+// replica that would answer NOT_FOUND for a detector it has on disk. A poller asks health and
+// then ListDetectors as fast as it can while the server starts on a directory of many stored
+// detectors.
+TEST(ServerProcessTest, HealthIsServingOnlyOnceTheRestoreIsComplete) {
+  const std::string dir = ::testing::TempDir() + "/tif_restore_order_" + std::to_string(getpid());
+  std::filesystem::remove_all(dir);
+  constexpr int kStored = 300;
+  {
+    // One fitted model stored under many names: a restore that takes long enough to be seen.
+    server::TrustCore core;
+    server::WorkPool pool(1, 4);
+    server::ServiceCore service(&core, &pool);
+    server::FitSession session(core.limits());
+    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                             "/models/policy_3drones.tifp");
+    ASSERT_TRUE(policy.ok());
+    const auto baseline = *sim::RecordBaseline(sim::SwarmConfig{}, *policy, {}, 4, 930);
+    tif::v1::FitRequest header;
+    header.mutable_header()->set_swarm("s");
+    header.mutable_header()->set_agent("drone_0");
+    // LOF on every feature group: a large model (its training set), slow to load.
+    tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
+    spec.set_kind("lof");
+    spec.set_feature_configuration("comprehensive");
+    *header.mutable_header()->mutable_spec() = spec;
+    ASSERT_TRUE(session.Add(header).ok());
+    for (int e = 0; e < 4; ++e) {
+      for (const Frame& f : baseline[0][e]) {
+        tif::v1::FitRequest r;
+        r.mutable_frame()->set_episode(e);
+        *r.mutable_frame()->mutable_frame() = ToProto(f);
+        ASSERT_TRUE(session.Add(r).ok());
+      }
+    }
+    ASSERT_TRUE(service.FitAndCommit(session).ok());
+    auto model = core.Model("s", "drone_0");
+    ASSERT_TRUE(model.ok());
+    server::DetectorStore store(dir);
+    for (int i = 0; i < kStored; ++i) {
+      const std::string agent = "drone_" + std::to_string(i);
+      tif::v1::Detector d = server::DescribeModel("s", agent, **model, 0.1);
+      d.set_generation(i + 1);
+      ASSERT_TRUE(store.Save(d, **model).ok());
+    }
+  }
+  const int port = FreePort();
+  ASSERT_GT(port, 0);
+  std::atomic<bool> stop{false};
+  std::atomic<int> serving_answers{0};
+  std::vector<int> partial_lists;  // detector counts listed while health said SERVING
+  std::thread poller([&] {
+    grpc::ChannelArguments args;  // reconnect at once, not after gRPC's 1 s backoff
+    args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 5);
+    args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5);
+    args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 20);
+    auto channel = grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(port),
+                                             grpc::InsecureChannelCredentials(), args);
+    auto health = grpc::health::v1::Health::NewStub(channel);
+    auto stub = tif::v1::TrustService::NewStub(channel);
+    while (!stop.load()) {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(200));
+      ctx.set_wait_for_ready(true);  // answered as soon as the port accepts
+      grpc::health::v1::HealthCheckResponse r;
+      if (!health->Check(&ctx, {}, &r).ok() ||
+          r.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
+        continue;
+      }
+      ++serving_answers;
+      grpc::ClientContext list_ctx;
+      tif::v1::ListDetectorsResponse listed;
+      const grpc::Status s = stub->ListDetectors(&list_ctx, {}, &listed);
+      if (!s.ok() || listed.detectors_size() < kStored) {
+        partial_lists.push_back(s.ok() ? listed.detectors_size() : -1);
+      }
+    }
+  });
+  {
+    ServerProcess server(dir, {"--grpc_port=" + std::to_string(port)});
+    EXPECT_EQ(server.port(), port) << server.output();
+    EXPECT_THAT(server.output(), HasSubstr(absl::StrCat("restored ", kStored, " detectors")));
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    stop = true;
+    poller.join();
+    EXPECT_EQ(server.Terminate(), 0) << server.output();
+  }
+  EXPECT_GT(serving_answers.load(), 0);
+  EXPECT_THAT(partial_lists, ::testing::IsEmpty());
+  std::filesystem::remove_all(dir);
+}
+
 TEST(ServerProcessTest, APortInUseIsAClearExitOne) {
   ServerProcess first("");
   ASSERT_GT(first.port(), 0) << first.output();
