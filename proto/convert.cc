@@ -1,13 +1,18 @@
 #include "proto/convert.h"
 
 #include "absl/strings/str_cat.h"
+#include "proto/rpc_status.h"
 
 namespace tif::convert {
 namespace {
 
-absl::Status WithContext(const absl::Status& s, const std::string& context) {
+// The engine's refusal of a spec field, as the contract's: the field's path in the message and
+// a BadRequest naming it.
+absl::Status WithContext(const absl::Status& s, const std::string& field) {
   if (s.ok()) return s;
-  return absl::Status(s.code(), absl::StrCat(context, ": ", s.message()));
+  absl::Status out = rpc::WithContext(s, field);
+  if (out.code() != absl::StatusCode::kInvalidArgument) return out;
+  return rpc::WithFieldViolation(out, field, s.message());
 }
 
 }  // namespace
@@ -21,7 +26,7 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   if (dynamics) {
     if (!p.feature_configuration().empty() &&
         p.feature_configuration() != kDynamicsConfiguration) {
-      return absl::InvalidArgumentError(absl::StrCat(
+      return rpc::InvalidField("spec.feature_configuration", absl::StrCat(
           "spec.feature_configuration: the dynamics detector uses none; got '",
           p.feature_configuration(), "', expected empty or '", kDynamicsConfiguration, "'"));
     }
@@ -36,7 +41,7 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
   spec.detector.false_alarm_budget = p.has_false_alarm_budget() ? p.false_alarm_budget() : 0.01;
   if (!(spec.detector.false_alarm_budget > 0 && spec.detector.false_alarm_budget <= 0.5)) {
-    return absl::InvalidArgumentError(absl::StrCat("spec.false_alarm_budget is ",
+    return rpc::InvalidField("spec.false_alarm_budget", absl::StrCat("spec.false_alarm_budget is ",
                                                    spec.detector.false_alarm_budget,
                                                    ", expected (0, 0.5]"));
   }
@@ -48,7 +53,7 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   spec.detector.threads = 1;
   if (auto s = ValidateDetectorSpec(spec.detector); !s.ok()) return WithContext(s, "spec");
   if (!p.has_schema()) {
-    return absl::InvalidArgumentError("spec.schema is required: message_size and the offsets");
+    return rpc::InvalidField("spec.schema", "spec.schema is required: message_size and the offsets");
   }
   const auto& ps = p.schema();
   spec.schema.message_size = ps.message_size();
@@ -56,7 +61,7 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   spec.schema.position_offset = ps.has_position_offset() ? ps.position_offset() : -1;
   spec.schema.velocity_offset = ps.has_velocity_offset() ? ps.velocity_offset() : -1;
   spec.schema.dt = ps.dt() == 0 ? 0.1 : ps.dt();
-  if (auto s = ValidateSchema(spec.schema); !s.ok()) return WithContext(s, "spec");
+  if (auto s = ValidateSchema(spec.schema); !s.ok()) return WithContext(s, "spec.schema");
   spec.calibration_fraction = p.has_calibration_fraction() ? p.calibration_fraction() : 0.2;
   auto reference = TemporalReferenceByName(
       p.temporal_reference().empty() ? "last_trusted" : p.temporal_reference());
@@ -66,7 +71,8 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
       !p.recovery().empty() ? p.recovery() : dynamics ? "model" : "historical_average");
   if (!recovery.ok()) return WithContext(recovery.status(), "spec.recovery");
   if (*recovery == RecoveryMethod::kModel && !dynamics) {
-    return absl::InvalidArgumentError(
+    return rpc::InvalidField(
+        "spec.recovery",
         "spec.recovery: 'model' needs kind 'dynamics' (it recovers from that detector's state)");
   }
   spec.recovery = *recovery;

@@ -13,8 +13,9 @@ namespace {
 
 constexpr char kMagic[] = "TIFSTORE";
 constexpr char kSuffix[] = ".tifm";
-// 2 adds the generation after fit_seconds; 1 is still read (generation 0: the next one).
-constexpr uint32_t kVersion = 2;
+// 2 adds the generation after fit_seconds, 3 the baseline and calibration episode counts after
+// it; 1 and 2 are still read (generation 0: the next one; episode counts 0).
+constexpr uint32_t kVersion = 3;
 
 }  // namespace
 
@@ -38,6 +39,8 @@ absl::Status DetectorStore::Save(const tif::v1::Detector& detector,
   w.Bytes(detector.agent());
   w.F64(detector.fit_seconds());
   w.U64(detector.generation());
+  w.U32(static_cast<uint32_t>(detector.baseline_episodes()));
+  w.U32(static_cast<uint32_t>(detector.calibration_episodes()));
   w.Bytes(model.ToBytes());
   return WriteFileAtomically(PathFor(detector.swarm(), detector.agent()),
                              SealWithChecksum(std::string(kMagic) + w.data()));
@@ -87,17 +90,25 @@ RestoreReport DetectorStore::LoadAll() const {
     auto version = r.U32();
     auto swarm = version.ok() ? r.Bytes() : absl::StatusOr<std::string>(version.status());
     auto agent = swarm.ok() ? r.Bytes() : absl::StatusOr<std::string>(swarm.status());
-    if (version.ok() && *version != kVersion && *version != 1) {
+    if (version.ok() && (*version < 1 || *version > kVersion)) {
       fail(absl::FailedPreconditionError(absl::StrCat("store format version ", *version,
-                                                      ", this build reads 1 and ", kVersion)));
+                                                      ", this build reads 1 to ", kVersion)));
       continue;
     }
     auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
     absl::StatusOr<uint64_t> generation = uint64_t{0};
     if (seconds.ok() && *version >= 2) generation = r.U64();
     if (!seconds.ok()) generation = seconds.status();
-    auto model_bytes =
-        generation.ok() ? r.Bytes() : absl::StatusOr<std::string>(generation.status());
+    absl::StatusOr<uint32_t> baseline_episodes = 0u, calibration_episodes = 0u;
+    if (generation.ok() && *version >= 3) {
+      baseline_episodes = r.U32();
+      calibration_episodes =
+          baseline_episodes.ok() ? r.U32() : absl::StatusOr<uint32_t>(baseline_episodes.status());
+    }
+    if (!generation.ok()) calibration_episodes = generation.status();
+    auto model_bytes = calibration_episodes.ok()
+                           ? r.Bytes()
+                           : absl::StatusOr<std::string>(calibration_episodes.status());
     if (!model_bytes.ok()) {
       fail(model_bytes.status());
       continue;
@@ -111,7 +122,10 @@ RestoreReport DetectorStore::LoadAll() const {
       fail(model.status());
       continue;
     }
-    report.detectors.push_back({*swarm, *agent, *seconds, *generation, *std::move(model)});
+    report.detectors.push_back({*swarm, *agent, *seconds, *generation,
+                                FitEpisodes{static_cast<int>(*baseline_episodes),
+                                            static_cast<int>(*calibration_episodes)},
+                                *std::move(model)});
   }
   if (ec) report.skipped.push_back(absl::StrCat(root.string(), ": ", ec.message()));
   return report;

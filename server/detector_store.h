@@ -21,7 +21,8 @@ struct StoredDetector {
   std::string swarm;
   std::string agent;
   double fit_seconds = 0;
-  uint64_t generation = 0;  // 0 in files written before generations were stored
+  uint64_t generation = 0;  // 0 in files written before generations were stored (format 1)
+  FitEpisodes episodes;     // 0 in files written before they were stored (formats 1 and 2)
   std::shared_ptr<const FilterModel> model;
 };
 

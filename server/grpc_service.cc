@@ -58,6 +58,15 @@ grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
   return reactor;
 }
 
+// A copy of a request that names one agent, with both forms of the name filled in (the swarm is
+// needed to authorize it).
+template <typename Request>
+absl::StatusOr<Request> Resolved(const Request& request) {
+  Request r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
+  return r;
+}
+
 grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
                                        const absl::Status& status) {
   auto* reactor = context->DefaultReactor();
@@ -208,37 +217,45 @@ TrustGrpcService::StreamFilter(grpc::CallbackServerContext* context) {
 grpc::ServerUnaryReactor* TrustGrpcService::GetDetector(
     grpc::CallbackServerContext* context, const tif::v1::GetDetectorRequest* request,
     tif::v1::Detector* response) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
+  auto r = Resolved(*request);
+  if (!r.ok()) return FinishStatus(context, r.status());
+  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
     return FinishStatus(context, s);
   }
-  return FinishUnary(context, service_->core().GetDetector(*request), response);
+  return FinishUnary(context, service_->core().GetDetector(*r), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ListDetectors(
     grpc::CallbackServerContext* context, const tif::v1::ListDetectorsRequest* request,
     tif::v1::ListDetectorsResponse* response) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
+  tif::v1::ListDetectorsRequest r = *request;
+  if (auto s = ResolveParent(r); !s.ok()) return FinishStatus(context, s);
+  if (auto s = service_->Authorize(CallerOf(context), r.swarm()); !s.ok()) {
     return FinishStatus(context, s);
   }
-  return FinishUnary(context, service_->core().ListDetectors(*request), response);
+  return FinishUnary(context, service_->core().ListDetectors(r), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::DeleteDetector(
     grpc::CallbackServerContext* context, const tif::v1::DeleteDetectorRequest* request,
     tif::v1::DeleteDetectorResponse*) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
+  auto r = Resolved(*request);
+  if (!r.ok()) return FinishStatus(context, r.status());
+  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
     return FinishStatus(context, s);
   }
-  return FinishStatus(context, service_->DeleteAndCommit(*request));
+  return FinishStatus(context, service_->DeleteAndCommit(*r));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ResetAgent(grpc::CallbackServerContext* context,
                                                        const tif::v1::ResetAgentRequest* request,
                                                        tif::v1::ResetAgentResponse*) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
+  auto r = Resolved(*request);
+  if (!r.ok()) return FinishStatus(context, r.status());
+  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
     return FinishStatus(context, s);
   }
-  return FinishStatus(context, service_->core().ResetAgent(*request));
+  return FinishStatus(context, service_->core().ResetAgent(*r));
 }
 
 }  // namespace tif::server

@@ -142,7 +142,8 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "tif-server: skipped a stored detector: %s\n", skipped.c_str());
     }
     for (const auto& d : report.detectors) {
-      auto installed = core.Install(d.swarm, d.agent, d.model, d.fit_seconds, d.generation);
+      auto installed =
+          core.Install(d.swarm, d.agent, d.model, d.fit_seconds, d.generation, d.episodes);
       if (!installed.ok()) {
         std::fprintf(stderr, "tif-server: cannot restore %s/%s: %s\n", d.swarm.c_str(),
                      d.agent.c_str(), installed.status().ToString().c_str());

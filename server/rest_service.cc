@@ -4,9 +4,11 @@
 #include <regex>
 #include <utility>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
+#include "proto/rpc_status.h"
 #include "server/status_convert.h"
 
 namespace tif::server {
@@ -20,69 +22,30 @@ absl::Status ParseJson(const std::string& body, pb::Message* message) {
   options.ignore_unknown_fields = false;
   const auto status = pb::util::JsonStringToMessage(body, message, options);
   if (!status.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("request body is not a valid ",
-                                                   message->GetDescriptor()->full_name(),
-                                                   " in JSON: ", status.message().as_string()));
+    return rpc::InvalidField("body", absl::StrCat("request body is not a valid ",
+                                                  message->GetDescriptor()->full_name(),
+                                                  " in JSON: ", status.message().as_string()));
   }
   return absl::OkStatus();
-}
-
-// The length of the valid UTF-8 sequence at the start of `text` (RFC 3629: no overlong forms,
-// no surrogates, nothing past U+10FFFF), or 0.
-int Utf8SequenceLength(absl::string_view text) {
-  const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
-  const unsigned char c = byte(0);
-  if (c < 0x80) return 1;
-  int length;
-  unsigned char low = 0x80, high = 0xbf;  // allowed range of the second byte
-  if (c >= 0xc2 && c <= 0xdf) {
-    length = 2;
-  } else if (c >= 0xe0 && c <= 0xef) {
-    length = 3;
-    if (c == 0xe0) low = 0xa0;   // overlong
-    if (c == 0xed) high = 0x9f;  // surrogates
-  } else if (c >= 0xf0 && c <= 0xf4) {
-    length = 4;
-    if (c == 0xf0) low = 0x90;   // overlong
-    if (c == 0xf4) high = 0x8f;  // past U+10FFFF
-  } else {
-    return 0;
-  }
-  if (text.size() < static_cast<size_t>(length) || byte(1) < low || byte(1) > high) return 0;
-  for (int k = 2; k < length; ++k) {
-    if ((byte(k) & 0xc0) != 0x80) return 0;
-  }
-  return length;
-}
-
-// `text` with every byte that is not part of valid UTF-8 replaced by '?': error messages can
-// quote request bytes (a path is arbitrary bytes), and JSON must be UTF-8.
-std::string ValidUtf8(absl::string_view text) {
-  std::string out;
-  out.reserve(text.size());
-  while (!text.empty()) {
-    const int length = Utf8SequenceLength(text);
-    if (length > 0) {
-      out.append(text.data(), length);
-      text.remove_prefix(length);
-    } else {
-      out.push_back('?');
-      text.remove_prefix(1);
-    }
-  }
-  return out;
 }
 
 HttpResponse Reply(const absl::Status& status, const pb::Message* body) {
   HttpResponse res;
   if (!status.ok()) {
     res.status = ToHttpStatus(status.code());
-    pb::util::JsonPrintOptions o;
-    // Build {"code": ..., "message": ...} with a Struct so the message is escaped correctly.
+    // {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]}: the google.rpc.Status in
+    // the protobuf JSON mapping (details with their "@type"), the code by name as in v1's first
+    // release.
+    std::string json;
+    (void)pb::util::MessageToJsonString(rpc::ToRpcStatus(status), &json);
     pb::Struct error;
+    (void)pb::util::JsonStringToMessage(json, &error);
     (*error.mutable_fields())["code"].set_string_value(absl::StatusCodeToString(status.code()));
-    (*error.mutable_fields())["message"].set_string_value(ValidUtf8(status.message()));
-    (void)pb::util::MessageToJsonString(error, &res.body, o);
+    (*error.mutable_fields())["message"].set_string_value(rpc::ValidUtf8(status.message()));
+    if (error.fields().count("details") == 0) {
+      (void)(*error.mutable_fields())["details"].mutable_list_value();
+    }
+    (void)pb::util::MessageToJsonString(error, &res.body);
     return res;
   }
   res.body = "{}";
@@ -104,12 +67,30 @@ HttpResponse Reply(const absl::StatusOr<Result>& result) {
 template <typename Request>
 absl::Status BindTarget(Request& r, const std::string& swarm, const std::string& agent) {
   if ((!r.swarm().empty() && r.swarm() != swarm) || (!r.agent().empty() && r.agent() != agent)) {
-    return absl::InvalidArgumentError(absl::StrCat("the body names swarms/", r.swarm(), "/agents/",
-                                                   r.agent(), " but the path names swarms/",
-                                                   swarm, "/agents/", agent));
+    return rpc::InvalidField(
+        r.swarm() != swarm ? "swarm" : "agent",
+        absl::StrCat("the body names swarms/", r.swarm(), "/agents/", r.agent(),
+                     " but the path names swarms/", swarm, "/agents/", agent));
   }
   r.set_swarm(swarm);
   r.set_agent(agent);
+  return absl::OkStatus();
+}
+
+// The paging query parameters of a list route, by their JSON name or their proto name.
+absl::Status PageQuery(const HttpRequest& req, tif::v1::ListDetectorsRequest& r) {
+  std::string value;
+  if (req.QueryParam("pageSize", value) || req.QueryParam("page_size", value)) {
+    int size = 0;
+    if (!absl::SimpleAtoi(value, &size)) {
+      return rpc::InvalidField("page_size", absl::StrCat("page_size '", rpc::ValidUtf8(value),
+                                                         "' is not an integer"));
+    }
+    r.set_page_size(size);
+  }
+  if (req.QueryParam("pageToken", value) || req.QueryParam("page_token", value)) {
+    r.set_page_token(value);
+  }
   return absl::OkStatus();
 }
 
@@ -195,6 +176,9 @@ void RestServer::AddAgentCall(const std::string& verb, Call call) {
          Request r;
          absl::Status s = ParseJson(req.body, &r);
          if (s.ok()) s = BindTarget(r, m[1], m[2]);
+         if constexpr (requires { r.name(); }) {
+           if (s.ok()) s = ResolveTarget(r);
+         }
          if (!s.ok()) return respond(Reply(s, nullptr));
          respond(call(*service_, r));
        }});
@@ -268,16 +252,21 @@ void RestServer::AddRoutes() {
       }, agent_name);
   add("GET", R"(/v1/swarms/([^/:]+)/agents)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
         tif::v1::ListDetectorsRequest r;
         r.set_swarm(m[1]);
+        if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
+        if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
         respond(Reply(service_->core().ListDetectors(r)));
       }, "/v1/swarms/{swarm}/agents");
   add("GET", "/v1/detectors",
       [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
         tif::v1::ListDetectorsRequest r;
-        std::string swarm;
-        if (req.QueryParam("swarm", swarm)) r.set_swarm(swarm);
+        std::string value;
+        if (req.QueryParam("swarm", value)) r.set_swarm(value);
+        if (req.QueryParam("parent", value)) r.set_parent(value);
+        absl::Status s = PageQuery(req, r);
+        if (s.ok()) s = ResolveParent(r);
+        if (!s.ok()) return respond(Reply(s, nullptr));
         if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
         respond(Reply(service_->core().ListDetectors(r)));
       }, "/v1/detectors");
@@ -287,7 +276,7 @@ void RestServer::AddRoutes() {
         tif::v1::StreamFilterRequest r;
         absl::Status s = ParseJson(req.body, &r);
         if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {
-          s = absl::InvalidArgumentError("the body names another swarm than the path");
+          s = rpc::InvalidField("swarm", "the body names another swarm than the path");
         }
         if (!s.ok()) return respond(Reply(s, nullptr));
         r.set_swarm(m[1]);

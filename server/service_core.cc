@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "proto/rpc_status.h"
 
 namespace tif::server {
 
@@ -53,16 +54,20 @@ std::string ServiceCore::QuotaKey(const Caller& caller) const {
 absl::StatusOr<StreamLease> ServiceCore::OpenStream(const Caller& caller) {
   std::string client = QuotaKey(caller);
   if (!streams_.Acquire(client)) {
-    return absl::ResourceExhaustedError(
-        absl::StrCat("this client already has ", streams_.max_per_client(),
-                     " open fits and streams (the server's limit); close one first"));
+    return rpc::WithRetryInfo(
+        absl::ResourceExhaustedError(
+            absl::StrCat("this client already has ", streams_.max_per_client(),
+                         " open fits and streams (the server's limit); close one first")),
+        absl::Seconds(1));
   }
   return StreamLease(&streams_, std::move(client));
 }
 
 absl::Status ServiceCore::SubmitFit(std::function<void()> task) {
   if (!fit_pool_->Submit(std::move(task))) {
-    return absl::ResourceExhaustedError("too many fits are queued on this server; retry later");
+    return rpc::WithRetryInfo(
+        absl::ResourceExhaustedError("too many fits are queued on this server; retry later"),
+        absl::Seconds(2));
   }
   return absl::OkStatus();
 }
@@ -79,7 +84,8 @@ absl::StatusOr<tif::v1::Detector> ServiceCore::FitAndCommit(
   const uint64_t generation = core_->ReserveGeneration();
   if (persistence_ != nullptr) {
     tif::v1::Detector described =
-        DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds);
+        DescribeModel(fitted->swarm, fitted->agent, *fitted->model, fitted->fit_seconds,
+                      fitted->episodes);
     described.set_generation(generation);
     if (auto s = persistence_->Save(described, *fitted->model); !s.ok()) {
       return absl::Status(s.code(), absl::StrCat("the detector was fitted but could not be "
@@ -88,7 +94,7 @@ absl::StatusOr<tif::v1::Detector> ServiceCore::FitAndCommit(
     }
   }
   return core_->Install(fitted->swarm, fitted->agent, std::move(fitted->model),
-                        fitted->fit_seconds, generation);
+                        fitted->fit_seconds, generation, fitted->episodes);
 }
 
 absl::Status ServiceCore::RunFit(const Caller& caller,
@@ -106,7 +112,9 @@ absl::Status ServiceCore::RunFit(const Caller& caller,
   });
 }
 
-absl::Status ServiceCore::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& request) {
+absl::Status ServiceCore::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& resolved) {
+  tif::v1::DeleteDetectorRequest request = resolved;
+  if (auto s = ResolveTarget(request); !s.ok()) return s;
   std::lock_guard<std::mutex> lock(commit_mu_);
   // Only a detector that exists is deleted; the NOT_FOUND / FAILED_PRECONDITION answers are the
   // core's.

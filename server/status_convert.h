@@ -6,12 +6,19 @@
 
 #include "absl/status/status.h"
 #include "grpcpp/support/status.h"
+#include "proto/rpc_status.h"
 
 namespace tif::server {
 
+// With the google.rpc details (proto/rpc_status.h) in grpc-status-details-bin when there are any.
 inline grpc::Status ToGrpcStatus(const absl::Status& s) {
   if (s.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+  const google::rpc::Status details = rpc::ToRpcStatus(s);
+  if (details.details_size() == 0) {
+    return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+  }
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()),
+                      details.SerializeAsString());
 }
 
 // HTTP status for a canonical code, as in google.rpc's mapping.

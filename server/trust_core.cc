@@ -5,7 +5,9 @@
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "proto/convert.h"
+#include "proto/rpc_status.h"
 
 namespace tif::server {
 
@@ -20,8 +22,7 @@ std::string Name(const std::string& swarm, const std::string& agent) {
 }
 
 absl::Status WithContext(const absl::Status& s, const std::string& context) {
-  if (s.ok()) return s;
-  return absl::Status(s.code(), absl::StrCat(context, ": ", s.message()));
+  return rpc::WithContext(s, context);
 }
 
 void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageVerdict* out) {
@@ -46,26 +47,32 @@ namespace {
 absl::Status CheckFrameLimits(const tif::v1::Frame& frame, const Limits& limits,
                               const char* what) {
   if (frame.messages_size() > limits.max_senders) {
-    return absl::ResourceExhaustedError(absl::StrCat(what, " has ", frame.messages_size(),
-                                                     " messages, the server's limit is ",
-                                                     limits.max_senders));
+    return rpc::WithQuotaFailure(
+        absl::ResourceExhaustedError(absl::StrCat(what, " has ", frame.messages_size(),
+                                                  " messages, the server's limit is ",
+                                                  limits.max_senders)),
+        "max_senders");
   }
   for (const auto& m : frame.messages()) {
     if (m.sender() < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(what, " has a message from sender ", m.sender(),
-                       "; sender ids are agent indices, 0 or more"));
+      return rpc::InvalidField(
+          "frame.messages.sender", absl::StrCat(what, " has a message from sender ", m.sender(),
+                                                "; sender ids are agent indices, 0 or more"));
     }
     if (m.values_size() > limits.max_message_values) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          what, ": the message from sender ", m.sender(), " has ", m.values_size(),
-          " values, the server's limit is ", limits.max_message_values));
+      return rpc::WithQuotaFailure(
+          absl::ResourceExhaustedError(absl::StrCat(
+              what, ": the message from sender ", m.sender(), " has ", m.values_size(),
+              " values, the server's limit is ", limits.max_message_values)),
+          "max_message_values");
     }
   }
   if (frame.own_size() > limits.max_message_values) {
-    return absl::ResourceExhaustedError(absl::StrCat(what, ": the own state has ",
-                                                     frame.own_size(), " values, the server's "
-                                                     "limit is ", limits.max_message_values));
+    return rpc::WithQuotaFailure(
+        absl::ResourceExhaustedError(absl::StrCat(what, ": the own state has ",
+                                                  frame.own_size(), " values, the server's "
+                                                  "limit is ", limits.max_message_values)),
+        "max_message_values");
   }
   return absl::OkStatus();
 }
@@ -74,55 +81,104 @@ absl::Status CheckFrameLimits(const tif::v1::Frame& frame, const Limits& limits,
 
 absl::Status ValidateId(const std::string& id, const std::string& field) {
   if (id.empty() || id.size() > 128) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, " has ", id.size(), " characters, expected 1..128"));
+    return rpc::InvalidField(field,
+                             absl::StrCat(field, " has ", id.size(), " characters, expected 1..128"));
   }
   for (char c : id) {
     const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
                     c == '_' || c == '-' || c == '.';
     if (!ok) {
-      return absl::InvalidArgumentError(
+      return rpc::InvalidField(
           // Escaped: the id may be arbitrary bytes, and errors must stay valid UTF-8 text.
-          absl::StrCat(field, " '", absl::CHexEscape(id.substr(0, 64)),
-                       "' has a character outside [A-Za-z0-9_.-]"));
+          field, absl::StrCat(field, " '", absl::CHexEscape(id.substr(0, 64)),
+                              "' has a character outside [A-Za-z0-9_.-]"));
     }
   }
   if (id == "." || id == "..") {
-    return absl::InvalidArgumentError(absl::StrCat(field, " may not be '.' or '..'"));
+    return rpc::InvalidField(field, absl::StrCat(field, " may not be '.' or '..'"));
   }
+  return absl::OkStatus();
+}
+
+absl::Status ResolveAgentName(std::string* name, std::string* swarm, std::string* agent) {
+  if (name->empty()) {
+    if (swarm->empty() && agent->empty()) {
+      return rpc::InvalidField("name", "name is required: swarms/{swarm}/agents/{agent}");
+    }
+    *name = Name(*swarm, *agent);
+    return absl::OkStatus();
+  }
+  const std::vector<std::string> parts = absl::StrSplit(*name, '/');
+  if (parts.size() != 4 || parts[0] != "swarms" || parts[2] != "agents") {
+    return rpc::InvalidField(
+        "name", absl::StrCat("name '", absl::CHexEscape(name->substr(0, 300)),
+                             "' is not of the form swarms/{swarm}/agents/{agent}"));
+  }
+  if ((!swarm->empty() && *swarm != parts[1]) || (!agent->empty() && *agent != parts[3])) {
+    return rpc::InvalidField("name", absl::StrCat("name ", absl::CHexEscape(*name),
+                                                  " disagrees with swarm '",
+                                                  absl::CHexEscape(*swarm), "' and agent '",
+                                                  absl::CHexEscape(*agent), "'"));
+  }
+  *swarm = parts[1];
+  *agent = parts[3];
+  return absl::OkStatus();
+}
+
+absl::Status ResolveParent(tif::v1::ListDetectorsRequest& r) {
+  if (r.parent().empty() || r.parent() == "swarms/-") {
+    r.set_parent(r.swarm().empty() ? "" : absl::StrCat("swarms/", r.swarm()));
+    return absl::OkStatus();
+  }
+  const std::vector<std::string> parts = absl::StrSplit(r.parent(), '/');
+  if (parts.size() != 2 || parts[0] != "swarms" || parts[1].empty()) {
+    return rpc::InvalidField(
+        "parent", absl::StrCat("parent '", absl::CHexEscape(r.parent().substr(0, 300)),
+                               "' is not of the form swarms/{swarm} (or swarms/- for all)"));
+  }
+  if (!r.swarm().empty() && r.swarm() != parts[1]) {
+    return rpc::InvalidField("parent", "parent and swarm name different swarms");
+  }
+  r.set_swarm(parts[1]);
   return absl::OkStatus();
 }
 
 absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
   if (request.has_header()) {
-    if (has_header_) return absl::InvalidArgumentError("Fit stream has a second header");
+    if (has_header_) return rpc::InvalidField("header", "Fit stream has a second header");
     const auto& h = request.header();
     if (auto s = ValidateId(h.swarm(), "header.swarm"); !s.ok()) return s;
     if (auto s = ValidateId(h.agent(), "header.agent"); !s.ok()) return s;
     if (h.spec().schema().message_size() > limits_.max_message_values) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "spec.schema.message_size is ", h.spec().schema().message_size(),
-          ", the server's limit is ", limits_.max_message_values));
+      return rpc::WithQuotaFailure(
+          absl::ResourceExhaustedError(absl::StrCat(
+              "spec.schema.message_size is ", h.spec().schema().message_size(),
+              ", the server's limit is ", limits_.max_message_values)),
+          "max_message_values");
     }
     auto spec = SpecFromProto(h.spec());
-    if (!spec.ok()) return spec.status();
+    if (!spec.ok()) return rpc::WithContext(spec.status(), "header");
     header_ = h;
     spec_ = *spec;
     has_header_ = true;
     return absl::OkStatus();
   }
   if (!request.has_frame()) {
-    return absl::InvalidArgumentError("Fit request carries neither header nor frame");
+    return rpc::InvalidField("item", "Fit request carries neither header nor frame");
   }
   if (!has_header_) {
-    return absl::InvalidArgumentError("Fit stream must start with a header, got a frame first");
+    return rpc::InvalidField("header",
+                             "Fit stream must start with a header, got a frame first");
   }
   const auto& bf = request.frame();
   if (auto s = CheckFrameLimits(bf.frame(), limits_, "baseline frame"); !s.ok()) return s;
   vectors_ += bf.frame().messages_size();
   if (vectors_ > limits_.max_baseline_vectors) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "baseline exceeds ", limits_.max_baseline_vectors, " message vectors (the server's limit)"));
+    return rpc::WithQuotaFailure(
+        absl::ResourceExhaustedError(absl::StrCat("baseline exceeds ",
+                                                  limits_.max_baseline_vectors,
+                                                  " message vectors (the server's limit)")),
+        "max_baseline_vectors");
   }
   std::vector<Episode>& episodes = bf.calibration() ? calibration_ : baseline_;
   auto [it, inserted] = episode_index_.try_emplace({bf.calibration(), bf.episode()}, episodes.size());
@@ -130,18 +186,18 @@ absl::Status FitSession::Add(const tif::v1::FitRequest& request) {
   Episode& episode = episodes[it->second];
   Frame frame = FrameFromProto(bf.frame());
   if (!episode.empty() && frame.step <= episode.back().step) {
-    return absl::InvalidArgumentError(absl::StrCat("baseline episode ", bf.episode(), ": step ",
-                                                   frame.step, " does not follow step ",
-                                                   episode.back().step));
+    return rpc::InvalidField("frame.frame.step",
+                             absl::StrCat("baseline episode ", bf.episode(), ": step ", frame.step,
+                                          " does not follow step ", episode.back().step));
   }
   episode.push_back(std::move(frame));
   return absl::OkStatus();
 }
 
 absl::Status FitSession::Finish() {
-  if (!has_header_) return absl::InvalidArgumentError("Fit stream ended without a header");
+  if (!has_header_) return rpc::InvalidField("header", "Fit stream ended without a header");
   if (baseline_.empty()) {
-    return absl::InvalidArgumentError("Fit stream has no baseline frames: nothing to fit on");
+    return rpc::InvalidField("frame", "Fit stream has no baseline frames: nothing to fit on");
   }
   return absl::OkStatus();
 }
@@ -173,17 +229,21 @@ absl::StatusOr<TrustCore::FittedModel> TrustCore::FitModel(FitSession& session) 
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (observer_ != nullptr) observer_->OnFit(seconds);
   return FittedModel{session.header().swarm(), session.header().agent(), *std::move(model),
-                     seconds};
+                     seconds,
+                     {static_cast<int>(session.baseline().size()),
+                      static_cast<int>(session.calibration().size())}};
 }
 
 absl::StatusOr<tif::v1::Detector> TrustCore::Fit(FitSession& session) {
   auto fitted = FitModel(session);
   if (!fitted.ok()) return fitted.status();
-  return Install(fitted->swarm, fitted->agent, std::move(fitted->model), fitted->fit_seconds);
+  return Install(fitted->swarm, fitted->agent, std::move(fitted->model), fitted->fit_seconds, 0,
+                 fitted->episodes);
 }
 
 tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& agent,
-                                const FilterModel& model, double fit_seconds) {
+                                const FilterModel& model, double fit_seconds,
+                                FitEpisodes episodes) {
   tif::v1::Detector d;
   d.set_name(Name(swarm, agent));
   d.set_swarm(swarm);
@@ -195,16 +255,19 @@ tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& age
   d.set_threshold(model.threshold());
   d.set_fit_seconds(fit_seconds);
   d.set_senders_per_frame(model.num_senders());
+  d.set_baseline_episodes(episodes.baseline);
+  d.set_calibration_episodes(episodes.calibration);
   return d;
 }
 
 absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
                                                      const std::string& agent,
                                                      std::shared_ptr<const FilterModel> model,
-                                                     double fit_seconds, uint64_t generation) {
+                                                     double fit_seconds, uint64_t generation,
+                                                     FitEpisodes episodes) {
   if (auto s = ValidateId(swarm, "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
-  tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds);
+  tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds, episodes);
   // A new slot is complete before it is published in the map: a call that finds it must find
   // its filter. (Publishing an empty slot and filling it afterwards let a concurrent call on a
   // freshly fitted agent dereference a null filter; the concurrency test under TSan found it.)
@@ -218,8 +281,10 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
     auto it = slots_.find({swarm, agent});
     if (it == slots_.end()) {
       if (static_cast<int>(slots_.size()) >= limits_.max_agents) {
-        return absl::ResourceExhaustedError(absl::StrCat(
-            "the server already hosts ", slots_.size(), " agents (its limit); delete one first"));
+        return rpc::WithQuotaFailure(
+            absl::ResourceExhaustedError(absl::StrCat("the server already hosts ", slots_.size(),
+                                                      " agents (its limit); delete one first")),
+            "max_agents");
       }
       {
         std::unique_lock<std::shared_mutex> slot_lock(fresh->mu);
@@ -254,11 +319,15 @@ absl::StatusOr<std::shared_ptr<TrustCore::Slot>> TrustCore::Find(const std::stri
   auto it = slots_.find({swarm, agent});
   if (it == slots_.end()) {
     if (deleted_.count({swarm, agent})) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          Name(swarm, agent), " has no fitted detector (it was deleted); call Fit first"));
+      return rpc::WithResourceInfo(
+          absl::FailedPreconditionError(absl::StrCat(
+              Name(swarm, agent), " has no fitted detector (it was deleted); call Fit first")),
+          Name(swarm, agent));
     }
-    return absl::NotFoundError(absl::StrCat(Name(swarm, agent), " is unknown: no detector was "
-                                            "ever fitted for it"));
+    return rpc::WithResourceInfo(
+        absl::NotFoundError(absl::StrCat(Name(swarm, agent), " is unknown: no detector was "
+                                         "ever fitted for it")),
+        Name(swarm, agent));
   }
   return it->second;
 }
@@ -302,9 +371,11 @@ absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterR
 absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
     const tif::v1::StreamFilterRequest& r) {
   if (r.frames_size() > limits_.max_frames_per_request) {
-    return absl::ResourceExhaustedError(absl::StrCat("stream request has ", r.frames_size(),
-                                                   " agent frames, the limit is ",
-                                                   limits_.max_frames_per_request));
+    return rpc::WithQuotaFailure(
+        absl::ResourceExhaustedError(absl::StrCat("stream request has ", r.frames_size(),
+                                                  " agent frames, the limit is ",
+                                                  limits_.max_frames_per_request)),
+        "max_frames_per_request");
   }
   // All or nothing: every agent's slot is locked (in one global order, so concurrent requests
   // cannot deadlock) for the whole request, everything is validated, and only then is any
@@ -312,11 +383,13 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
   std::vector<std::shared_ptr<Slot>> slots;
   std::vector<Frame> frames;
   std::set<std::string> agents;
-  for (const auto& af : r.frames()) {
+  for (int i = 0; i < r.frames_size(); ++i) {
+    const auto& af = r.frames(i);
     if (!agents.insert(af.agent()).second) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "stream request names agent '", absl::CHexEscape(af.agent().substr(0, 64)),
-          "' twice; send one frame per agent and step"));
+      return rpc::InvalidField(
+          absl::StrCat("frames[", i, "].agent"),
+          absl::StrCat("stream request names agent '", absl::CHexEscape(af.agent().substr(0, 64)),
+                       "' twice; send one frame per agent and step"));
     }
     if (auto s = CheckFrame(af.frame()); !s.ok()) return WithContext(s, af.agent());
     auto slot = Find(r.swarm(), af.agent());
@@ -367,23 +440,74 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
 }
 
 absl::StatusOr<tif::v1::Detector> TrustCore::GetDetector(
-    const tif::v1::GetDetectorRequest& r) const {
+    const tif::v1::GetDetectorRequest& request) const {
+  tif::v1::GetDetectorRequest r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
   std::shared_lock<std::shared_mutex> lock((*slot)->mu);
   return (*slot)->detector;
 }
 
+namespace {
+
+// A page token: where the page before ended, and the listing it belongs to (so a token is not
+// taken for another parent's). Web-safe base64 of "1\n<swarm filter>\n<swarm>\n<agent>".
+std::string PageToken(const std::string& filter, const std::string& swarm,
+                      const std::string& agent) {
+  return absl::WebSafeBase64Escape(absl::StrCat("1\n", filter, "\n", swarm, "\n", agent));
+}
+
+}  // namespace
+
 absl::StatusOr<tif::v1::ListDetectorsResponse> TrustCore::ListDetectors(
-    const tif::v1::ListDetectorsRequest& r) const {
+    const tif::v1::ListDetectorsRequest& request) const {
+  tif::v1::ListDetectorsRequest r = request;
+  if (auto s = ResolveParent(r); !s.ok()) return s;
   if (!r.swarm().empty()) {
-    if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
+    if (auto s = ValidateId(r.swarm(), "parent"); !s.ok()) return s;
+  }
+  if (r.page_size() < 0) {
+    return rpc::InvalidField("page_size", absl::StrCat("page_size is ", r.page_size(),
+                                                       ", expected 0 (the default) or more"));
+  }
+  const int page_size = r.page_size() == 0 ? kMaxPageSize : std::min(r.page_size(), kMaxPageSize);
+  Key after;
+  bool has_after = false;
+  if (!r.page_token().empty()) {
+    std::string decoded;
+    std::vector<std::string> parts;
+    if (absl::WebSafeBase64Unescape(r.page_token(), &decoded)) {
+      parts = absl::StrSplit(decoded, '\n');
+    }
+    if (parts.size() != 4 || parts[0] != "1") {
+      return rpc::InvalidField("page_token",
+                               "page_token is not one this server gave (pass next_page_token "
+                               "unchanged)");
+    }
+    if (parts[1] != r.swarm()) {
+      return rpc::InvalidField("page_token",
+                               "page_token belongs to a listing of another parent; list with "
+                               "the parent it came from");
+    }
+    after = {parts[2], parts[3]};
+    has_after = true;
   }
   std::vector<std::shared_ptr<Slot>> slots;
+  bool more = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    for (const auto& [key, slot] : slots_) {
-      if (r.swarm().empty() || key.first == r.swarm()) slots.push_back(slot);
+    auto it = has_after ? slots_.upper_bound(after) : slots_.begin();
+    for (; it != slots_.end(); ++it) {
+      if (!r.swarm().empty() && it->first.first != r.swarm()) {
+        if (it->first.first > r.swarm()) break;  // past the swarm in name order
+        continue;
+      }
+      if (static_cast<int>(slots.size()) == page_size) {
+        more = true;
+        break;
+      }
+      slots.push_back(it->second);
     }
   }
   tif::v1::ListDetectorsResponse out;
@@ -391,17 +515,24 @@ absl::StatusOr<tif::v1::ListDetectorsResponse> TrustCore::ListDetectors(
     std::shared_lock<std::shared_mutex> lock(slot->mu);
     *out.add_detectors() = slot->detector;
   }
+  if (more) {
+    const auto& last = out.detectors(out.detectors_size() - 1);
+    out.set_next_page_token(PageToken(r.swarm(), last.swarm(), last.agent()));
+  }
   return out;
 }
 
-absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) {
+absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& request) {
+  tif::v1::DeleteDetectorRequest r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
   if (auto s = ValidateId(r.swarm(), "swarm"); !s.ok()) return s;
   if (auto s = ValidateId(r.agent(), "agent"); !s.ok()) return s;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (slots_.erase({r.swarm(), r.agent()}) == 0) {
-      return absl::NotFoundError(
-          absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector"));
+      return rpc::WithResourceInfo(
+          absl::NotFoundError(absl::StrCat(Name(r.swarm(), r.agent()), " has no fitted detector")),
+          Name(r.swarm(), r.agent()));
     }
     deleted_.insert({r.swarm(), r.agent()});
   }
@@ -409,7 +540,9 @@ absl::Status TrustCore::DeleteDetector(const tif::v1::DeleteDetectorRequest& r) 
   return absl::OkStatus();
 }
 
-absl::Status TrustCore::ResetAgent(const tif::v1::ResetAgentRequest& r) {
+absl::Status TrustCore::ResetAgent(const tif::v1::ResetAgentRequest& request) {
+  tif::v1::ResetAgentRequest r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
   auto slot = Find(r.swarm(), r.agent());
   if (!slot.ok()) return slot.status();
   std::unique_lock<std::shared_mutex> lock((*slot)->mu);

@@ -29,6 +29,12 @@
 
 namespace tif::server {
 
+// How many episodes a Fit sent (Detector.baseline_episodes and calibration_episodes).
+struct FitEpisodes {
+  int baseline = 0;
+  int calibration = 0;
+};
+
 struct Limits {
   int max_agents = 10000;                    // fitted agents over all swarms
   int64_t max_baseline_vectors = 2'000'000;  // messages in one Fit's baseline
@@ -91,6 +97,7 @@ class TrustCore {
     std::string agent;
     std::shared_ptr<const FilterModel> model;
     double fit_seconds = 0;
+    FitEpisodes episodes;
   };
   // Fits a filter from a finished session (CPU-heavy: call it off the RPC threads) without
   // installing it.
@@ -103,7 +110,8 @@ class TrustCore {
   // and later generations are larger, so a generation never repeats across restarts.
   absl::StatusOr<tif::v1::Detector> Install(const std::string& swarm, const std::string& agent,
                                             std::shared_ptr<const FilterModel> model,
-                                            double fit_seconds, uint64_t generation = 0);
+                                            double fit_seconds, uint64_t generation = 0,
+                                            FitEpisodes episodes = {});
   // A generation for a fit that is made durable before it is installed.
   uint64_t ReserveGeneration();
 
@@ -151,9 +159,24 @@ class TrustCore {
 // ids are safe as file names). `field` names it in the message.
 absl::Status ValidateId(const std::string& id, const std::string& field);
 
+// A request that names one agent names it by `name` ("swarms/{swarm}/agents/{agent}") or by
+// `swarm` and `agent` (v1's first form); this fills in the other form. INVALID_ARGUMENT, with a
+// BadRequest on "name", for a malformed name or one that disagrees with swarm and agent.
+absl::Status ResolveAgentName(std::string* name, std::string* swarm, std::string* agent);
+template <typename Request>
+absl::Status ResolveTarget(Request& r) {
+  return ResolveAgentName(r.mutable_name(), r.mutable_swarm(), r.mutable_agent());
+}
+// ListDetectors' `parent` ("swarms/{swarm}", "swarms/-" or empty for every swarm) into `swarm`,
+// and the other way round; INVALID_ARGUMENT for a malformed parent or one that disagrees.
+absl::Status ResolveParent(tif::v1::ListDetectorsRequest& r);
+
+inline constexpr int kMaxPageSize = 1000;  // also the default page size
+
 // The description of a fitted model (generation unset: Install assigns it).
 tif::v1::Detector DescribeModel(const std::string& swarm, const std::string& agent,
-                                const FilterModel& model, double fit_seconds);
+                                const FilterModel& model, double fit_seconds,
+                                FitEpisodes episodes = {});
 
 }  // namespace tif::server
 

@@ -43,9 +43,19 @@ add_test(NAME deployment_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/deployment_check.sh ${PROJECT_SOURCE_DIR}
           ${CMAKE_BINARY_DIR}/bin)
 
-add_test(NAME python_client
-  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_client_test.py
-          $<TARGET_FILE:tif-server> ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/python)
+# The Python package (client/python) against real servers, its install in a fresh virtual
+# environment with the README's quickstart, and mypy --strict on it.
+add_test(NAME python_package
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_package_test.py
+          ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/python)
+set_tests_properties(python_package PROPERTIES TIMEOUT 300)
+add_test(NAME python_install
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_install_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
+set_tests_properties(python_install PROPERTIES TIMEOUT 600)
+add_test(NAME python_mypy
+  COMMAND mypy --strict --config-file ${PROJECT_SOURCE_DIR}/client/python/mypy.ini -p tif_trust
+  WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/python)
 
 add_test(NAME monitoring
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/monitoring_test.py

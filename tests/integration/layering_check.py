@@ -39,6 +39,7 @@ RULES = [
 ]
 # Binaries may reach down further than their folder's library: (file or folder, include).
 EXCEPTIONS = {("client/tif_client_main.cc", "server/embedded_server.h"),
+              ("client/flight_export_main.cc", "server/embedded_server.h"),
               ("models/cli/", "common/csv.h"), ("models/cli/", "common/file_io.h")}
 
 

@@ -172,8 +172,8 @@ def main():
         # something to show.
         sys.path.insert(0, stubs)
         import grpc
-        from tif.v1 import trust_service_pb2 as pb
-        from tif.v1 import trust_service_pb2_grpc as pb_grpc
+        from tif_trust._proto.tif.v1 import trust_service_pb2 as pb
+        from tif_trust._proto.tif.v1 import trust_service_pb2_grpc as pb_grpc
         with grpc.insecure_channel(f"127.0.0.1:{grpc_port}") as channel:
             try:
                 pb_grpc.TrustServiceStub(channel).ListDetectors(

@@ -1,0 +1,185 @@
+// tif-flight: a recorded compromised flight and the C++ client's decisions on it, as JSON, for
+// clients in other languages to reproduce bit for bit (client/python's parity test).
+//
+// It records clean baseline flights and one compromised flight of the pre-trained policy (open
+// loop: each drone's inbox as received), fits every drone's default detector through the
+// service, and runs the C++ TIF arm (client::ServiceFilter, the one tif-client evaluates) over
+// the compromised flight. The JSON holds, with full double precision:
+//   baseline: [episode][step][receiver][sender][value]  (the diagonal: the drone's own state)
+//   flight:   [step][receiver][sender][value]
+//   values:   [step][receiver][sender][value]  what the C++ client shows the policy
+//   trusted:  [step][receiver][sender]          false where the service did not trust it
+//   swarm, spec (the DetectorSpec in the protobuf JSON mapping)
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "client/channel_security.h"
+#include "client/trust_client.h"
+#include "common/file_io.h"
+#include "google/protobuf/util/json_util.h"
+#include "nlohmann/json.hpp"
+#include "server/embedded_server.h"
+#include "sim/baseline_recorder.h"
+#include "sim/compromise.h"
+#include "sim/mappo_policy.h"
+#include "sim/swarm_env.h"
+
+ABSL_FLAG(std::string, policy, "models/policy_3drones.tifp", "the pre-trained policy");
+ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
+ABSL_FLAG(std::string, swarm, "flight-export", "swarm name the detectors are fitted under");
+ABSL_FLAG(int, baseline_episodes, 10, "clean flights recorded for fitting");
+ABSL_FLAG(uint64_t, baseline_seed, 200000, "seed of the first clean flight");
+ABSL_FLAG(uint64_t, flight_seed, 700000, "seed of the compromised flight");
+ABSL_FLAG(std::string, type, "offset", "compromise type: noise, offset, freeze, random");
+ABSL_FLAG(double, rate, 0.2, "compromise rate");
+ABSL_FLAG(std::string, process, "bursts", "compromise process: independent or bursts");
+ABSL_FLAG(std::string, out, "flight.json", "where to write the JSON");
+
+namespace tif::client {
+namespace {
+
+using nlohmann::json;
+
+json Values(const Eigen::VectorXd& v) {
+  json out = json::array();
+  for (Eigen::Index k = 0; k < v.size(); ++k) out.push_back(v(k));
+  return out;
+}
+
+// The swarm's inboxes at each step of one recorded episode (frames per receiver).
+std::vector<std::vector<sim::Inbox>> Inboxes(const sim::SwarmBaseline& recorded, int episode) {
+  const int n = static_cast<int>(recorded.size());
+  const size_t steps = recorded[0][episode].size();
+  std::vector<std::vector<sim::Inbox>> out(steps, std::vector<sim::Inbox>(n));
+  for (size_t t = 0; t < steps; ++t) {
+    for (int i = 0; i < n; ++i) {
+      const Frame& f = recorded[i][episode][t];
+      sim::Inbox& inbox = out[t][i];
+      inbox.messages.resize(n);
+      inbox.messages[i].payload = f.own;
+      for (size_t k = 0; k < f.senders.size(); ++k) {
+        inbox.messages[f.senders[k]].payload = f.messages[k];
+      }
+    }
+  }
+  return out;
+}
+
+json InboxJson(const std::vector<sim::Inbox>& step) {
+  json out = json::array();
+  for (const auto& inbox : step) {
+    json row = json::array();
+    for (const auto& m : inbox.messages) row.push_back(Values(m.payload));
+    out.push_back(row);
+  }
+  return out;
+}
+
+int Run() {
+  auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
+  if (!policy.ok()) {
+    std::fprintf(stderr, "tif-flight: --policy: %s\n", policy.status().ToString().c_str());
+    return 1;
+  }
+  sim::CompromiseSpec compromise;
+  auto type = sim::CompromiseTypeByName(absl::GetFlag(FLAGS_type));
+  auto process = sim::CompromiseProcessByName(absl::GetFlag(FLAGS_process));
+  if (!type.ok() || !process.ok()) {
+    std::fprintf(stderr, "tif-flight: %s\n",
+                 (!type.ok() ? type.status() : process.status()).ToString().c_str());
+    return 1;
+  }
+  compromise.type = *type;
+  compromise.process = *process;
+  compromise.rate = absl::GetFlag(FLAGS_rate);
+  if (auto s = sim::ValidateCompromise(compromise); !s.ok()) {
+    std::fprintf(stderr, "tif-flight: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  const sim::SwarmConfig config;
+  auto baseline = sim::RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_baseline_episodes),
+                                      absl::GetFlag(FLAGS_baseline_seed));
+  auto flight = sim::RecordBaseline(
+      config, *policy,
+      [&] { return std::make_unique<sim::CompromisedChannel>(compromise); }, 1,
+      absl::GetFlag(FLAGS_flight_seed));
+  if (!baseline.ok() || !flight.ok()) {
+    std::fprintf(stderr, "tif-flight: recording: %s\n",
+                 (!baseline.ok() ? baseline.status() : flight.status()).ToString().c_str());
+    return 1;
+  }
+  std::unique_ptr<server::EmbeddedServer> embedded;
+  std::string address = absl::GetFlag(FLAGS_server);
+  if (address.empty()) {
+    embedded = std::make_unique<server::EmbeddedServer>();
+    address = embedded->address();
+  }
+  TrustClient client(address);
+  const std::string swarm = absl::GetFlag(FLAGS_swarm);
+  const tif::v1::DetectorSpec spec = SwarmDetectorSpec();
+  const int n = static_cast<int>(baseline->size());
+  for (int i = 0; i < n; ++i) {
+    auto fitted = client.Fit(swarm, "drone_" + std::to_string(i), spec, (*baseline)[i]);
+    if (!fitted.ok()) {
+      std::fprintf(stderr, "tif-flight: fit drone_%d: %s\n", i, fitted.status().ToString().c_str());
+      return 1;
+    }
+  }
+  json out;
+  out["swarm"] = swarm;
+  std::string spec_json;
+  (void)google::protobuf::util::MessageToJsonString(spec, &spec_json);
+  out["spec"] = json::parse(spec_json);
+  out["baseline"] = json::array();
+  for (int e = 0; e < absl::GetFlag(FLAGS_baseline_episodes); ++e) {
+    json episode = json::array();
+    for (const auto& step : Inboxes(*baseline, e)) episode.push_back(InboxJson(step));
+    out["baseline"].push_back(episode);
+  }
+  out["flight"] = json::array();
+  out["values"] = json::array();
+  out["trusted"] = json::array();
+  ServiceFilter filter(&client, swarm);
+  int step = 0;
+  int untrusted = 0;
+  for (auto& inboxes : Inboxes(*flight, 0)) {
+    out["flight"].push_back(InboxJson(inboxes));
+    if (auto s = filter.Filter(step, inboxes); !s.ok()) {
+      std::fprintf(stderr, "tif-flight: step %d: %s\n", step, s.ToString().c_str());
+      return 1;
+    }
+    out["values"].push_back(InboxJson(inboxes));
+    json trusted = json::array();
+    for (const auto& inbox : inboxes) {
+      json row = json::array();
+      for (const auto& m : inbox.messages) {
+        row.push_back(!m.flagged);
+        untrusted += m.flagged ? 1 : 0;
+      }
+      trusted.push_back(row);
+    }
+    out["trusted"].push_back(trusted);
+    ++step;
+  }
+  if (auto s = WriteFileAtomically(absl::GetFlag(FLAGS_out), out.dump()); !s.ok()) {
+    std::fprintf(stderr, "tif-flight: --out: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  std::printf("tif-flight: %d steps of %d drones, %d messages not trusted, written to %s\n", step,
+              n, untrusted, absl::GetFlag(FLAGS_out).c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace tif::client
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "tif-flight [flags]: a compromised flight and the C++ client's decisions on it, as JSON");
+  absl::ParseCommandLine(argc, argv);
+  return tif::client::Run();
+}

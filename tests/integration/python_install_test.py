@@ -1,0 +1,81 @@
+#!/usr/bin/python3
+"""`pip install ./client/python` in a fresh virtual environment (Debian's python3 with its system
+site packages, offline), then the quickstart of client/python/README.md, pasted as it stands,
+against a real tif-server: it must print the verdicts, the spoofed message untrusted.
+
+    python_install_test.py <source dir> <bin dir>
+"""
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+
+
+def readme_quickstart(source):
+    text = open(os.path.join(source, "client", "python", "README.md")).read()
+    m = re.search(r"<!-- quickstart -->\n```python\n(.*?)```", text, re.S)
+    if m is None:
+        raise SystemExit("client/python/README.md has no quickstart block")
+    return m.group(1)
+
+
+def main():
+    source, bin_dir = sys.argv[1:3]
+    code = readme_quickstart(source)
+    example = open(os.path.join(source, "client", "python", "examples", "quickstart.py")).read()
+    if code != example:
+        print("the README's quickstart differs from examples/quickstart.py", file=sys.stderr)
+        return 1
+    with tempfile.TemporaryDirectory() as work:
+        # A copy of what the install reads (the package and proto/), so the source tree gets no
+        # build directories.
+        shutil.copytree(os.path.join(source, "client", "python"),
+                        os.path.join(work, "client", "python"))
+        shutil.copytree(os.path.join(source, "proto"), os.path.join(work, "proto"))
+        venv = os.path.join(work, "venv")
+        subprocess.run(["/usr/bin/python3", "-m", "venv", "--system-site-packages", venv],
+                       check=True)
+        env = dict(os.environ, PIP_DISABLE_PIP_VERSION_CHECK="1")
+        env.pop("PYTHONPATH", None)
+        pip = subprocess.run([os.path.join(venv, "bin", "pip"), "install", "./client/python"],
+                             cwd=work, env=env, capture_output=True, text=True, timeout=600)
+        if pip.returncode != 0:
+            print(pip.stdout, pip.stderr, file=sys.stderr)
+            return 1
+        print(pip.stdout.strip().splitlines()[-1])
+        server = subprocess.Popen(
+            [os.path.join(bin_dir, "tif-server"), "--host=127.0.0.1", "--grpc_port=0",
+             "--http_port=-1", "--metrics_port=-1", "--shutdown_grace_s=1"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            port = None
+            for line in server.stdout:
+                m = re.search(r"listening on 127\.0\.0\.1:(\d+) \(gRPC", line)
+                if m:
+                    port = m.group(1)
+                if "tif-server: serving" in line:
+                    break
+            pasted = os.path.join(work, "pasted.py")
+            with open(pasted, "w") as f:
+                f.write(code)
+            run = subprocess.run([os.path.join(venv, "bin", "python"), pasted], cwd=work,
+                                 env=dict(env, TIF_ADDRESS=f"127.0.0.1:{port}"),
+                                 capture_output=True, text=True, timeout=300)
+        finally:
+            server.terminate()
+            server.wait(timeout=20)
+        print(run.stdout, end="")
+        if run.returncode != 0:
+            print(run.stderr, file=sys.stderr)
+            return 1
+        if "step 60: drone 0 trusts drone 2: False" not in run.stdout or \
+                "step 59: drone 0 trusts drone 2: True" not in run.stdout:
+            print("the quickstart did not print the expected verdicts", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
