@@ -1,3 +1,6 @@
+// (--replay: the throughput of the C++ client on a flight of that shape, e.g. the one the Python
+// package's benchmark writes, bench/python_stream_bench.py.)
+//
 // tif-flight: a recorded compromised flight and the C++ client's decisions on it, as JSON, for
 // clients in other languages to reproduce bit for bit (client/python's parity test).
 //
@@ -10,6 +13,7 @@
 //   values:   [step][receiver][sender][value]  what the C++ client shows the policy
 //   trusted:  [step][receiver][sender]          false where the service did not trust it
 //   swarm, spec (the DetectorSpec in the protobuf JSON mapping)
+#include <chrono>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -38,6 +42,10 @@ ABSL_FLAG(std::string, type, "offset", "compromise type: noise, offset, freeze, 
 ABSL_FLAG(double, rate, 0.2, "compromise rate");
 ABSL_FLAG(std::string, process, "bursts", "compromise process: independent or bursts");
 ABSL_FLAG(std::string, out, "flight.json", "where to write the JSON");
+ABSL_FLAG(std::string, replay, "",
+          "instead: read a JSON of this shape (baseline and flight, any swarm size), fit it and "
+          "stream the flight through the C++ client for --seconds, and print messages per second");
+ABSL_FLAG(double, seconds, 5.0, "replay: how long to stream");
 
 namespace tif::client {
 namespace {
@@ -79,7 +87,96 @@ json InboxJson(const std::vector<sim::Inbox>& step) {
   return out;
 }
 
+// Inboxes from the JSON layout [step][receiver][sender][value].
+std::vector<std::vector<sim::Inbox>> InboxesFromJson(const json& steps) {
+  std::vector<std::vector<sim::Inbox>> out;
+  for (const auto& step : steps) {
+    std::vector<sim::Inbox> inboxes;
+    for (const auto& row : step) {
+      sim::Inbox inbox;
+      for (const auto& values : row) {
+        sim::ReceivedMessage m;
+        const auto v = values.get<std::vector<double>>();
+        m.payload = Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+        inbox.messages.push_back(std::move(m));
+      }
+      inboxes.push_back(std::move(inbox));
+    }
+    out.push_back(std::move(inboxes));
+  }
+  return out;
+}
+
+int Replay(TrustClient& client, const std::string& swarm) {
+  auto text = ReadFile(absl::GetFlag(FLAGS_replay));
+  if (!text.ok()) {
+    std::fprintf(stderr, "tif-flight: --replay: %s\n", text.status().ToString().c_str());
+    return 1;
+  }
+  json in;
+  try {
+    in = json::parse(*text);
+    const auto flight = InboxesFromJson(in.at("flight"));
+    const int n = static_cast<int>(flight.at(0).size());
+    std::vector<std::vector<Episode>> baseline(n);
+    for (const auto& episode : in.at("baseline")) {
+      const auto steps = InboxesFromJson(episode);
+      for (int i = 0; i < n; ++i) {
+        Episode e;
+        for (size_t t = 0; t < steps.size(); ++t) {
+          e.push_back(sim::FrameFromInbox(static_cast<int64_t>(t), i, steps[t][i]));
+        }
+        baseline[i].push_back(std::move(e));
+      }
+    }
+    for (int i = 0; i < n; ++i) {
+      auto fitted = client.Fit(swarm, "drone_" + std::to_string(i), SwarmDetectorSpec(),
+                               baseline[i]);
+      if (!fitted.ok()) {
+        std::fprintf(stderr, "tif-flight: fit drone_%d: %s\n", i,
+                     fitted.status().ToString().c_str());
+        return 1;
+      }
+    }
+    ServiceFilter filter(&client, swarm);
+    const auto started = std::chrono::steady_clock::now();
+    const auto seconds = [&] {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    };
+    int64_t steps = 0;
+    while (seconds() < absl::GetFlag(FLAGS_seconds)) {
+      for (size_t t = 0; t < flight.size(); ++t) {
+        auto inboxes = flight[t];
+        if (auto s = filter.Filter(static_cast<int>(t), inboxes); !s.ok()) {
+          std::fprintf(stderr, "tif-flight: step %zu: %s\n", t, s.ToString().c_str());
+          return 1;
+        }
+        ++steps;
+      }
+    }
+    const double elapsed = seconds();
+    std::printf("tif-flight: replay of %d drones: %lld swarm steps in %.2f s, %.0f messages/s\n",
+                n, static_cast<long long>(steps), elapsed,
+                static_cast<double>(steps) * n * (n - 1) / elapsed);
+  } catch (const json::exception& e) {
+    std::fprintf(stderr, "tif-flight: --replay: not a flight JSON (baseline, flight): %s\n",
+                 e.what());
+    return 1;
+  }
+  return 0;
+}
+
 int Run() {
+  if (!absl::GetFlag(FLAGS_replay).empty()) {
+    std::unique_ptr<server::EmbeddedServer> embedded;
+    std::string address = absl::GetFlag(FLAGS_server);
+    if (address.empty()) {
+      embedded = std::make_unique<server::EmbeddedServer>();
+      address = embedded->address();
+    }
+    TrustClient client(address);
+    return Replay(client, absl::GetFlag(FLAGS_swarm));
+  }
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) {
     std::fprintf(stderr, "tif-flight: --policy: %s\n", policy.status().ToString().c_str());

@@ -92,7 +92,7 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
 
   void OnReadDone(bool ok) override {
     if (!ok && context_->IsCancelled()) {
-      Finish(grpc::Status(grpc::StatusCode::CANCELLED,
+      Done(grpc::Status(grpc::StatusCode::CANCELLED,
                           "the Fit stream was cancelled before it was complete; nothing was fitted"));
       return;
     }
@@ -101,27 +101,34 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
         auto detector =
             service_->FitAndCommit(session_, [this] { return context_->IsCancelled(); });
         if (detector.ok()) *response_ = *std::move(detector);
-        Finish(ToGrpcStatus(detector.status()));  // last use of `this`
+        Done(ToGrpcStatus(detector.status()));  // last use of `this`
       });
-      if (!queued.ok()) Finish(ToGrpcStatus(queued));
+      if (!queued.ok()) Done(ToGrpcStatus(queued));
       return;
     }
     if (request_.has_header()) {
       if (auto s = service_->Authorize(caller_, request_.header().swarm()); !s.ok()) {
-        Finish(ToGrpcStatus(s));
+        Done(ToGrpcStatus(s));
         return;
       }
     }
     if (auto s = session_.Add(request_); !s.ok()) {
-      Finish(ToGrpcStatus(s));
+      Done(ToGrpcStatus(s));
       return;
     }
     StartRead(&request_);
   }
 
-  void OnDone() override { delete this; }  // the lease goes with it
+  void OnDone() override { delete this; }
 
  private:
+  // The client's quota is given back before it hears the answer, so a client that starts its
+  // next call as soon as this one answered is never refused for it.
+  void Done(const grpc::Status& status) {
+    lease_.Release();
+    Finish(status);
+  }
+
   grpc::CallbackServerContext* context_;
   ServiceCore* service_;
   Caller caller_;
@@ -141,16 +148,16 @@ class StreamReactor final
 
   void OnReadDone(bool ok) override {
     if (!ok) {
-      Finish(grpc::Status::OK);
+      Done(grpc::Status::OK);
       return;
     }
     if (auto s = service_->Authorize(caller_, request_.swarm()); !s.ok()) {
-      Finish(ToGrpcStatus(s));
+      Done(ToGrpcStatus(s));
       return;
     }
     auto result = service_->core().StreamStep(request_);
     if (!result.ok()) {
-      Finish(ToGrpcStatus(result.status()));
+      Done(ToGrpcStatus(result.status()));
       return;
     }
     response_ = *std::move(result);
@@ -159,15 +166,21 @@ class StreamReactor final
 
   void OnWriteDone(bool ok) override {
     if (!ok) {
-      Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away mid-stream"));
+      Done(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away mid-stream"));
       return;
     }
     StartRead(&request_);
   }
 
-  void OnDone() override { delete this; }  // the lease goes with it
+  void OnDone() override { delete this; }
 
  private:
+  // As FitReactor::Done: the quota is free before the client hears the stream end.
+  void Done(const grpc::Status& status) {
+    lease_.Release();
+    Finish(status);
+  }
+
   ServiceCore* service_;
   Caller caller_;
   StreamLease lease_;

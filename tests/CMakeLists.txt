@@ -86,3 +86,17 @@ tif_test(concurrency_test
 add_test(NAME layering
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/layering_check.py
           ${PROJECT_SOURCE_DIR})
+
+# The REST API's OpenAPI document: generated from the proto, every declared route and status
+# exercised against a real server, every answer validated against its schema.
+add_test(NAME openapi
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/openapi_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/python)
+set_tests_properties(openapi PROPERTIES TIMEOUT 300)
+
+# v1 wire compatibility: earlier releases' protos field by field, and their clients run
+# against today's server.
+add_test(NAME api_compat
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/api_compat_test.py
+          ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
+set_tests_properties(api_compat PROPERTIES TIMEOUT 300)

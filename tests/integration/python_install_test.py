@@ -12,6 +12,9 @@ import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from tif_server_process import TifServer  # noqa: E402
+
 
 def readme_quickstart(source):
     text = open(os.path.join(source, "client", "python", "README.md")).read()
@@ -45,18 +48,9 @@ def main():
             print(pip.stdout, pip.stderr, file=sys.stderr)
             return 1
         print(pip.stdout.strip().splitlines()[-1])
-        server = subprocess.Popen(
-            [os.path.join(bin_dir, "tif-server"), "--host=127.0.0.1", "--grpc_port=0",
-             "--http_port=-1", "--metrics_port=-1", "--shutdown_grace_s=1"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        server = TifServer(bin_dir)
         try:
-            port = None
-            for line in server.stdout:
-                m = re.search(r"listening on 127\.0\.0\.1:(\d+) \(gRPC", line)
-                if m:
-                    port = m.group(1)
-                if "tif-server: serving" in line:
-                    break
+            port = server.ports["gRPC"]
             pasted = os.path.join(work, "pasted.py")
             with open(pasted, "w") as f:
                 f.write(code)
@@ -64,8 +58,7 @@ def main():
                                  env=dict(env, TIF_ADDRESS=f"127.0.0.1:{port}"),
                                  capture_output=True, text=True, timeout=300)
         finally:
-            server.terminate()
-            server.wait(timeout=20)
+            server.close()
         print(run.stdout, end="")
         if run.returncode != 0:
             print(run.stderr, file=sys.stderr)

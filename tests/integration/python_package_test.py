@@ -9,7 +9,6 @@ environment, and bit-for-bit parity with the C++ client on a flight recorded by 
 import json
 import math
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -17,42 +16,25 @@ import unittest
 
 BIN = sys.argv.pop(1)
 sys.path.insert(0, sys.argv.pop(1))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import grpc  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tif_trust  # noqa: E402
+from tif_server_process import TifServer  # noqa: E402
 from tif_trust import TlsConfig, TrustClient, TrustError, TrustFilteredEnv, detector_spec  # noqa: E402
 
 
-class Server:
-    """tif-server on loopback with free ports; terminated (by its pid) on close."""
+class Server(TifServer):
+    """tif-server with a data directory of its own."""
 
     def __init__(self, *flags):
         self.dir = tempfile.TemporaryDirectory()
-        self.process = subprocess.Popen(
-            [os.path.join(BIN, "tif-server"), "--host=127.0.0.1", "--grpc_port=0",
-             "--http_port=-1", "--metrics_port=-1", "--shutdown_grace_s=1",
-             "--data_dir=" + self.dir.name, *flags],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        output = ""
-        for line in self.process.stdout:
-            output += line
-            m = re.search(r"listening on 127\.0\.0\.1:(\d+) \(gRPC", line)
-            if m:
-                self.port = int(m.group(1))
-            if "tif-server: serving" in line:
-                return
-        raise RuntimeError("tif-server did not start:\n" + output)
-
-    @property
-    def address(self):
-        return f"127.0.0.1:{self.port}"
+        super().__init__(BIN, "--data_dir=" + self.dir.name, *flags)
 
     def close(self):
-        self.process.terminate()
-        self.process.wait(timeout=20)
-        self.process.stdout.close()
+        super().close()
         self.dir.cleanup()
 
 

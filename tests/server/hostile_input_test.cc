@@ -665,6 +665,23 @@ struct QuotaServer {
   std::unique_ptr<tif::v1::TrustService::Stub> stub;
 };
 
+// A stream's share of the quota is free before its client hears the end: a client that opens
+// its next stream right after the last one finished is never refused for it (the share used to
+// be given back only in OnDone, after the status had gone out).
+TEST(StreamQuotaTest, AFinishedStreamNoLongerCounts) {
+  QuotaServer server(nullptr);
+  auto [held, held_answered] = server.OpenAnswered("");
+  ASSERT_TRUE(held_answered);
+  int refused = 0;
+  for (int i = 0; i < 300; ++i) {
+    auto [next, answered] = server.OpenAnswered("");
+    const grpc::Status closed = next->Close();
+    if (!answered || !closed.ok()) ++refused;
+  }
+  EXPECT_EQ(refused, 0);
+  EXPECT_TRUE(held->Close().ok());
+}
+
 TEST(StreamQuotaTest, StreamsPerClientAreLimited) {
   QuotaServer s(nullptr);
   auto first = s.OpenAnswered("");

@@ -7,8 +7,11 @@
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "google/rpc/error_details.pb.h"
+#include "google/rpc/status.pb.h"
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
+#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "client/trust_client.h"
 #include "server/detector_store.h"
@@ -216,6 +219,149 @@ TEST_F(TrustServiceTest, OneStreamPerEpisodeForTheWholeSwarm) {
   }
   stream->WritesDone();
   EXPECT_TRUE(stream->Finish().ok());
+}
+
+// The google.rpc details of a failed call (grpc-status-details-bin), decoded.
+google::rpc::Status DetailsOf(const grpc::Status& status) {
+  google::rpc::Status details;
+  EXPECT_TRUE(details.ParseFromString(status.error_details())) << status.error_message();
+  return details;
+}
+
+std::vector<std::string> ViolatedFields(const grpc::Status& status) {
+  std::vector<std::string> fields;
+  const google::rpc::Status details = DetailsOf(status);
+  for (const auto& any : details.details()) {
+    google::rpc::BadRequest bad;
+    if (any.UnpackTo(&bad)) {
+      for (const auto& v : bad.field_violations()) fields.push_back(v.field());
+    }
+  }
+  return fields;
+}
+
+TEST_F(TrustServiceTest, ErrorsCarryGoogleRpcDetails) {
+  // NOT_FOUND names the resource.
+  grpc::ClientContext ctx;
+  tif::v1::GetDetectorRequest get;
+  get.set_name("swarms/alpha/agents/nobody");
+  tif::v1::Detector d;
+  const grpc::Status missing = stub_->GetDetector(&ctx, get, &d);
+  ASSERT_EQ(missing.error_code(), grpc::StatusCode::NOT_FOUND);
+  google::rpc::ResourceInfo info;
+  const google::rpc::Status missing_details = DetailsOf(missing);
+  ASSERT_EQ(missing_details.details_size(), 1);
+  ASSERT_TRUE(missing_details.details(0).UnpackTo(&info));
+  EXPECT_EQ(info.resource_name(), "swarms/alpha/agents/nobody");
+  EXPECT_EQ(info.resource_type(), "tif.v1.Detector");
+  // INVALID_ARGUMENT names the field.
+  tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
+  spec.set_kind("nope");
+  const grpc::Status bad_kind = Fit("d0", 0, spec, &d, 2);
+  ASSERT_EQ(bad_kind.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(ViolatedFields(bad_kind), ::testing::ElementsAre("spec.kind"));
+  grpc::ClientContext ctx2;
+  get.set_name("swarms/alpha/drone_0");
+  EXPECT_THAT(ViolatedFields(stub_->GetDetector(&ctx2, get, &d)), ::testing::ElementsAre("name"));
+  // A server limit says which (QuotaFailure), not when to retry.
+  for (int a = 0; a < 5; ++a) ASSERT_TRUE(Fit("d" + std::to_string(a), a % 3, SwarmSpec(), &d, 2).ok());
+  const grpc::Status full = Fit("d5", 0, SwarmSpec(), &d, 2);
+  ASSERT_EQ(full.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  google::rpc::QuotaFailure quota;
+  const google::rpc::Status full_details = DetailsOf(full);
+  ASSERT_EQ(full_details.details_size(), 1);
+  ASSERT_TRUE(full_details.details(0).UnpackTo(&quota));
+  EXPECT_EQ(quota.violations(0).subject(), "max_agents");
+}
+
+TEST_F(TrustServiceTest, DetectorsAreNamedResources) {
+  tif::v1::Detector fitted;
+  ASSERT_TRUE(Fit("drone_0", 0, SwarmSpec(), &fitted, 6).ok());
+  EXPECT_EQ(fitted.name(), "swarms/alpha/agents/drone_0");
+  // Every field is meaningful: the episodes sent are counted (no calibration frames here).
+  EXPECT_EQ(fitted.baseline_episodes(), 6);
+  EXPECT_EQ(fitted.calibration_episodes(), 0);
+  EXPECT_GT(fitted.baseline_vectors(), 0);
+  EXPECT_GT(fitted.calibration_vectors(), 0);
+  // By name and by swarm and agent: the same detector; naming it both ways, they must agree.
+  tif::v1::Detector by_name, by_ids;
+  {
+    grpc::ClientContext ctx;
+    tif::v1::GetDetectorRequest r;
+    r.set_name("swarms/alpha/agents/drone_0");
+    ASSERT_TRUE(stub_->GetDetector(&ctx, r, &by_name).ok());
+  }
+  {
+    grpc::ClientContext ctx;
+    tif::v1::GetDetectorRequest r;
+    r.set_swarm("alpha");
+    r.set_agent("drone_0");
+    ASSERT_TRUE(stub_->GetDetector(&ctx, r, &by_ids).ok());
+  }
+  EXPECT_EQ(by_name.SerializeAsString(), by_ids.SerializeAsString());
+  grpc::ClientContext ctx;
+  tif::v1::GetDetectorRequest both;
+  both.set_name("swarms/alpha/agents/drone_0");
+  both.set_agent("drone_1");
+  tif::v1::Detector d;
+  EXPECT_EQ(stub_->GetDetector(&ctx, both, &d).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  grpc::ClientContext del_ctx;
+  tif::v1::DeleteDetectorRequest del;
+  del.set_name("swarms/alpha/agents/drone_0");
+  tif::v1::DeleteDetectorResponse deleted;
+  ASSERT_TRUE(stub_->DeleteDetector(&del_ctx, del, &deleted).ok());
+  EXPECT_EQ(core_->num_agents(), 0);
+}
+
+TEST_F(TrustServiceTest, ListDetectorsPagesInNameOrder) {
+  tif::v1::Detector d;
+  for (const char* agent : {"c", "a", "e", "b", "d"}) ASSERT_TRUE(Fit(agent, 0, SwarmSpec(), &d, 2).ok());
+  std::vector<std::string> seen;
+  std::vector<int> sizes;
+  std::string token;
+  do {
+    grpc::ClientContext ctx;
+    tif::v1::ListDetectorsRequest r;
+    r.set_parent("swarms/alpha");
+    r.set_page_size(2);
+    r.set_page_token(token);
+    tif::v1::ListDetectorsResponse page;
+    ASSERT_TRUE(stub_->ListDetectors(&ctx, r, &page).ok());
+    sizes.push_back(page.detectors_size());
+    for (const auto& det : page.detectors()) seen.push_back(det.agent());
+    token = page.next_page_token();
+    // A detector deleted between pages, before the cursor, does not shift what comes next.
+    if (sizes.size() == 1) {
+      grpc::ClientContext del_ctx;
+      tif::v1::DeleteDetectorRequest del;
+      del.set_name("swarms/alpha/agents/a");
+      tif::v1::DeleteDetectorResponse out;
+      ASSERT_TRUE(stub_->DeleteDetector(&del_ctx, del, &out).ok());
+    }
+  } while (!token.empty());
+  EXPECT_THAT(sizes, ::testing::ElementsAre(2, 2, 1));
+  EXPECT_THAT(seen, ::testing::ElementsAre("a", "b", "c", "d", "e"));
+  // The default page takes everything up to 1000; a token is for its own parent only.
+  grpc::ClientContext ctx;
+  tif::v1::ListDetectorsRequest all;
+  all.set_swarm("alpha");
+  tif::v1::ListDetectorsResponse page;
+  ASSERT_TRUE(stub_->ListDetectors(&ctx, all, &page).ok());
+  EXPECT_EQ(page.detectors_size(), 4);
+  EXPECT_TRUE(page.next_page_token().empty());
+  for (const std::string& bad : {std::string("x"), std::string("MQphbHBoYQpiCmM")}) {
+    grpc::ClientContext bad_ctx;
+    tif::v1::ListDetectorsRequest r;
+    r.set_parent("swarms/beta");
+    r.set_page_token(bad);
+    EXPECT_THAT(ViolatedFields(stub_->ListDetectors(&bad_ctx, r, &page)),
+                ::testing::ElementsAre("page_token")) << bad;
+  }
+  grpc::ClientContext neg_ctx;
+  tif::v1::ListDetectorsRequest negative;
+  negative.set_page_size(-1);
+  EXPECT_THAT(ViolatedFields(stub_->ListDetectors(&neg_ctx, negative, &page)),
+              ::testing::ElementsAre("page_size"));
 }
 
 TEST_F(TrustServiceTest, BadInputGetsItsCodeAndChangesNothing) {
@@ -519,6 +665,39 @@ TEST_F(RestTest, MetricsAreExposedAndPassPromtool) {
   char buffer[4096];
   while (size_t n = fread(buffer, 1, sizeof(buffer), p)) output.append(buffer, n);
   EXPECT_EQ(pclose(p), 0) << output;
+}
+
+TEST_F(RestTest, ErrorsCarryTheSameDetailsAsGrpcAndListsPage) {
+  tif::v1::Detector d;
+  for (const char* agent : {"a", "b", "c"}) ASSERT_TRUE(Fit(agent, 0, SwarmSpec(), &d, 2).ok());
+  auto missing = http_->Get("/v1/swarms/alpha/agents/nobody");
+  ASSERT_TRUE(missing);
+  EXPECT_EQ(missing->status, 404);
+  google::protobuf::Struct body;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(missing->body, &body).ok());
+  EXPECT_EQ(body.fields().at("code").string_value(), "NOT_FOUND");
+  const auto& details = body.fields().at("details").list_value();
+  ASSERT_EQ(details.values_size(), 1);
+  const auto& info = details.values(0).struct_value().fields();
+  EXPECT_EQ(info.at("@type").string_value(), "type.googleapis.com/google.rpc.ResourceInfo");
+  EXPECT_EQ(info.at("resourceName").string_value(), "swarms/alpha/agents/nobody");
+  auto bad = http_->Get("/v1/swarms/alpha/agents?pageSize=two");
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 400);
+  EXPECT_THAT(bad->body, HasSubstr(R"("field":"page_size")"));
+  auto first = http_->Get("/v1/swarms/alpha/agents?pageSize=2");
+  ASSERT_TRUE(first);
+  ASSERT_EQ(first->status, 200) << first->body;
+  tif::v1::ListDetectorsResponse page;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(first->body, &page).ok());
+  EXPECT_EQ(page.detectors_size(), 2);
+  ASSERT_FALSE(page.next_page_token().empty());
+  auto second = http_->Get("/v1/swarms/alpha/agents?pageSize=2&pageToken=" + page.next_page_token());
+  ASSERT_TRUE(second);
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(second->body, &page).ok());
+  ASSERT_EQ(page.detectors_size(), 1);
+  EXPECT_EQ(page.detectors(0).agent(), "c");
+  EXPECT_TRUE(page.next_page_token().empty());
 }
 
 TEST_F(RestTest, BadRequestsGetMappedStatuses) {
