@@ -44,14 +44,26 @@ double Median(std::vector<double> v) {
 double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
 
 void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
-                          Eigen::MatrixXd& cov) const {
-  mean = mean_;
-  cov = cov_;
+                          Eigen::MatrixXd& cov, TrackPrediction* continued) const {
   const int64_t steps = std::clamp<int64_t>(step - step_, 1, kMaxPredictedSteps);
+  int64_t s = 0;
+  if (continued != nullptr && continued->steps > 0 && continued->steps <= steps) {
+    mean = continued->mean;
+    cov = continued->cov;
+    s = continued->steps;
+  } else {
+    mean = mean_;
+    cov = cov_;
+  }
   const Eigen::MatrixXd& f = model.transition();
-  for (int64_t s = 0; s < steps; ++s) {
+  for (; s < steps; ++s) {
     mean = f * mean;
     cov = f * cov * f.transpose() + model.process_noise();
+  }
+  if (continued != nullptr) {
+    continued->steps = steps;
+    continued->mean = mean;
+    continued->cov = cov;
   }
 }
 
@@ -83,8 +95,8 @@ double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message
 }
 
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
-                                    const Eigen::VectorXd& message,
-                                    const Eigen::VectorXd& own) const {
+                                    const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                    TrackPrediction* continued) const {
   TrackAssessment a;
   const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
@@ -109,7 +121,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   }
   Eigen::VectorXd mean;
   Eigen::MatrixXd cov;
-  Predict(model, step, mean, cov);
+  Predict(model, step, mean, cov, continued);
   const Eigen::VectorXd r = message - mean;
   const Eigen::MatrixXd innovation_cov = cov + model.measurement_noise();
   const int64_t since_trusted = trusted_step_ >= 0 ? step - trusted_step_ : 1;
@@ -354,10 +366,14 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
       const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
       pure.Commit(*this, s.steps[t], s.messages[t], first, true);
       carried.Commit(*this, s.steps[t], s.messages[t], first, true);
+      // The pure track never commits again: each prediction continues from the one before
+      // (k steps, not 1 + 2 + ... + k, of matrix products).
+      TrackPrediction ahead;
       for (int k = 1; k <= kHorizon; ++k) {
         const int64_t step = s.steps[t + k];
         const Eigen::VectorXd& message = s.messages[t + k];
-        predicted[k - 1].push_back(pure.Assess(*this, s.sender, step, message, no_own).distance);
+        predicted[k - 1].push_back(
+            pure.Assess(*this, s.sender, step, message, no_own, &ahead).distance);
         const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
         aided[k - 1].push_back(a.distance);
         carried.Commit(*this, step, message, a, false);

@@ -122,13 +122,25 @@ struct TrackAssessment {
   Eigen::MatrixXd updated_covariance;
 };
 
+// A track's prediction k steps ahead, kept by a caller that assesses one track at later and
+// later steps without committing (the fit's horizon runs): the next prediction continues from it
+// instead of starting again at the track's state. The same operations in the same order, so the
+// same bits. Invalid once the track commits.
+struct TrackPrediction {
+  int64_t steps = 0;  // 0: none yet
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd cov;
+};
+
 // Per-(receiver, sender) state. Not thread-safe; owned by one AgentFilter.
 class SenderTrack {
  public:
   bool initialized() const { return initialized_; }
   // REQUIRES: message and own (possibly empty) follow the model's schema; step increases.
+  // `continued`, when given, is read and updated (see TrackPrediction).
   TrackAssessment Assess(const DynamicsModel& model, int sender, int64_t step,
-                         const Eigen::VectorXd& message, const Eigen::VectorXd& own) const;
+                         const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                         TrackPrediction* continued = nullptr) const;
   // Applies `a` (from Assess on the same arguments); `trusted` may override a.trusted (the
   // oracle baseline commits ground truth).
   void Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
@@ -137,7 +149,7 @@ class SenderTrack {
  private:
   // Mean and covariance predicted for `step`.
   void Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
-               Eigen::MatrixXd& cov) const;
+               Eigen::MatrixXd& cov, TrackPrediction* continued) const;
 
   bool initialized_ = false;
   int64_t step_ = 0;
