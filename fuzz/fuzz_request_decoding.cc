@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "fuzz/fuzz_common.h"
+#include "proto/convert.h"
 #include "server/trust_core.h"
 #include "tif/v1/trust_service.pb.h"
 
