@@ -17,7 +17,7 @@ target_link_libraries(tif_server_core PUBLIC tif_models tif_proto tif_proto_conv
   absl::synchronization absl::status absl::statusor absl::strings)
 
 # The thin adapters over the core; neither knows the other.
-add_library(tif_grpc_adapter grpc_service.cc tls.cc)
+add_library(tif_grpc_adapter grpc_service.cc tls.cc call_tracker.cc)
 target_link_libraries(tif_grpc_adapter PUBLIC tif_server_core gRPC::grpc++ PRIVATE tif_common)
 
 add_library(tif_rest_adapter http_server.cc rest_service.cc)

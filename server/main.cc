@@ -27,6 +27,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "common/file_io.h"
 #include "server/auth.h"
+#include "server/call_tracker.h"
 #include "server/detector_store.h"
 #include "server/grpc_service.h"
 #include "prometheus/registry.h"
@@ -171,7 +172,9 @@ int main(int argc, char** argv) {
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_mb) << 20);
   builder.RegisterService(&grpc_service);
+  CallTracker calls;  // outlives the server: its interceptors report to it until the last call
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(calls.InterceptorFactory());
   interceptors.push_back(metrics.InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
@@ -216,9 +219,17 @@ int main(int argc, char** argv) {
   health->SetServingStatus(false);
   rest.set_serving(false);
   rest.Stop();
-  server->Shutdown(std::chrono::system_clock::now() +
-                   std::chrono::milliseconds(
-                       static_cast<int64_t>(1000 * absl::GetFlag(FLAGS_shutdown_grace_s))));
+  // Calls in flight get the grace period; idle client connections do not hold the stop (gRPC's
+  // Shutdown(deadline) would wait the whole deadline for them), so once no call is in flight,
+  // or the grace is over, the server shuts down at once, cancelling whatever is still running.
+  const auto grace = std::chrono::milliseconds(
+      static_cast<int64_t>(1000 * absl::GetFlag(FLAGS_shutdown_grace_s)));
+  if (!calls.WaitIdle(std::chrono::steady_clock::now() + grace)) {
+    std::printf("tif-server: %d calls still in flight after the grace period; cancelling them\n",
+                calls.in_flight());
+    std::fflush(stdout);
+  }
+  server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
   fit_pool.reset();  // fits still queued finish (and are stored) while the service exists
   std::printf("tif-server: stopped\n");

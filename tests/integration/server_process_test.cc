@@ -251,6 +251,45 @@ TEST(ServerProcessTest, HealthIsServingOnlyOnceTheRestoreIsComplete) {
   std::filesystem::remove_all(dir);
 }
 
+// SIGTERM gives calls in flight the grace period, and nothing else: a client that keeps an idle
+// channel open does not hold the stop (it did, for the whole grace: 5.02 s instead of 0.02 s).
+TEST(ServerProcessTest, OnlyCallsInFlightHoldTheShutdown) {
+  for (const bool stream_open : {false, true}) {
+    ServerProcess server("", {"--shutdown_grace_s=3"});
+    ASSERT_GT(server.port(), 0) << server.output();
+    auto stub = tif::v1::TrustService::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    {
+      grpc::ClientContext ctx;
+      tif::v1::ListDetectorsResponse out;
+      ASSERT_TRUE(stub->ListDetectors(&ctx, {}, &out).ok());  // the channel is connected, idle
+    }
+    grpc::ClientContext stream_ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<tif::v1::StreamFilterRequest,
+                                             tif::v1::StreamFilterResponse>> stream;
+    if (stream_open) {
+      stream = stub->StreamFilter(&stream_ctx);
+      tif::v1::StreamFilterRequest r;
+      r.set_swarm("s");
+      tif::v1::StreamFilterResponse out;
+      ASSERT_TRUE(stream->Write(r) && stream->Read(&out));
+    }
+    const auto started = std::chrono::steady_clock::now();
+    EXPECT_EQ(server.Terminate(), 0) << server.output();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (stream_open) {
+      EXPECT_GE(seconds, 2.5) << "an open stream gets the grace period";
+      EXPECT_THAT(server.output(), HasSubstr("1 calls still in flight"));
+      tif::v1::StreamFilterResponse out;
+      EXPECT_FALSE(stream->Read(&out));
+      EXPECT_FALSE(stream->Finish().ok());
+    } else {
+      EXPECT_LT(seconds, 1.0) << "an idle channel held the shutdown";
+    }
+  }
+}
+
 TEST(ServerProcessTest, APortInUseIsAClearExitOne) {
   ServerProcess first("");
   ASSERT_GT(first.port(), 0) << first.output();

@@ -19,8 +19,7 @@ class ServerProcess {
  public:
   // `data_dir` empty: in memory only. `extra` flags are appended (and win over the defaults).
   explicit ServerProcess(const std::string& data_dir, std::vector<std::string> extra = {}) {
-    // A short grace: with an idle client connection open, gRPC's shutdown waits for the whole
-    // grace period, which would make every Terminate() in the tests take 5 s.
+    // A short grace: a test that ends with a stream still open would wait out the default 5 s.
     std::vector<std::string> args = {TIF_SERVER_BIN, "--host=127.0.0.1", "--grpc_port=0",
                                       "--http_port=0", "--metrics_port=0",
                                       "--data_dir=" + data_dir, "--shutdown_grace_s=1"};
