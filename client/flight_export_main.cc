@@ -107,6 +107,13 @@ std::vector<std::vector<sim::Inbox>> InboxesFromJson(const json& steps) {
   return out;
 }
 
+// --server, or an embedded server started into `embedded` when it is empty.
+std::string ServerAddress(std::unique_ptr<server::EmbeddedServer>& embedded) {
+  if (!absl::GetFlag(FLAGS_server).empty()) return absl::GetFlag(FLAGS_server);
+  embedded = std::make_unique<server::EmbeddedServer>();
+  return embedded->address();
+}
+
 int Replay(TrustClient& client, const std::string& swarm) {
   auto text = ReadFile(absl::GetFlag(FLAGS_replay));
   if (!text.ok()) {
@@ -169,12 +176,7 @@ int Replay(TrustClient& client, const std::string& swarm) {
 int Run() {
   if (!absl::GetFlag(FLAGS_replay).empty()) {
     std::unique_ptr<server::EmbeddedServer> embedded;
-    std::string address = absl::GetFlag(FLAGS_server);
-    if (address.empty()) {
-      embedded = std::make_unique<server::EmbeddedServer>();
-      address = embedded->address();
-    }
-    TrustClient client(address);
+    TrustClient client(ServerAddress(embedded));
     return Replay(client, absl::GetFlag(FLAGS_swarm));
   }
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
@@ -210,12 +212,7 @@ int Run() {
     return 1;
   }
   std::unique_ptr<server::EmbeddedServer> embedded;
-  std::string address = absl::GetFlag(FLAGS_server);
-  if (address.empty()) {
-    embedded = std::make_unique<server::EmbeddedServer>();
-    address = embedded->address();
-  }
-  TrustClient client(address);
+  TrustClient client(ServerAddress(embedded));
   const std::string swarm = absl::GetFlag(FLAGS_swarm);
   const tif::v1::DetectorSpec spec = SwarmDetectorSpec();
   const int n = static_cast<int>(baseline->size());

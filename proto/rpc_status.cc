@@ -25,16 +25,9 @@ std::optional<Detail> Payload(const absl::Status& status) {
   return detail;
 }
 
-absl::Status Attach(absl::Status status, const google::protobuf::Message& detail) {
-  if (!status.ok()) status.SetPayload(TypeUrl(detail), absl::Cord(detail.SerializeAsString()));
-  return status;
-}
-
-}  // namespace
-
 // The length of the valid UTF-8 sequence at the start of `text` (RFC 3629: no overlong forms,
 // no surrogates, nothing past U+10FFFF), or 0.
-static int Utf8SequenceLength(absl::string_view text) {
+int Utf8SequenceLength(absl::string_view text) {
   const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
   const unsigned char c = byte(0);
   if (c < 0x80) return 1;
@@ -62,6 +55,13 @@ static int Utf8SequenceLength(absl::string_view text) {
 
 // `text` with every byte that is not part of valid UTF-8 replaced by '?': error messages can
 // quote request bytes (a path is arbitrary bytes), and JSON must be UTF-8.
+absl::Status Attach(absl::Status status, const google::protobuf::Message& detail) {
+  if (!status.ok()) status.SetPayload(TypeUrl(detail), absl::Cord(detail.SerializeAsString()));
+  return status;
+}
+
+}  // namespace
+
 std::string ValidUtf8(absl::string_view text) {
   std::string out;
   out.reserve(text.size());

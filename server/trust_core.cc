@@ -14,15 +14,12 @@ namespace tif::server {
 using convert::FrameFromProto;
 using convert::SpecFromProto;
 using convert::SpecToProto;
+using rpc::WithContext;
 
 namespace {
 
 std::string Name(const std::string& swarm, const std::string& agent) {
   return absl::StrCat("swarms/", swarm, "/agents/", agent);
-}
-
-absl::Status WithContext(const absl::Status& s, const std::string& context) {
-  return rpc::WithContext(s, context);
 }
 
 void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageVerdict* out) {
