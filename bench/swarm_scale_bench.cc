@@ -4,7 +4,7 @@
 // (FitSession + fit-and-commit on a 2-thread fit pool, the transport left out), then streams
 // compromised and clean test flights through StreamFilter whole-swarm steps, and reports:
 //   fit seconds for all N drones, memory per fitted drone, detection F1 on the compromised
-//   flights and the false-alarm rate on the clean one, the per-message cost, and one whole-swarm
+//   flights and the false-alarm rate on the clean ones, the per-message cost, and one whole-swarm
 //   step's latency (p50 / p99) and throughput, embedded (TrustCore::StreamStep in this process)
 //   and over loopback gRPC (a TrustClient stream to a server on 127.0.0.1 over the same core).
 //
@@ -42,6 +42,7 @@ ABSL_FLAG(int, lof_episodes, 10, "clean baseline flights per size for LOF (its f
 ABSL_FLAG(std::string, kinds, "dynamics,lof", "detectors: dynamics (the default), lof "
           "(the paper's comprehensive LOF)");
 ABSL_FLAG(int, test_episodes, 2, "compromised test flights per size (offset, rate 0.2, bursts)");
+ABSL_FLAG(int, clean_episodes, 5, "clean test flights per size (the clean false-alarm rate)");
 ABSL_FLAG(double, seconds, 3.0, "seconds of streaming for each latency measurement");
 ABSL_FLAG(int, max_lof_size, 32, "largest swarm the LOF rows are run for");
 
@@ -224,7 +225,7 @@ absl::StatusOr<Row> Measure(int n, const std::string& kind) {
   compromise.rate = 0.2;
   compromise.process = sim::CompromiseProcess::kBursts;
   const auto attacked = Record(config, absl::GetFlag(FLAGS_test_episodes), 700000, &compromise);
-  const auto clean = Record(config, 1, 800000, nullptr);
+  const auto clean = Record(config, absl::GetFlag(FLAGS_clean_episodes), 800000, nullptr);
   int64_t tp = 0, fp = 0, fn = 0, clean_flagged = 0, clean_messages = 0;
   std::vector<tif::v1::StreamFilterRequest> timed;
   for (const auto* flights : {&attacked, &clean}) {

@@ -123,7 +123,9 @@ int Main() {
 
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) return Fail(policy.status());
+  // The swarm is the policy's: its file says how many drones it flies.
   sim::SwarmConfig config;
+  config.num_agents = policy->num_agents();
   if (absl::GetFlag(FLAGS_realism)) config = sim::Realistic(config);
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 
@@ -173,7 +175,8 @@ int Main() {
   if (!credentials.ok()) return Fail(credentials.status());
   TrustClient client(address, *token, RetryPolicy{}, *credentials);
   Evaluator evaluator(config, &*policy, &client, options);
-  std::printf("tif-client: recording %d clean baseline episodes...\n", options.baseline_episodes);
+  std::printf("tif-client: %d drones (the policy's swarm), recording %d clean baseline "
+              "episodes...\n", config.num_agents, options.baseline_episodes);
   std::fflush(stdout);
   if (auto s = evaluator.RecordBaseline(); !s.ok()) return Fail(s);
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <random>
 
 #include "Eigen/Dense"
 #include "Eigen/Eigenvalues"
@@ -39,6 +40,40 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// How much of a big baseline the fit's track runs use. Each run is a sample of a distribution
+// (a 99th percentile, a false-alarm count), and these bounds keep its sampling error small while
+// a 64-drone swarm's baseline (over a million messages per receiver) stays affordable. Smaller
+// baselines are used whole (the 3-drone demo's calibration and start runs; its 17,100 horizon
+// starting points are sampled).
+constexpr size_t kMaxHorizonWindows = 5000;       // starting points of the horizon runs
+constexpr size_t kMaxStartSequences = 1000;       // sequences of the start-scale run
+constexpr int64_t kMaxCalibrationMessages = 25000;  // messages of each calibration run
+
+// The indices 0..total-1 in a random order, the same for the same seed (a Fisher-Yates shuffle
+// on a portable generator; the modulo's bias is negligible for these sizes).
+std::vector<size_t> RandomOrder(size_t total, uint64_t seed) {
+  std::vector<size_t> order(total);
+  for (size_t i = 0; i < total; ++i) order[i] = i;
+  std::mt19937_64 random(seed);
+  for (size_t i = total; i > 1; --i) std::swap(order[i - 1], order[random() % i]);
+  return order;
+}
+
+// `count` of the indices 0..total-1 drawn at random, in increasing order (all when count >= total).
+// Random, not every k-th: sequences come in a period (each episode's senders in the same order),
+// which a regular stride would alias with.
+std::vector<size_t> SampleIndices(size_t total, size_t count) {
+  std::vector<size_t> order;
+  if (count >= total) {
+    for (size_t i = 0; i < total; ++i) order.push_back(i);
+    return order;
+  }
+  order = RandomOrder(total, 0x74696673616d706cULL);
+  order.resize(count);
+  std::sort(order.begin(), order.end());
+  return order;
+}
+
 }  // namespace
 
 double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
@@ -71,15 +106,17 @@ bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen
                                      Eigen::VectorXd& out) const {
   if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
   const int p = schema_.spatial_dims;
-  const Eigen::VectorXd v = schema_.Velocity(own);
+  const auto v = schema_.Velocity(own);
   const double speed = v.head(2).norm();
   if (!(speed > 0.3)) return false;
-  const Eigen::VectorXd r = schema_.Position(message) - schema_.Position(own);
+  const auto from = schema_.Position(own);
+  const auto to = schema_.Position(message);
   const double c = v(0) / speed, s = v(1) / speed;
+  const double rx = to(0) - from(0), ry = to(1) - from(1);
   out.resize(p);
-  out(0) = c * r(0) + s * r(1);   // along the receiver's heading
-  out(1) = -s * r(0) + c * r(1);  // to its left
-  if (p == 3) out(2) = r(2);
+  out(0) = c * rx + s * ry;   // along the receiver's heading
+  out(1) = -s * rx + c * ry;  // to its left
+  if (p == 3) out(2) = to(2) - from(2);
   return out.allFinite();
 }
 
@@ -94,9 +131,28 @@ double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message
   return Mahalanobis(it->ldlt, r - it->mean);
 }
 
+double SenderTrack::ScaledDistance(const DynamicsModel& model, int64_t step,
+                                   const Eigen::LDLT<Eigen::MatrixXd>& innovation_cov,
+                                   const Eigen::VectorXd& innovation) const {
+  const int64_t since_trusted = trusted_step_ >= 0 ? step - trusted_step_ : 1;
+  return Mahalanobis(innovation_cov, innovation) /
+         (aided_since_trusted_ ? model.AidedScale(since_trusted)
+                               : model.HorizonScale(since_trusted)) /
+         model.StartScale(step - first_step_);
+}
+
+double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
+                                      const Eigen::VectorXd& message,
+                                      TrackPrediction* continued) const {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd cov;
+  Predict(model, step, mean, cov, continued);
+  return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), message - mean);
+}
+
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                                    TrackPrediction* continued) const {
+                                    TrackPrediction* continued, CommitPlan plan) const {
   TrackAssessment a;
   const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
@@ -123,22 +179,24 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, continued);
   const Eigen::VectorXd r = message - mean;
-  const Eigen::MatrixXd innovation_cov = cov + model.measurement_noise();
-  const int64_t since_trusted = trusted_step_ >= 0 ? step - trusted_step_ : 1;
+  const Eigen::LDLT<Eigen::MatrixXd> innovation_cov(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
-                      : Mahalanobis(innovation_cov.ldlt(), r) /
-                            (aided_since_trusted_ ? model.AidedScale(since_trusted)
-                                                  : model.HorizonScale(since_trusted)) /
-                            model.StartScale(step - first_step_);
+                      : ScaledDistance(model, step, innovation_cov, r);
   a.trusted = a.distance <= model.threshold();
-  if (model.has_measurement_noise()) {
+  // What the commit will need: with kAsAssessed, only the state of the decision taken.
+  const bool may_trust = plan == CommitPlan::kEither || a.trusted;
+  const bool may_reject = plan == CommitPlan::kEither || !a.trusted;
+  if (model.has_measurement_noise() && may_trust) {
     // The state a trusted message moves the track to: a Kalman update (without sensor noise the
     // message itself, see Commit).
-    const Eigen::MatrixXd gain = cov * innovation_cov.inverse();
+    // K = P S^-1, as (S^-1 P)' (P and S are symmetric): a solve, not an inverse.
+    const Eigen::MatrixXd gain = innovation_cov.solve(cov).transpose();
     a.updated_mean = mean + gain * r;
     a.updated_covariance = cov - gain * cov;
     a.updated_covariance = 0.5 * (a.updated_covariance + a.updated_covariance.transpose());
   }
+  a.estimate = message;
+  if (!may_reject) return a;
   a.prediction = mean;
   a.covariance = cov;
   if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay) {
@@ -155,18 +213,18 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     // Gated on one step's change, however long the sender has been untrusted: the prediction's
     // own (growing) spread would let any velocity in after a long compromise.
     const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
-    const double d2_v = Mahalanobis(q_vv.ldlt(), r_v);
+    const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
     if (d2_v <= model.velocity_threshold()) {
       // A robust measurement: the farther the velocity is from the prediction, the noisier it is
       // taken to be, so a corrupted velocity that slips through barely moves the state.
       const Eigen::MatrixXd s = cov_vv + q_vv * std::max(1.0, d2_v / p);
-      const Eigen::MatrixXd gain = cov.middleCols(v, p) * s.inverse();
+      const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
       a.prediction = mean + gain * r_v;
       a.covariance = cov - gain * cov.middleRows(v, p);
       a.aided = true;
     }
   }
-  a.estimate = a.trusted ? message : a.prediction;
+  if (!a.trusted) a.estimate = a.prediction;
   if (!a.trusted && model.options().context_after > 0) {
     a.context_message = model.ContextDistance(sender, message, own);
     a.context_track = model.ContextDistance(sender, a.prediction, own);
@@ -248,7 +306,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   const bool has_v = schema.has_velocity();
   const int p = has_v ? schema.spatial_dims : 0;
   // One-step pairs: x = m_{t-1}, y = m_t.
-  std::vector<std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>> pairs;
+  std::vector<OneStepPair> pairs;
   double max_context = 0;
   for (const LinkSequence& s : fit) {
     for (size_t i = 0; i < s.messages.size(); ++i) {
@@ -276,41 +334,41 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   model->context_bound_ = 1.25 * max_context;
   // F = I + G S: the change regressed on the previous velocity (least squares, no intercept).
   Eigen::MatrixXd f = Eigen::MatrixXd::Identity(d, d);
-  if (has_v) {
-    Eigen::MatrixXd uu = Eigen::MatrixXd::Zero(p, p);
-    Eigen::MatrixXd du = Eigen::MatrixXd::Zero(d, p);
-    for (const auto& [x, y] : pairs) {
-      const Eigen::VectorXd u = x->segment(schema.velocity_offset, p);
-      uu += u * u.transpose();
-      du += (*y - *x) * u.transpose();
-    }
-    uu.diagonal().array() += 1e-12 * (uu.trace() / p + 1e-12);
-    f.middleCols(schema.velocity_offset, p) += du * uu.inverse();
+  const int v = schema.velocity_offset;
+  const Eigen::Index n = static_cast<Eigen::Index>(pairs.size());
+  // The pairs as two matrices (previous and next message in the same column): the regression and
+  // the residuals are then a few matrix products instead of a million small ones.
+  Eigen::MatrixXd previous(d, n), residuals(d, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    previous.col(i) = *pairs[i].first;
+    residuals.col(i) = *pairs[i].second;
   }
-  Eigen::MatrixXd q = Eigen::MatrixXd::Zero(d, d);
-  for (const auto& [x, y] : pairs) {
-    const Eigen::VectorXd e = *y - f * *x;
-    q += e * e.transpose();
-  }
-  q /= static_cast<double>(pairs.size());
-  q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
-  model->transition_ = f;
-  model->noise_ = q;
-  model->noise_ldlt_ = q.ldlt();
-  model->IdentifyMeasurementNoise(fit);
   // Does normal operation ever repeat a message bit for bit? With any sensor noise it does not,
   // and a repeat is then a replay.
   int64_t repeats = 0;
-  for (const auto& [x, y] : pairs) repeats += (*x == *y) ? 1 : 0;
+  for (Eigen::Index i = 0; i < n; ++i) repeats += previous.col(i) == residuals.col(i) ? 1 : 0;
+  if (has_v) {
+    const auto u = previous.middleRows(v, p);
+    Eigen::MatrixXd uu = u * u.transpose();
+    uu.diagonal().array() += 1e-12 * (uu.trace() / p + 1e-12);
+    f.middleCols(v, p) += ((residuals - previous) * u.transpose()) * uu.inverse();
+  }
+  // The one-step residuals, once: Q and the velocity gate come from them.
+  residuals.noalias() -= f * previous;
+  Eigen::MatrixXd q = residuals * residuals.transpose();
+  q /= static_cast<double>(n);
+  q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
+  model->transition_ = f;
+  model->SetNoise(q);
+  model->IdentifyMeasurementNoise(pairs, residuals);
   model->repeats_are_normal_ = repeats > 0;
   if (has_v) {
-    const Eigen::LDLT<Eigen::MatrixXd> q_vv =
-        q.block(schema.velocity_offset, schema.velocity_offset, p, p).ldlt();
-    std::vector<double> v_distances;
-    v_distances.reserve(pairs.size());
-    for (const auto& [x, y] : pairs) {
-      const Eigen::VectorXd e = *y - f * *x;
-      v_distances.push_back(Mahalanobis(q_vv, e.segment(schema.velocity_offset, p)));
+    const auto velocity = residuals.middleRows(v, p);
+    const Eigen::MatrixXd solved = model->velocity_noise_ldlt().solve(velocity);
+    const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
+    std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
+    for (double& x : v_distances) {
+      if (!std::isfinite(x) || x < 0) x = std::numeric_limits<double>::max();  // as Mahalanobis
     }
     model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
   }
@@ -318,6 +376,15 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   model->FitHorizonScales(fit);
   if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
+}
+
+void DynamicsModel::SetNoise(Eigen::MatrixXd q) {
+  noise_ = std::move(q);
+  noise_ldlt_ = noise_.ldlt();
+  if (schema_.has_velocity()) {
+    const int v = schema_.velocity_offset, p = schema_.spatial_dims;
+    velocity_noise_ldlt_ = Eigen::MatrixXd(noise_.block(v, v, p, p)).ldlt();
+  }
 }
 
 namespace {
@@ -347,11 +414,14 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
   std::vector<std::vector<double>> predicted(kHorizon), aided(kHorizon), started(kHorizon);
   std::vector<double> settled;  // one-step distances past the first kHorizon steps
   const Eigen::VectorXd no_own;
-  for (const LinkSequence& s : fit) {
+  for (const size_t index : SampleIndices(fit.size(), kMaxStartSequences)) {
+    const LinkSequence& s = fit[index];
     // Every message trusted from the first on, as the steps of a fresh flight are.
     SenderTrack track;
     for (size_t i = 0; i < s.messages.size(); ++i) {
-      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], no_own);
+      // (The threshold is infinite here: every message is trusted, as the plan says.)
+      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], no_own,
+                                             nullptr, CommitPlan::kAsAssessed);
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
         const int64_t age = s.steps[i] - s.steps[0];
         (age <= kHorizon ? started[age - 1] : settled).push_back(a.distance);
@@ -359,25 +429,31 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
       track.Commit(*this, s.steps[i], s.messages[i], a, true);
     }
   }
-  for (const LinkSequence& s : fit) {
+  // The starting points: every kStride-th step of every sequence with kHorizon steps after it.
+  std::vector<std::pair<size_t, size_t>> windows;  // (sequence, first message)
+  for (size_t index = 0; index < fit.size(); ++index) {
+    const LinkSequence& s = fit[index];
     for (size_t t = 0; t + kHorizon < s.messages.size(); t += kStride) {
-      if (s.steps[t + kHorizon] != s.steps[t] + kHorizon) continue;
-      SenderTrack pure, carried;
-      const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
-      pure.Commit(*this, s.steps[t], s.messages[t], first, true);
-      carried.Commit(*this, s.steps[t], s.messages[t], first, true);
-      // The pure track never commits again: each prediction continues from the one before
-      // (k steps, not 1 + 2 + ... + k, of matrix products).
-      TrackPrediction ahead;
-      for (int k = 1; k <= kHorizon; ++k) {
-        const int64_t step = s.steps[t + k];
-        const Eigen::VectorXd& message = s.messages[t + k];
-        predicted[k - 1].push_back(
-            pure.Assess(*this, s.sender, step, message, no_own, &ahead).distance);
-        const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
-        aided[k - 1].push_back(a.distance);
-        carried.Commit(*this, step, message, a, false);
-      }
+      if (s.steps[t + kHorizon] == s.steps[t] + kHorizon) windows.emplace_back(index, t);
+    }
+  }
+  for (const size_t w : SampleIndices(windows.size(), kMaxHorizonWindows)) {
+    const LinkSequence& s = fit[windows[w].first];
+    const size_t t = windows[w].second;
+    SenderTrack pure, carried;
+    const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
+    pure.Commit(*this, s.steps[t], s.messages[t], first, true);
+    carried.Commit(*this, s.steps[t], s.messages[t], first, true);
+    // The pure track never commits again: each prediction continues from the one before
+    // (k steps, not 1 + 2 + ... + k, of matrix products).
+    TrackPrediction ahead;
+    for (int k = 1; k <= kHorizon; ++k) {
+      const int64_t step = s.steps[t + k];
+      const Eigen::VectorXd& message = s.messages[t + k];
+      predicted[k - 1].push_back(pure.PredictedDistance(*this, step, message, &ahead));
+      const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
+      aided[k - 1].push_back(a.distance);
+      carried.Commit(*this, step, message, a, false);
     }
   }
   if (predicted[0].size() < 100) return;
@@ -420,8 +496,9 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
   Eigen::VectorXd r;
   for (const LinkSequence& s : fit) {
     if (s.sender < 0) continue;
+    std::vector<Eigen::VectorXd>& of_sender = samples[s.sender];
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
-      if (RelativePosition(s.messages[i], s.own[i], r)) samples[s.sender].push_back(r);
+      if (RelativePosition(s.messages[i], s.own[i], r)) of_sender.push_back(r);
     }
   }
   std::vector<double> distances;
@@ -456,21 +533,20 @@ Eigen::MatrixXd PositivePart(const Eigen::MatrixXd& m) {
 
 }  // namespace
 
-void DynamicsModel::IdentifyMeasurementNoise(const std::vector<LinkSequence>& fit) {
+void DynamicsModel::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                             const Eigen::MatrixXd& residuals) {
   // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
   // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
   // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
   const int d = schema_.message_size;
+  // Successive residuals: pair i follows pair i - 1 when the message between them is the same.
   Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
   int64_t count = 0;
-  for (const LinkSequence& s : fit) {
-    for (size_t i = 2; i < s.messages.size(); ++i) {
-      if (s.steps[i] != s.steps[i - 1] + 1 || s.steps[i - 1] != s.steps[i - 2] + 1) continue;
-      const Eigen::VectorXd e1 = s.messages[i] - transition_ * s.messages[i - 1];
-      const Eigen::VectorXd e0 = s.messages[i - 1] - transition_ * s.messages[i - 2];
-      lag1 += e1 * e0.transpose();
-      ++count;
-    }
+  for (size_t i = 1; i < pairs.size(); ++i) {
+    if (pairs[i].first != pairs[i - 1].second) continue;
+    const Eigen::Index at = static_cast<Eigen::Index>(i);
+    lag1.noalias() += residuals.col(at) * residuals.col(at - 1).transpose();
+    ++count;
   }
   measurement_ = Eigen::MatrixXd::Zero(d, d);
   process_ = noise_;
@@ -486,22 +562,26 @@ void DynamicsModel::IdentifyMeasurementNoise(const std::vector<LinkSequence>& fi
 
 // Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
 // judged against a track (first messages are judged by context instead) and how many were flagged.
-int64_t DynamicsModel::RunCalibration(const std::vector<LinkSequence>& calibration,
-                                      double threshold, std::vector<double>& distances) const {
+int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& calibration,
+                                      double threshold, std::vector<double>& distances,
+                                      int64_t stop_above) const {
   DynamicsModel probe(*this);
   probe.threshold_ = threshold;
   distances.clear();
   int64_t flagged = 0;
   const Eigen::VectorXd no_own;
-  for (const LinkSequence& s : calibration) {
+  for (const LinkSequence* sequence : calibration) {
+    const LinkSequence& s = *sequence;
     SenderTrack track;
     for (size_t i = 0; i < s.messages.size(); ++i) {
       const Eigen::VectorXd& own = i < s.own.size() ? s.own[i] : no_own;
       const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own);
+      const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own,
+                                             nullptr, CommitPlan::kAsAssessed);
       if (!first) {
         distances.push_back(a.distance);
         flagged += a.trusted ? 0 : 1;
+        if (flagged > stop_above) return flagged;
       }
       track.Commit(probe, s.steps[i], s.messages[i], a, a.trusted);
     }
@@ -509,7 +589,25 @@ int64_t DynamicsModel::RunCalibration(const std::vector<LinkSequence>& calibrati
   return flagged;
 }
 
-absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibration) {
+absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
+  // Whole sequences (a track runs through its sender's flight), drawn at random until
+  // kMaxCalibrationMessages: each of the bisection's runs goes over all of them.
+  std::vector<const LinkSequence*> calibration;
+  int64_t total = 0;
+  for (const LinkSequence& s : all) total += static_cast<int64_t>(s.messages.size());
+  if (total <= kMaxCalibrationMessages) {
+    for (const LinkSequence& s : all) calibration.push_back(&s);
+  } else {
+    std::vector<size_t> order = RandomOrder(all.size(), 0x63616c6962726174ULL);
+    int64_t taken = 0;
+    size_t count = 0;
+    while (count < order.size() && taken < kMaxCalibrationMessages) {
+      taken += static_cast<int64_t>(all[order[count++]].messages.size());
+    }
+    order.resize(count);
+    std::sort(order.begin(), order.end());
+    for (const size_t i : order) calibration.push_back(&all[i]);
+  }
   // Candidates: the distances with every message trusted. Decisions change what later messages
   // are compared with, so each candidate is judged by running the tracks with it in the loop;
   // the threshold is the smallest candidate whose run flags at most the budget, with the
@@ -526,9 +624,15 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibrati
   }
   std::vector<double> candidates = distances;
   std::sort(candidates.begin(), candidates.end());
-  auto within_budget = [&](size_t k) {
-    const int64_t flagged = RunCalibration(calibration, candidates[k], distances);
+  auto within = [&](int64_t flagged) {
     return static_cast<double>(flagged + 1) <= budget * static_cast<double>(n + 1);
+  };
+  int64_t most_flagged = 0;  // the largest count within the budget
+  while (within(most_flagged + 1)) ++most_flagged;
+  // A run that has flagged more than that has failed: it stops there (most runs of the
+  // bisection below the boundary fail within their first sequences).
+  auto within_budget = [&](size_t k) {
+    return within(RunCalibration(calibration, candidates[k], distances, most_flagged));
   };
   // The run flags fewer messages as the threshold rises (not strictly: a decision changes the
   // references), so a bisection finds the boundary.
@@ -557,7 +661,17 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& calibrati
 }
 
 size_t DynamicsModel::MemoryBytes() const {
-  return sizeof(*this) + sizeof(double) * (transition_.size() + noise_.size());
+  // Every matrix the model holds (the factorisations keep one of their own) and the scales.
+  // An LDLT holds its factor, D and the transpositions (counted as doubles: an upper bound).
+  const auto ldlt = [](const Eigen::LDLT<Eigen::MatrixXd>& f) { return f.rows() * (f.rows() + 2); };
+  Eigen::Index doubles = transition_.size() + noise_.size() + process_.size() +
+                         measurement_.size() + ldlt(noise_ldlt_) + ldlt(velocity_noise_ldlt_);
+  for (const SenderContext& c : contexts_) {
+    doubles += c.mean.size() + c.covariance.size() + ldlt(c.ldlt);
+  }
+  const size_t scales = horizon_scale_.size() + aided_scale_.size() + start_scale_.size();
+  return sizeof(*this) + contexts_.size() * sizeof(SenderContext) +
+         sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
 
 void DynamicsModel::Serialize(ByteWriter& w) const {
@@ -705,8 +819,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   model->options_.context_after = static_cast<int>(*context_after);
   model->options_.context_quantile = *context_quantile;
   model->transition_ = *std::move(f);
-  model->noise_ = *std::move(q);
-  model->noise_ldlt_ = model->noise_.ldlt();
+  model->SetNoise(*std::move(q));
   model->process_ = *std::move(process);
   model->measurement_ = *std::move(measurement);
   model->repeats_are_normal_ = *repeats == 1;

@@ -63,13 +63,20 @@
 // sorted distances). For calibration flights exchangeable with the flights in use this bounds
 // the expected share of clean messages flagged by the budget, up to 1 / (n + 1); messages within
 // a flight are dependent (a drone's first steps from rest are its largest accelerations), so a
-// single flight's share varies around it, and the evaluation measures it in closed loop. The calibration episodes should be clean
-// flights flown with the filter in the loop (the client does that); without them they are the
-// held-out baseline episodes.
+// single flight's share varies around it, and the evaluation measures it in closed loop. The
+// calibration episodes should be clean flights flown with the filter in the loop (the client does
+// that); without them they are the held-out baseline episodes.
+//
+// Cost. The fit's track runs (horizon, start and calibration) use a random sample of a big
+// baseline, with a fixed seed: at most 5,000 horizon starting points, 1,000 sequences for the
+// start scales and 25,000 calibration messages (whole sequences); F, Q, R and the context use
+// every message. A 64-drone swarm's receiver has over a million baseline messages from 100
+// flights; the sampled runs keep its fit near two seconds (bench/swarm_scale_bench.cc).
 #ifndef TIF_MODELS_DYNAMICS_MODEL_H_
 #define TIF_MODELS_DYNAMICS_MODEL_H_
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -132,21 +139,35 @@ struct TrackPrediction {
   Eigen::MatrixXd cov;
 };
 
+// What the caller of Assess will commit: either decision (the oracle commits ground truth), or
+// the assessment's own (the fit's calibration runs), which spares computing the state of the
+// decision not taken (the velocity aid of a trusted message, the update of a rejected one).
+enum class CommitPlan { kEither, kAsAssessed };
+
 // Per-(receiver, sender) state. Not thread-safe; owned by one AgentFilter.
 class SenderTrack {
  public:
   bool initialized() const { return initialized_; }
   // REQUIRES: message and own (possibly empty) follow the model's schema; step increases.
-  // `continued`, when given, is read and updated (see TrackPrediction).
+  // `continued`, when given, is read and updated (see TrackPrediction); `plan`: see CommitPlan.
   TrackAssessment Assess(const DynamicsModel& model, int sender, int64_t step,
                          const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                         TrackPrediction* continued = nullptr) const;
+                         TrackPrediction* continued = nullptr,
+                         CommitPlan plan = CommitPlan::kEither) const;
+  // Assess's distance alone, for a track that has a state (the fit's horizon runs).
+  double PredictedDistance(const DynamicsModel& model, int64_t step,
+                           const Eigen::VectorXd& message, TrackPrediction* continued) const;
   // Applies `a` (from Assess on the same arguments); `trusted` may override a.trusted (the
   // oracle baseline commits ground truth).
   void Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
               const TrackAssessment& a, bool trusted);
 
  private:
+  // The innovation's distance divided by the scales of the track's state (horizon or aided,
+  // and start).
+  double ScaledDistance(const DynamicsModel& model, int64_t step,
+                        const Eigen::LDLT<Eigen::MatrixXd>& innovation_cov,
+                        const Eigen::VectorXd& innovation) const;
   // Mean and covariance predicted for `step`.
   void Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
                Eigen::MatrixXd& cov, TrackPrediction* continued) const;
@@ -183,6 +204,8 @@ class DynamicsModel {
   const Eigen::MatrixXd& transition() const { return transition_; }  // F
   const Eigen::MatrixXd& noise() const { return noise_; }            // Q (floored)
   const Eigen::LDLT<Eigen::MatrixXd>& noise_ldlt() const { return noise_ldlt_; }
+  // Of Q's velocity block (the velocity aid's gate); empty without a velocity block.
+  const Eigen::LDLT<Eigen::MatrixXd>& velocity_noise_ldlt() const { return velocity_noise_ldlt_; }
   // Q split into the state's own change W and the sensor noise R (IdentifyMeasurementNoise);
   // without sensor noise R = 0 and W = Q.
   const Eigen::MatrixXd& process_noise() const { return process_; }
@@ -231,13 +254,21 @@ class DynamicsModel {
 
  private:
   DynamicsModel() = default;
+  // Sets Q and its factorisations (schema_ must be set).
+  void SetNoise(Eigen::MatrixXd q);
   // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
   absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
-  // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`.
-  int64_t RunCalibration(const std::vector<LinkSequence>& calibration, double threshold,
-                         std::vector<double>& distances) const;
+  // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`;
+  // the run stops (with `distances` incomplete) as soon as more than `stop_above` are flagged.
+  int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
+                         std::vector<double>& distances,
+                         int64_t stop_above = std::numeric_limits<int64_t>::max()) const;
+  // Consecutive baseline messages of one sender (previous, next), and the one-step residuals
+  // of such pairs (a column each, next - F previous, in the pairs' order).
+  using OneStepPair = std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>;
   // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
-  void IdentifyMeasurementNoise(const std::vector<LinkSequence>& fit);
+  void IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                const Eigen::MatrixXd& residuals);
   // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
   void FitHorizonScales(const std::vector<LinkSequence>& fit);
   // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
@@ -248,6 +279,7 @@ class DynamicsModel {
   Eigen::MatrixXd transition_;
   Eigen::MatrixXd noise_;
   Eigen::LDLT<Eigen::MatrixXd> noise_ldlt_;
+  Eigen::LDLT<Eigen::MatrixXd> velocity_noise_ldlt_;
   Eigen::MatrixXd process_;      // W
   Eigen::MatrixXd measurement_;  // R
   bool repeats_are_normal_ = true;

@@ -25,12 +25,15 @@ struct MessageSchema {
   bool has_velocity() const { return velocity_offset >= 0; }
   bool has_kinematics() const { return has_position() && has_velocity(); }
 
-  Eigen::VectorXd Position(const Eigen::VectorXd& m) const {
+  // Views into `m` (no copy: these run once per message); never of a temporary.
+  Eigen::VectorBlock<const Eigen::VectorXd> Position(const Eigen::VectorXd& m) const {
     return m.segment(position_offset, spatial_dims);
   }
-  Eigen::VectorXd Velocity(const Eigen::VectorXd& m) const {
+  Eigen::VectorBlock<const Eigen::VectorXd> Velocity(const Eigen::VectorXd& m) const {
     return m.segment(velocity_offset, spatial_dims);
   }
+  void Position(const Eigen::VectorXd&& m) const = delete;
+  void Velocity(const Eigen::VectorXd&& m) const = delete;
 
   void Serialize(ByteWriter& w) const;
   static absl::StatusOr<MessageSchema> Deserialize(ByteReader& r);

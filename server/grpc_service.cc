@@ -1,5 +1,6 @@
 #include "server/grpc_service.h"
 
+#include <chrono>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -91,7 +92,7 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
   }
 
   void OnReadDone(bool ok) override {
-    if (!ok && context_->IsCancelled()) {
+    if (!ok && Abandoned()) {
       Done(grpc::Status(grpc::StatusCode::CANCELLED,
                           "the Fit stream was cancelled before it was complete; nothing was fitted"));
       return;
@@ -99,7 +100,7 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
     if (!ok) {  // the client half-closed: fit what came
       const absl::Status queued = service_->SubmitFit([this] {
         auto detector =
-            service_->FitAndCommit(session_, [this] { return context_->IsCancelled(); });
+            service_->FitAndCommit(session_, [this] { return Abandoned(); });
         if (detector.ok()) *response_ = *std::move(detector);
         Done(ToGrpcStatus(detector.status()));  // last use of `this`
       });
@@ -122,6 +123,14 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
   void OnDone() override { delete this; }
 
  private:
+  // Cancelled, or past its deadline. The deadline is checked too because a read that fails on
+  // a cancellation can complete before the call shows as cancelled (two completions, in either
+  // order): a quick fit of a cut upload would otherwise be committed. A client whose deadline
+  // has passed never hears OK, so nothing of its call is committed either.
+  bool Abandoned() const {
+    return context_->IsCancelled() || context_->deadline() <= std::chrono::system_clock::now();
+  }
+
   // The client's quota is given back before it hears the answer, so a client that starts its
   // next call as soon as this one answered is never refused for it.
   void Done(const grpc::Status& status) {

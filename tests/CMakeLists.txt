@@ -100,3 +100,8 @@ add_test(NAME api_compat
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/api_compat_test.py
           ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
 set_tests_properties(api_compat PROPERTIES TIMEOUT 300)
+
+# tif-client takes the swarm size from the policy file (a 4-drone policy, a one-scenario grid).
+add_test(NAME client_swarm_size
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/client_swarm_size_test.sh ${CMAKE_BINARY_DIR}/bin)
+set_tests_properties(client_swarm_size PROPERTIES TIMEOUT 300)

@@ -70,6 +70,19 @@ std::vector<bool> TrustedRun(const DynamicsModel& model, const LinkSequence& s) 
   return trusted;
 }
 
+// 100 fresh flights (sensor noise `noise`) through tracks that commit their own decisions: the
+// share of messages flagged is the 1% budget, within half a point.
+void ExpectTheBudgetOnFreshFlights(const DynamicsModel& model, double noise) {
+  int flagged = 0, total = 0;
+  for (const LinkSequence& s : Flights(50000, 100, 200, 0.1, noise, noise)) {
+    const std::vector<bool> trusted = TrustedRun(model, s);
+    for (size_t i = 1; i < trusted.size(); ++i, ++total) flagged += trusted[i] ? 0 : 1;
+  }
+  const double rate = static_cast<double>(flagged) / total;
+  EXPECT_GT(rate, 0.005) << flagged << " of " << total;
+  EXPECT_LT(rate, 0.015) << flagged << " of " << total;
+}
+
 TEST(DynamicsModelTest, LearnsThatPositionAdvancesByTheNewVelocity) {
   auto model = DynamicsModel::Fit(Flights(1, 40, 200), {}, SwarmMessageSchema(), {});
   ASSERT_TRUE(model.ok()) << model.status();
@@ -99,14 +112,28 @@ TEST(DynamicsModelTest, TheBudgetHoldsOnFreshFlights) {
                                   Flights(1000, 60, 200, 0.1, noise, noise), SwarmMessageSchema(),
                                   options);
   ASSERT_TRUE(model.ok()) << model.status();
-  int flagged = 0, total = 0;
-  for (const LinkSequence& s : Flights(50000, 100, 200, 0.1, noise, noise)) {
-    const std::vector<bool> trusted = TrustedRun(**model, s);
-    for (size_t i = 1; i < trusted.size(); ++i, ++total) flagged += trusted[i] ? 0 : 1;
-  }
-  const double rate = static_cast<double>(flagged) / total;
-  EXPECT_GT(rate, 0.005) << flagged << " of " << total;
-  EXPECT_LT(rate, 0.015) << flagged << " of " << total;
+  ExpectTheBudgetOnFreshFlights(**model, noise);
+}
+
+TEST(DynamicsModelTest, ABigBaselineIsSampledAndTheBudgetStillHolds) {
+  // 300 calibration flights (59,700 judged messages) are more than a calibration run takes
+  // (25,000, whole sequences drawn at random), and 200 fit flights more horizon starting points
+  // than the fit uses: a sample, the same on every fit, that still holds the budget.
+  DynamicsOptions options;
+  options.false_alarm_budget = 0.01;
+  const double noise = 0.02;
+  const std::vector<LinkSequence> fit = Flights(1, 200, 200, 0.1, noise, noise);
+  const std::vector<LinkSequence> calibration = Flights(1000, 300, 200, 0.1, noise, noise);
+  auto model = DynamicsModel::Fit(fit, calibration, SwarmMessageSchema(), options);
+  auto again = DynamicsModel::Fit(fit, calibration, SwarmMessageSchema(), options);
+  ASSERT_TRUE(model.ok() && again.ok()) << model.status();
+  // 25,000 messages of whole 200-message sequences, of which all but each sequence's first are
+  // judged against a track.
+  EXPECT_LE((*model)->calibration_messages(), 25000);
+  EXPECT_GE((*model)->calibration_messages(), 24000);
+  EXPECT_EQ((*model)->threshold(), (*again)->threshold());
+  EXPECT_EQ((*model)->HorizonScale(10), (*again)->HorizonScale(10));
+  ExpectTheBudgetOnFreshFlights(**model, noise);
 }
 
 TEST(DynamicsModelTest, APersistentOffsetIsFlaggedAtOnceAndStaysFlagged) {
