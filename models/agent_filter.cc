@@ -237,7 +237,7 @@ void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
       LinkSequence& s = out[it->second];
       s.steps.push_back(frame.step);
       s.messages.push_back(frame.messages[k]);
-      s.own.push_back(frame.own);
+      s.own.push_back(&frame.own);
     }
   }
 }

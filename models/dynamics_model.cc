@@ -316,9 +316,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
         pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
       }
-      if (i < s.own.size() && s.own[i].size() == d && schema.has_position()) {
+      if (i < s.own.size() && s.own[i] != nullptr && s.own[i]->size() == d &&
+          schema.has_position()) {
         max_context = std::max(
-            max_context, (schema.Position(s.messages[i]) - schema.Position(s.own[i])).norm());
+            max_context, (schema.Position(s.messages[i]) - schema.Position(*s.own[i])).norm());
       }
     }
   }
@@ -498,7 +499,9 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
     if (s.sender < 0) continue;
     std::vector<Eigen::VectorXd>& of_sender = samples[s.sender];
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
-      if (RelativePosition(s.messages[i], s.own[i], r)) of_sender.push_back(r);
+      if (s.own[i] != nullptr && RelativePosition(s.messages[i], *s.own[i], r)) {
+        of_sender.push_back(r);
+      }
     }
   }
   std::vector<double> distances;
@@ -574,7 +577,7 @@ int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& ca
     const LinkSequence& s = *sequence;
     SenderTrack track;
     for (size_t i = 0; i < s.messages.size(); ++i) {
-      const Eigen::VectorXd& own = i < s.own.size() ? s.own[i] : no_own;
+      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
       const bool first = !track.initialized();
       const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own,
                                              nullptr, CommitPlan::kAsAssessed);

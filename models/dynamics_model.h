@@ -99,12 +99,14 @@ struct DynamicsOptions {
 };
 
 // The messages one receiver got from one sender in one episode, in step order, with the
-// receiver's own state at the same steps (empty vectors when there is none).
+// receiver's own state at the same steps. `own` points into the caller's frames (every sender's
+// sequence shares the receiver's states: a 64-drone baseline would otherwise copy each of them
+// 63 times); they must outlive the Fit call. Empty, or null entries, when there is none.
 struct LinkSequence {
   int sender = -1;  // -1: the receiver's own states (no context)
   std::vector<int64_t> steps;
   std::vector<Eigen::VectorXd> messages;
-  std::vector<Eigen::VectorXd> own;
+  std::vector<const Eigen::VectorXd*> own;
 };
 
 class DynamicsModel;
