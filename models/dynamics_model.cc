@@ -17,11 +17,13 @@ namespace {
 constexpr uint32_t kDynamicsVersion = 2;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 
+// Huge finite inputs overflow; an overflowed distance is as far as a distance can be.
+double Saturated(double d2) {
+  return std::isfinite(d2) && d2 >= 0 ? d2 : std::numeric_limits<double>::max();
+}
+
 double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
-  const double d2 = r.dot(cov.solve(r));
-  // Huge finite inputs overflow; an overflowed distance is as far as a distance can be.
-  if (!std::isfinite(d2) || d2 < 0) return std::numeric_limits<double>::max();
-  return d2;
+  return Saturated(r.dot(cov.solve(r)));
 }
 
 // The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
@@ -368,9 +370,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     const Eigen::MatrixXd solved = model->velocity_noise_ldlt().solve(velocity);
     const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
     std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
-    for (double& x : v_distances) {
-      if (!std::isfinite(x) || x < 0) x = std::numeric_limits<double>::max();  // as Mahalanobis
-    }
+    for (double& x : v_distances) x = Saturated(x);
     model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
   }
   model->FitContexts(fit);
