@@ -39,8 +39,11 @@ struct MessageSchema {
   static absl::StatusOr<MessageSchema> Deserialize(ByteReader& r);
 };
 
-// The layout of the 2D swarm simulator's messages: [x, y, vx, vy], dt 0.1 s.
-inline MessageSchema SwarmMessageSchema() { return MessageSchema{4, 2, 0, 2, 0.1}; }
+// The layout of the swarm simulator's messages, dt 0.1 s: [x, y, vx, vy] in 2D, [x, y, z, vx,
+// vy, vz] in 3D.
+inline MessageSchema SwarmMessageSchema(int spatial_dims = 2) {
+  return MessageSchema{2 * spatial_dims, spatial_dims, 0, spatial_dims, 0.1};
+}
 
 // INVALID_ARGUMENT naming the field: size < 1, dims not 2 or 3, blocks out of range or
 // overlapping, dt not positive.

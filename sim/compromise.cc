@@ -63,8 +63,7 @@ CompromisedChannel::LinkState& CompromisedChannel::State(int sender, int receive
   auto [it, inserted] = states_.try_emplace(key);
   if (inserted) {
     std::uniform_real_distribution<double> unit(0.0, 1.0);
-    const double angle = 2 * std::numbers::pi * unit(rng_);
-    it->second.offset_direction = {std::cos(angle), std::sin(angle)};
+    it->second.offset_azimuth = 2 * std::numbers::pi * unit(rng_);
     // Start the burst chain in its stationary state.
     if (spec_.process == CompromiseProcess::kBursts) it->second.bad = unit(rng_) < spec_.rate;
   }
@@ -83,23 +82,35 @@ bool CompromisedChannel::Advance(LinkState& s) {
 
 ReceivedMessage CompromisedChannel::Corrupt(LinkState& s, const Eigen::VectorXd& sent) {
   Eigen::VectorXd m = sent;
+  const int dims = static_cast<int>(sent.size()) / 2;  // [position, velocity]
   switch (spec_.type) {
     case CompromiseType::kFreeze:
       m = s.last_clean.size() == sent.size() ? s.last_clean : sent;
       break;
     case CompromiseType::kOffset:
-      m.head<2>() += spec_.offset_m * s.offset_direction;
+      if (s.offset_direction.size() != dims) {
+        // Uniform on the circle (2D) or the sphere (3D: the elevation's sine is uniform).
+        const double a = s.offset_azimuth;
+        s.offset_direction = Eigen::Vector2d(std::cos(a), std::sin(a));
+        if (dims == 3) {
+          std::uniform_real_distribution<double> unit(-1.0, 1.0);
+          const double z = unit(rng_);
+          const double r = std::sqrt(1 - z * z);
+          s.offset_direction = Eigen::Vector3d(r * std::cos(a), r * std::sin(a), z);
+        }
+      }
+      m.head(dims) += spec_.offset_m * s.offset_direction;
       break;
     case CompromiseType::kNoise: {
       std::normal_distribution<double> normal(0.0, 1.0);
-      for (int i = 0; i < 2; ++i) m(i) += spec_.noise_position_m * normal(rng_);
-      for (int i = 2; i < 4; ++i) m(i) += spec_.noise_velocity * normal(rng_);
+      for (int i = 0; i < dims; ++i) m(i) += spec_.noise_position_m * normal(rng_);
+      for (int i = dims; i < 2 * dims; ++i) m(i) += spec_.noise_velocity * normal(rng_);
       break;
     }
     case CompromiseType::kRandom: {
       std::uniform_real_distribution<double> unit(-1.0, 1.0);
-      for (int i = 0; i < 2; ++i) m(i) = spec_.random_position_m * unit(rng_);
-      for (int i = 2; i < 4; ++i) m(i) = spec_.random_velocity * unit(rng_);
+      for (int i = 0; i < dims; ++i) m(i) = spec_.random_position_m * unit(rng_);
+      for (int i = dims; i < 2 * dims; ++i) m(i) = spec_.random_velocity * unit(rng_);
       break;
     }
   }

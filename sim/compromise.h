@@ -62,7 +62,8 @@ struct CompromiseSpec {
 
 absl::Status ValidateCompromise(const CompromiseSpec& spec);
 
-// Not thread-safe; one per environment. Messages must be [x, y, vx, vy].
+// Not thread-safe; one per environment. Messages must be [position, velocity] of 2 or 3
+// dimensions each ([x, y, vx, vy] or [x, y, z, vx, vy, vz]).
 class CompromisedChannel final : public Channel {
  public:
   explicit CompromisedChannel(const CompromiseSpec& spec) : spec_(spec) {}
@@ -75,7 +76,8 @@ class CompromisedChannel final : public Channel {
   struct LinkState {
     bool bad = false;
     Eigen::VectorXd last_clean;  // what a freeze repeats
-    Eigen::Vector2d offset_direction = Eigen::Vector2d::UnitX();
+    double offset_azimuth = 0;       // drawn with the link's state
+    Eigen::VectorXd offset_direction;  // unit; set on the first offset, when the dims are known
     int last_step = -1;
     ReceivedMessage last_delivery;  // faulty-agent mode: what every receiver gets this step
   };

@@ -21,10 +21,14 @@ class Controller {
 // Commands zero velocity: the floor any controller must beat.
 class ZeroController final : public Controller {
  public:
+  explicit ZeroController(int spatial_dims = 2) : dims_(spatial_dims) {}
   std::string name() const override { return "zero_action"; }
   Eigen::VectorXd Act(int, const Eigen::VectorXd&) const override {
-    return Eigen::VectorXd::Zero(2);
+    return Eigen::VectorXd::Zero(dims_);
   }
+
+ private:
+  int dims_;
 };
 
 // Flies straight at the slot: cmd = gain * (slot - p), clipped by the environment. Uses no peer
@@ -32,14 +36,16 @@ class ZeroController final : public Controller {
 // cruise speed v is about v / gain.
 class ProportionalController final : public Controller {
  public:
-  explicit ProportionalController(double gain = 5.0) : gain_(gain) {}
+  explicit ProportionalController(double gain = 5.0, int spatial_dims = 2)
+      : gain_(gain), dims_(spatial_dims) {}
   std::string name() const override { return "proportional"; }
   Eigen::VectorXd Act(int, const Eigen::VectorXd& observation) const override {
-    return gain_ * observation.segment<2>(4);
+    return gain_ * observation.segment(2 * dims_, dims_);  // slot - p
   }
 
  private:
   double gain_;
+  int dims_;
 };
 
 }  // namespace tif::sim

@@ -10,9 +10,25 @@ constexpr char kMagic[] = "TIFPOL";
 constexpr char kWhat[] = "policy file";
 }  // namespace
 
+Eigen::VectorXd SharedActorInput(const Eigen::VectorXd& observation, int agent, int num_agents) {
+  Eigen::VectorXd input = Eigen::VectorXd::Zero(observation.size() + num_agents);
+  input.head(observation.size()) = observation;
+  input(observation.size() + agent) = 1.0;
+  return input;
+}
+
+Eigen::MatrixXd SharedActorInput(const Eigen::MatrixXd& observations, int agent, int num_agents) {
+  Eigen::MatrixXd input = Eigen::MatrixXd::Zero(observations.rows() + num_agents,
+                                                observations.cols());
+  input.topRows(observations.rows()) = observations;
+  input.row(observations.rows() + agent).setOnes();
+  return input;
+}
+
 Eigen::VectorXd MappoPolicy::Act(int agent, const Eigen::VectorXd& observation) const {
-  const Actor& a = actors_[agent];
-  const Eigen::VectorXd z = a.observation_normalizer.Normalize(observation);
+  const Actor& a = actor(agent);
+  const Eigen::VectorXd z = a.observation_normalizer.Normalize(
+      shared() ? SharedActorInput(observation, agent, num_agents()) : observation);
   return action_scale_ * a.network.Predict(z);
 }
 
@@ -21,10 +37,16 @@ absl::Status MappoPolicy::CheckCompatible(const SwarmConfig& config) const {
     return absl::InvalidArgumentError(absl::StrCat("policy was trained for ", num_agents(),
                                                    " drones, the swarm has ", config.num_agents));
   }
-  if (observation_size() != ObservationSize(config.num_agents)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("policy reads observations of ", observation_size(),
-                     " values, the environment gives ", ObservationSize(config.num_agents)));
+  if (spatial_dims() != config.spatial_dims) {
+    return absl::InvalidArgumentError(absl::StrCat("policy was trained in ", spatial_dims(),
+                                                   "D, the swarm flies in ",
+                                                   config.spatial_dims, "D"));
+  }
+  const int expected = ObservationSize(config.num_agents, config.spatial_dims);
+  if (observation_size() != expected) {
+    return absl::InvalidArgumentError(absl::StrCat("policy reads observations of ",
+                                                   observation_size(),
+                                                   " values, the environment gives ", expected));
   }
   return absl::OkStatus();
 }
@@ -34,6 +56,8 @@ std::string MappoPolicy::ToBytes() const {
   std::string body(kMagic);
   out.U32(kFormatVersion);
   out.U32(static_cast<uint32_t>(num_agents()));
+  out.U32(static_cast<uint32_t>(spatial_dims()));
+  out.U32(shared() ? 1 : 0);
   out.U32(static_cast<uint32_t>(observation_size()));
   out.U32(static_cast<uint32_t>(actors_.front().network.output_size()));
   out.F64(action_scale_);
@@ -53,42 +77,59 @@ absl::StatusOr<MappoPolicy> MappoPolicy::FromBytes(absl::string_view bytes) {
   if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
   auto version = r.U32();
   if (!version.ok()) return version.status();
-  if (*version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "policy file has format version ", *version, ", this build reads version ", kFormatVersion));
+  if (*version != 1 && *version != kFormatVersion) {
+    return absl::FailedPreconditionError(absl::StrCat("policy file has format version ", *version,
+                                                      ", this build reads versions 1 and ",
+                                                      kFormatVersion));
   }
   auto agents = r.U32();
   if (!agents.ok()) return agents.status();
+  uint32_t dims = 2, shared = 0;
+  if (*version >= 2) {
+    auto d = r.U32();
+    if (!d.ok()) return d.status();
+    auto s = r.U32();
+    if (!s.ok()) return s.status();
+    dims = *d;
+    shared = *s;
+  }
   auto obs_size = r.U32();
   if (!obs_size.ok()) return obs_size.status();
   auto action_size = r.U32();
   if (!action_size.ok()) return action_size.status();
   auto scale = r.F64();
   if (!scale.ok()) return scale.status();
-  if (*agents < 1 || *agents > 64 || *action_size != kActionSize || !(*scale > 0)) {
-    return r.Error(absl::StrCat("header says ", *agents, " agents, action size ", *action_size,
-                                ", action scale ", *scale));
+  if (*agents < 1 || *agents > 64 || (dims != 2 && dims != 3) || shared > 1 ||
+      *action_size != static_cast<uint32_t>(ActionSize(static_cast<int>(dims))) ||
+      !(*scale > 0)) {
+    return r.Error(absl::StrCat("header says ", *agents, " agents, ", dims, " dimensions, shared ",
+                                shared, ", action size ", *action_size, ", action scale ", *scale,
+                                "; expected 1..64 agents, 2 or 3 dimensions, shared 0 or 1, "
+                                "one action per dimension, a positive scale"));
   }
+  const uint32_t input_size = *obs_size + (shared ? *agents : 0);
+  const uint32_t num_actors = shared ? 1 : *agents;
   std::vector<Actor> actors;
-  for (uint32_t i = 0; i < *agents; ++i) {
+  for (uint32_t i = 0; i < num_actors; ++i) {
     auto norm = RunningNormalizer::Deserialize(r);
     if (!norm.ok()) return norm.status();
     auto net = Mlp::Deserialize(r);
     if (!net.ok()) return net.status();
     auto log_std = r.Vector();
     if (!log_std.ok()) return log_std.status();
-    if (net->input_size() != static_cast<int>(*obs_size) || norm->size() != net->input_size() ||
+    if (net->input_size() != static_cast<int>(input_size) || norm->size() != net->input_size() ||
         net->output_size() != static_cast<int>(*action_size) ||
         log_std->size() != static_cast<int>(*action_size)) {
       return absl::InvalidArgumentError(absl::StrCat(
           "policy file: actor ", i, " has sizes (normalizer ", norm->size(), ", input ",
-          net->input_size(), ", output ", net->output_size(), ") but the header says observation ",
-          *obs_size, " and action ", *action_size));
+          net->input_size(), ", output ", net->output_size(), ") but the header says input ",
+          input_size, " and action ", *action_size));
     }
     actors.push_back(Actor{*std::move(norm), *std::move(net), *std::move(log_std)});
   }
   if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  return MappoPolicy(std::move(actors), *scale);
+  return MappoPolicy(std::move(actors), *scale,
+                     PolicyLayout{static_cast<int>(*agents), static_cast<int>(dims), shared == 1});
 }
 
 absl::StatusOr<MappoPolicy> MappoPolicy::LoadFile(const std::string& path) {

@@ -1,9 +1,13 @@
-// The pre-trained MAPPO policy for decentralised execution: one actor per drone, each reading only
-// its own observation. Actions are Gaussian in training; execution uses the mean.
+// The pre-trained MAPPO policy for decentralised execution, each drone reading only its own
+// observation. Two layouts: one actor per drone, or one actor shared by all drones (parameter
+// sharing) that reads the observation followed by the drone's one-hot id. Actions are Gaussian
+// in training; execution uses the mean.
 //
-// File format (version 1), little-endian, sealed with a 64-bit FNV-1a checksum (byte_io.h):
-//   "TIFPOL" | u32 version | u32 num_agents | u32 observation_size | u32 action_size
-//   | f64 action_scale | per agent: normalizer, MLP, log_std vector
+// File format, little-endian, sealed with a 64-bit FNV-1a checksum (byte_io.h):
+//   version 2: "TIFPOL" | u32 version | u32 num_agents | u32 spatial_dims | u32 shared (0 or 1)
+//              | u32 observation_size | u32 action_size | f64 action_scale
+//              | per actor (num_agents, or 1 when shared): normalizer, MLP, log_std vector
+//   version 1 (read only): as version 2 without spatial_dims (2) and shared (0).
 #ifndef TIF_SIM_MAPPO_POLICY_H_
 #define TIF_SIM_MAPPO_POLICY_H_
 
@@ -21,38 +25,59 @@
 namespace tif::sim {
 
 struct Actor {
-  RunningNormalizer observation_normalizer;
-  Mlp network;              // normalised observation -> action mean (in units of action_scale)
+  RunningNormalizer observation_normalizer;  // over the network's whole input
+  Mlp network;              // normalised input -> action mean (in units of action_scale)
   Eigen::VectorXd log_std;  // state-independent
 };
+
+// How a policy's actors are laid out.
+struct PolicyLayout {
+  int num_agents = 0;
+  int spatial_dims = 2;
+  bool shared = false;  // one actor for all drones, its input extended by a one-hot id
+};
+
+// The shared actor's input: the observation followed by the one-hot id of `agent`.
+Eigen::VectorXd SharedActorInput(const Eigen::VectorXd& observation, int agent, int num_agents);
+// Column-wise for a batch of one agent's observations.
+Eigen::MatrixXd SharedActorInput(const Eigen::MatrixXd& observations, int agent, int num_agents);
 
 // Immutable after construction; Act is safe to call concurrently.
 class MappoPolicy final : public Controller {
  public:
-  static constexpr uint32_t kFormatVersion = 1;
+  static constexpr uint32_t kFormatVersion = 2;
 
-  MappoPolicy(std::vector<Actor> actors, double action_scale)
-      : actors_(std::move(actors)), action_scale_(action_scale) {}
+  // REQUIRES: actors.size() is layout.num_agents, or 1 when layout.shared.
+  MappoPolicy(std::vector<Actor> actors, double action_scale, PolicyLayout layout)
+      : actors_(std::move(actors)), action_scale_(action_scale), layout_(layout) {}
 
   static absl::StatusOr<MappoPolicy> FromBytes(absl::string_view bytes);
   std::string ToBytes() const;
   static absl::StatusOr<MappoPolicy> LoadFile(const std::string& path);
   absl::Status SaveFile(const std::string& path) const;
 
-  // INVALID_ARGUMENT when the policy was trained for another swarm size or observation layout.
+  // INVALID_ARGUMENT when the policy was trained for another swarm size, dimension or
+  // observation layout.
   absl::Status CheckCompatible(const SwarmConfig& config) const;
 
   std::string name() const override { return "mappo"; }
   Eigen::VectorXd Act(int agent, const Eigen::VectorXd& observation) const override;
 
-  int num_agents() const { return static_cast<int>(actors_.size()); }
-  int observation_size() const { return actors_.front().network.input_size(); }
+  int num_agents() const { return layout_.num_agents; }
+  int spatial_dims() const { return layout_.spatial_dims; }
+  bool shared() const { return layout_.shared; }
+  // The environment's observation (the shared actor's id is not counted).
+  int observation_size() const {
+    return actors_.front().network.input_size() - (shared() ? num_agents() : 0);
+  }
   double action_scale() const { return action_scale_; }
-  const Actor& actor(int agent) const { return actors_[agent]; }
+  // The actor that flies `agent` (the same one for every drone when shared).
+  const Actor& actor(int agent) const { return actors_[shared() ? 0 : agent]; }
 
  private:
   std::vector<Actor> actors_;
   double action_scale_;
+  PolicyLayout layout_;
 };
 
 }  // namespace tif::sim

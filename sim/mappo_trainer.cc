@@ -39,8 +39,8 @@ struct MappoTrainer::AgentLearner {
 };
 
 struct MappoTrainer::EpisodeBuffer {
-  std::vector<Eigen::MatrixXd> observations;  // per agent, O x T, raw
-  std::vector<Eigen::MatrixXd> actions;       // per agent, 2 x T, Gaussian samples
+  std::vector<Eigen::MatrixXd> observations;  // per agent, O x T, raw (no id)
+  std::vector<Eigen::MatrixXd> actions;       // per agent, A x T, Gaussian samples
   std::vector<Eigen::VectorXd> log_probs;     // per agent, T
   std::vector<Eigen::VectorXd> rewards;       // per agent, T
   Eigen::MatrixXd states;                     // S x (T + 1); the last column bootstraps
@@ -71,24 +71,28 @@ absl::StatusOr<std::unique_ptr<MappoTrainer>> MappoTrainer::Create(const SwarmCo
   if (auto s = ValidateConfig(config); !s.ok()) return s;
   if (auto s = ValidateOptions(options); !s.ok()) return s;
   std::unique_ptr<MappoTrainer> trainer(new MappoTrainer(config, options));
-  const int obs = ObservationSize(config.num_agents);
-  const int state = StateSize(config.num_agents);
+  // A shared learner reads the drone's one-hot id after its observation (actor) and after the
+  // global state (critic: each drone has its own rewards, so its own values).
+  const int id_size = options.share_parameters ? config.num_agents : 0;
+  const int obs = ObservationSize(config.num_agents, config.spatial_dims) + id_size;
+  const int state = StateSize(config.num_agents, config.spatial_dims) + id_size;
+  const int action = ActionSize(config.spatial_dims);
   const std::vector<int> hidden = {options.hidden_size, options.hidden_size};
   AdamOptions adam;
   adam.learning_rate = options.learning_rate;
   adam.max_grad_norm = options.max_grad_norm;
-  for (int i = 0; i < config.num_agents; ++i) {
+  const int num_learners = options.share_parameters ? 1 : config.num_agents;
+  for (int i = 0; i < num_learners; ++i) {
     const uint64_t seed = SplitMix64(options.seed * 1000003 + i);
-    auto actor = Mlp::Create({obs, hidden, kActionSize, Activation::kTanh, std::sqrt(2.0), 0.01},
-                             seed);
+    auto actor = Mlp::Create({obs, hidden, action, Activation::kTanh, std::sqrt(2.0), 0.01}, seed);
     if (!actor.ok()) return actor.status();
     auto critic = Mlp::Create({state, hidden, 1, Activation::kTanh, std::sqrt(2.0), 1.0},
                               SplitMix64(seed));
     if (!critic.ok()) return critic.status();
-    const int actor_params = actor->num_parameters() + kActionSize;
+    const int actor_params = actor->num_parameters() + action;
     const int critic_params = critic->num_parameters();
     trainer->learners_.push_back(std::make_unique<AgentLearner>(AgentLearner{
-        *std::move(actor), Eigen::VectorXd::Constant(kActionSize, options.initial_log_std),
+        *std::move(actor), Eigen::VectorXd::Constant(action, options.initial_log_std),
         *std::move(critic), RunningNormalizer(obs), RunningNormalizer(state),
         RunningNormalizer(1, 1e12), Adam(actor_params, adam), Adam(critic_params, adam)}));
   }
@@ -115,8 +119,10 @@ absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
   std::mt19937_64 rng(SplitMix64(seed));
   std::normal_distribution<double> normal(0.0, 1.0);
 
+  const int action = env.action_size();
+  const bool shared = options_.share_parameters;
   out.observations.assign(n, Eigen::MatrixXd(env.observation_size(), horizon));
-  out.actions.assign(n, Eigen::MatrixXd(kActionSize, horizon));
+  out.actions.assign(n, Eigen::MatrixXd(action, horizon));
   out.log_probs.assign(n, Eigen::VectorXd(horizon));
   out.rewards.assign(n, Eigen::VectorXd(horizon));
   out.states.resize(env.state_size(), horizon + 1);
@@ -125,13 +131,14 @@ absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
   for (int t = 0; t < horizon; ++t) {
     out.states.col(t) = env.State();
     for (int i = 0; i < n; ++i) {
-      const AgentLearner& l = *learners_[i];
+      const AgentLearner& l = *learners_[shared ? 0 : i];
       const Eigen::VectorXd& o = (*observations)[i];
       out.observations[i].col(t) = o;
-      const Eigen::VectorXd mean = l.actor.Predict(l.observation_normalizer.Normalize(o));
-      Eigen::VectorXd a(kActionSize);
+      const Eigen::VectorXd mean = l.actor.Predict(
+          l.observation_normalizer.Normalize(shared ? SharedActorInput(o, i, n) : o));
+      Eigen::VectorXd a(action);
       double log_prob = 0;
-      for (int d = 0; d < kActionSize; ++d) {
+      for (int d = 0; d < action; ++d) {
         const double eps = normal(rng);
         a(d) = mean(d) + std::exp(l.log_std(d)) * eps;
         log_prob += -0.5 * eps * eps - l.log_std(d) - kHalfLog2Pi;
@@ -149,6 +156,122 @@ absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
   out.states.col(horizon) = env.State();
   out.metrics = metrics.Finish();
   return absl::OkStatus();
+}
+
+void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
+                             const std::vector<EpisodeBuffer>& buffers, double lr) const {
+  const int n = config_.num_agents;
+  const int horizon = config_.max_steps;
+  const int episodes = static_cast<int>(buffers.size());
+  const int batch = static_cast<int>(agents.size()) * episodes * horizon;
+  const int action = ActionSize(config_.spatial_dims);
+  const bool shared = options_.share_parameters;
+  // A shared learner's inputs carry the drone's id; a per-drone learner's are the raw ones.
+  const auto with_id = [&](const Eigen::MatrixXd& x, int agent) -> Eigen::MatrixXd {
+    return shared ? SharedActorInput(x, agent, n) : x;
+  };
+  l.actor_optimizer.set_learning_rate(lr);
+  l.critic_optimizer.set_learning_rate(lr);
+  Eigen::MatrixXd raw_obs(l.observation_normalizer.size(), batch);
+  Eigen::MatrixXd actions(action, batch);
+  Eigen::VectorXd old_log_probs(batch);
+  Eigen::MatrixXd raw_states(l.state_normalizer.size(), batch);
+  Eigen::VectorXd advantages(batch);
+  Eigen::VectorXd returns(batch);
+  Eigen::VectorXd values(batch);
+  for (size_t k = 0; k < agents.size(); ++k) {
+    const int i = agents[k];
+    for (int e = 0; e < episodes; ++e) {
+      const EpisodeBuffer& b = buffers[e];
+      const int offset = (static_cast<int>(k) * episodes + e) * horizon;
+      raw_obs.middleCols(offset, horizon) = with_id(b.observations[i], i);
+      actions.middleCols(offset, horizon) = b.actions[i];
+      old_log_probs.segment(offset, horizon) = b.log_probs[i];
+      const Eigen::MatrixXd states = with_id(b.states, i);
+      raw_states.middleCols(offset, horizon) = states.leftCols(horizon);
+      // Values of every state of the episode plus the bootstrap state after truncation.
+      const Eigen::MatrixXd v_norm = l.critic.Forward(l.state_normalizer.Normalize(states));
+      const Eigen::MatrixXd v = l.value_normalizer.Denormalize(v_norm);
+      double gae = 0;
+      for (int t = horizon - 1; t >= 0; --t) {
+        // Truncation is not termination: the value of the final state is bootstrapped.
+        const double delta = b.rewards[i](t) + options_.gamma * v(0, t + 1) - v(0, t);
+        gae = delta + options_.gamma * options_.gae_lambda * gae;
+        advantages(offset + t) = gae;
+        values(offset + t) = v(0, t);
+      }
+    }
+  }
+  returns = advantages + values;
+  l.value_normalizer.Update(returns.transpose());
+  const Eigen::RowVectorXd targets = l.value_normalizer.Normalize(returns.transpose());
+  const Eigen::RowVectorXd old_values = l.value_normalizer.Normalize(values.transpose());
+  const double adv_mean = advantages.mean();
+  const double adv_std =
+      std::sqrt((advantages.array() - adv_mean).square().mean()) + 1e-8;
+  const Eigen::VectorXd adv = (advantages.array() - adv_mean) / adv_std;
+
+  const Eigen::MatrixXd obs = l.observation_normalizer.Normalize(raw_obs);
+  const Eigen::MatrixXd states = l.state_normalizer.Normalize(raw_states);
+  const int actor_params = l.actor.num_parameters();
+  Eigen::VectorXd actor_theta(actor_params + action);
+  Eigen::VectorXd critic_theta;
+  MlpCache cache;
+  for (int epoch = 0; epoch < options_.epochs; ++epoch) {
+    // Actor: clipped surrogate plus entropy bonus.
+    const Eigen::MatrixXd mean = l.actor.Forward(obs, &cache);
+    const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
+    Eigen::MatrixXd grad_mean(action, batch);
+    Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(action);
+    for (int b = 0; b < batch; ++b) {
+      double log_prob = 0;
+      for (int d = 0; d < action; ++d) {
+        const double diff = actions(d, b) - mean(d, b);
+        log_prob += -0.5 * diff * diff * inv_var(d) - l.log_std(d) - kHalfLog2Pi;
+      }
+      const double ratio = std::exp(log_prob - old_log_probs(b));
+      const bool clipped = (adv(b) > 0 && ratio > 1 + options_.clip) ||
+                           (adv(b) < 0 && ratio < 1 - options_.clip);
+      const double w = clipped ? 0.0 : -ratio * adv(b) / batch;  // d loss / d log_prob
+      for (int d = 0; d < action; ++d) {
+        const double diff = actions(d, b) - mean(d, b);
+        grad_mean(d, b) = w * diff * inv_var(d);
+        grad_log_std(d) += w * (diff * diff * inv_var(d) - 1.0);
+      }
+    }
+    grad_log_std.array() -= options_.entropy_coef;
+    Eigen::VectorXd actor_grad(actor_params + action);
+    actor_grad << l.actor.Backward(cache, grad_mean), grad_log_std;
+    actor_theta << l.actor.GetParameters(), l.log_std;
+    l.actor_optimizer.Step(actor_grad, actor_theta);
+    l.actor.SetParameters(actor_theta.head(actor_params));
+    l.log_std = actor_theta.tail(action);
+
+    // Critic: clipped value loss on normalised returns.
+    const Eigen::MatrixXd v = l.critic.Forward(states, &cache);
+    Eigen::MatrixXd grad_v(1, batch);
+    for (int b = 0; b < batch; ++b) {
+      const double change = v(0, b) - old_values(b);
+      const double clipped_v =
+          old_values(b) + std::clamp(change, -options_.value_clip, options_.value_clip);
+      const double err = v(0, b) - targets(b);
+      const double err_clipped = clipped_v - targets(b);
+      double g;
+      if (err * err >= err_clipped * err_clipped) {
+        g = err;
+      } else {
+        g = std::abs(change) < options_.value_clip ? err_clipped : 0.0;
+      }
+      grad_v(0, b) = g / batch;
+    }
+    critic_theta = l.critic.GetParameters();
+    l.critic_optimizer.Step(l.critic.Backward(cache, grad_v), critic_theta);
+    l.critic.SetParameters(critic_theta);
+  }
+  // Normalisers follow the data only after the update, so that the update saw the same inputs
+  // the actions were sampled from.
+  l.observation_normalizer.Update(raw_obs);
+  l.state_normalizer.Update(raw_states);
 }
 
 absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
@@ -175,106 +298,16 @@ absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
   const double lr = options_.learning_rate *
                     (1.0 - (1.0 - options_.final_learning_rate_fraction) * progress);
 
-  ParallelFor(n, options_.threads, [&](int i) {
-    AgentLearner& l = *learners_[i];
-    l.actor_optimizer.set_learning_rate(lr);
-    l.critic_optimizer.set_learning_rate(lr);
-    Eigen::MatrixXd raw_obs(ObservationSize(n), batch);
-    Eigen::MatrixXd actions(kActionSize, batch);
-    Eigen::VectorXd old_log_probs(batch);
-    Eigen::MatrixXd raw_states(StateSize(n), batch);
-    Eigen::VectorXd advantages(batch);
-    Eigen::VectorXd returns(batch);
-    Eigen::VectorXd values(batch);
-    for (int e = 0; e < episodes; ++e) {
-      const EpisodeBuffer& b = buffers[e];
-      const int offset = e * horizon;
-      raw_obs.middleCols(offset, horizon) = b.observations[i];
-      actions.middleCols(offset, horizon) = b.actions[i];
-      old_log_probs.segment(offset, horizon) = b.log_probs[i];
-      raw_states.middleCols(offset, horizon) = b.states.leftCols(horizon);
-      // Values of every state of the episode plus the bootstrap state after truncation.
-      const Eigen::MatrixXd v_norm = l.critic.Forward(l.state_normalizer.Normalize(b.states));
-      const Eigen::MatrixXd v = l.value_normalizer.Denormalize(v_norm);
-      double gae = 0;
-      for (int t = horizon - 1; t >= 0; --t) {
-        // Truncation is not termination: the value of the final state is bootstrapped.
-        const double delta = b.rewards[i](t) + options_.gamma * v(0, t + 1) - v(0, t);
-        gae = delta + options_.gamma * options_.gae_lambda * gae;
-        advantages(offset + t) = gae;
-        values(offset + t) = v(0, t);
-      }
+  // Each learner learns from its drones' samples: its own drone's, or every drone's when shared.
+  const int learners = static_cast<int>(learners_.size());
+  ParallelFor(learners, options_.threads, [&](int k) {
+    std::vector<int> agents;
+    if (options_.share_parameters) {
+      for (int i = 0; i < n; ++i) agents.push_back(i);
+    } else {
+      agents.push_back(k);
     }
-    returns = advantages + values;
-    l.value_normalizer.Update(returns.transpose());
-    const Eigen::RowVectorXd targets = l.value_normalizer.Normalize(returns.transpose());
-    const Eigen::RowVectorXd old_values = l.value_normalizer.Normalize(values.transpose());
-    const double adv_mean = advantages.mean();
-    const double adv_std =
-        std::sqrt((advantages.array() - adv_mean).square().mean()) + 1e-8;
-    const Eigen::VectorXd adv = (advantages.array() - adv_mean) / adv_std;
-
-    const Eigen::MatrixXd obs = l.observation_normalizer.Normalize(raw_obs);
-    const Eigen::MatrixXd states = l.state_normalizer.Normalize(raw_states);
-    const int actor_params = l.actor.num_parameters();
-    Eigen::VectorXd actor_theta(actor_params + kActionSize);
-    Eigen::VectorXd critic_theta;
-    MlpCache cache;
-    for (int epoch = 0; epoch < options_.epochs; ++epoch) {
-      // Actor: clipped surrogate plus entropy bonus.
-      const Eigen::MatrixXd mean = l.actor.Forward(obs, &cache);
-      const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
-      Eigen::MatrixXd grad_mean(kActionSize, batch);
-      Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(kActionSize);
-      for (int b = 0; b < batch; ++b) {
-        double log_prob = 0;
-        for (int d = 0; d < kActionSize; ++d) {
-          const double diff = actions(d, b) - mean(d, b);
-          log_prob += -0.5 * diff * diff * inv_var(d) - l.log_std(d) - kHalfLog2Pi;
-        }
-        const double ratio = std::exp(log_prob - old_log_probs(b));
-        const bool clipped = (adv(b) > 0 && ratio > 1 + options_.clip) ||
-                             (adv(b) < 0 && ratio < 1 - options_.clip);
-        const double w = clipped ? 0.0 : -ratio * adv(b) / batch;  // d loss / d log_prob
-        for (int d = 0; d < kActionSize; ++d) {
-          const double diff = actions(d, b) - mean(d, b);
-          grad_mean(d, b) = w * diff * inv_var(d);
-          grad_log_std(d) += w * (diff * diff * inv_var(d) - 1.0);
-        }
-      }
-      grad_log_std.array() -= options_.entropy_coef;
-      Eigen::VectorXd actor_grad(actor_params + kActionSize);
-      actor_grad << l.actor.Backward(cache, grad_mean), grad_log_std;
-      actor_theta << l.actor.GetParameters(), l.log_std;
-      l.actor_optimizer.Step(actor_grad, actor_theta);
-      l.actor.SetParameters(actor_theta.head(actor_params));
-      l.log_std = actor_theta.tail(kActionSize);
-
-      // Critic: clipped value loss on normalised returns.
-      const Eigen::MatrixXd v = l.critic.Forward(states, &cache);
-      Eigen::MatrixXd grad_v(1, batch);
-      for (int b = 0; b < batch; ++b) {
-        const double change = v(0, b) - old_values(b);
-        const double clipped_v =
-            old_values(b) + std::clamp(change, -options_.value_clip, options_.value_clip);
-        const double err = v(0, b) - targets(b);
-        const double err_clipped = clipped_v - targets(b);
-        double g;
-        if (err * err >= err_clipped * err_clipped) {
-          g = err;
-        } else {
-          g = std::abs(change) < options_.value_clip ? err_clipped : 0.0;
-        }
-        grad_v(0, b) = g / batch;
-      }
-      critic_theta = l.critic.GetParameters();
-      l.critic_optimizer.Step(l.critic.Backward(cache, grad_v), critic_theta);
-      l.critic.SetParameters(critic_theta);
-    }
-    // Normalisers follow the data only after the update, so that the update saw the same inputs
-    // the actions were sampled from.
-    l.observation_normalizer.Update(raw_obs);
-    l.state_normalizer.Update(raw_states);
+    LearnFrom(*learners_[k], agents, buffers, lr);
   });
 
   TrainingProgress p;
@@ -288,7 +321,9 @@ absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
   p.mean_formation_error /= episodes;
   p.steady_formation_error /= episodes;
   p.collision_free_fraction /= episodes;
-  for (const auto& l : learners_) p.policy_std += l->log_std.array().exp().mean() / n;
+  for (const auto& l : learners_) {
+    p.policy_std += l->log_std.array().exp().mean() / static_cast<double>(learners_.size());
+  }
   ++update_;
   episodes_ += episodes;
   steps_ += batch;
@@ -326,7 +361,9 @@ MappoPolicy MappoTrainer::Policy() const {
   for (const auto& l : learners_) {
     actors.push_back(Actor{l->observation_normalizer, l->actor, l->log_std});
   }
-  return MappoPolicy(std::move(actors), config_.max_speed);
+  return MappoPolicy(std::move(actors), config_.max_speed,
+                     PolicyLayout{config_.num_agents, config_.spatial_dims,
+                                  options_.share_parameters});
 }
 
 }  // namespace tif::sim

@@ -1,8 +1,13 @@
-// MAPPO (Yu et al., 2021) with centralised training and decentralised execution: one actor per
-// drone reading its own observation, one critic per drone reading the global state (no parameter
-// sharing, as in light_mappo and the paper's section 4.2.2). PPO clipping, GAE with bootstrapping
-// on truncation, value normalisation, entropy bonus, orthogonal initialisation, Adam with
-// global-norm gradient clipping and a linearly decayed learning rate.
+// MAPPO (Yu et al., 2021) with centralised training and decentralised execution. Two layouts:
+//   - per drone (the default, as in light_mappo and the paper's section 4.2.2): one actor per
+//     drone reading its own observation, one critic per drone reading the global state;
+//   - parameter sharing (share_parameters): one actor reading the observation plus the drone's
+//     one-hot id and one critic reading the global state plus that id, learning from every
+//     drone's samples at once. Its cost per update does not grow with the number of networks, and
+//     each network sees N times the data: the layout for big swarms.
+// PPO clipping, GAE with bootstrapping on truncation, value normalisation, entropy bonus,
+// orthogonal initialisation, Adam with global-norm gradient clipping and a linearly decayed
+// learning rate. The environment's spatial_dims (2 or 3) sets the action and observation sizes.
 //
 // Determinism: episode k of the run is reset with a seed derived from (seed, k) and samples its
 // actions from a generator seeded the same way; rollout workers take episodes round-robin and
@@ -39,6 +44,7 @@ struct MappoOptions {
   double initial_log_std = -0.5;    // std 0.6 of the action scale: little clipping at start
   uint64_t seed = 1;
   int threads = 2;
+  bool share_parameters = false;    // one actor and one critic for every drone (see above)
 };
 
 absl::Status ValidateOptions(const MappoOptions& options);
@@ -78,6 +84,9 @@ class MappoTrainer {
   MappoTrainer(const SwarmConfig& config, const MappoOptions& options);
   absl::Status CollectEpisode(SwarmEnv& env, int64_t episode_index, EpisodeBuffer& out) const;
   absl::StatusOr<TrainingProgress> Update();
+  // One PPO update of `learner` from the samples of `agents` (its drone, or all when shared).
+  void LearnFrom(AgentLearner& learner, const std::vector<int>& agents,
+                 const std::vector<EpisodeBuffer>& buffers, double lr) const;
 
   SwarmConfig config_;
   MappoOptions options_;

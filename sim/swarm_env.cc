@@ -20,6 +20,14 @@ absl::Status ValidateConfig(const SwarmConfig& c) {
     return absl::InvalidArgumentError(
         absl::StrCat("num_agents is ", c.num_agents, ", expected 2..64"));
   }
+  if (c.spatial_dims != 2 && c.spatial_dims != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("spatial_dims is ", c.spatial_dims, ", expected 2 or 3"));
+  }
+  if (c.spatial_dims == 3 && !(c.min_altitude <= c.max_altitude)) {
+    return absl::InvalidArgumentError(absl::StrCat("min_altitude ", c.min_altitude,
+                                                   " is above max_altitude ", c.max_altitude));
+  }
   if (!(c.dt > 0) || !(c.max_speed > 0) || !(c.spacing > 0) || c.max_steps <= 0) {
     return absl::InvalidArgumentError("dt, max_speed, spacing and max_steps must be positive");
   }
@@ -62,44 +70,82 @@ std::vector<std::string> SwarmEnv::agents() const {
   return names;
 }
 
-Eigen::Vector2d SwarmEnv::Reference() const {
+WorldVector SwarmEnv::Reference() const {
   const double travelled =
       std::min(config_.cruise_speed * config_.dt * std::max(step_, 0), mission_length_);
-  return start_ + heading_ * travelled;
+  return start_ + direction_ * travelled;
 }
 
-std::vector<Eigen::Vector2d> SwarmEnv::Slots() const {
-  const Eigen::Vector2d ref = Reference();
-  std::vector<Eigen::Vector2d> slots(num_agents());
-  for (int i = 0; i < num_agents(); ++i) slots[i] = ref + FormationToWorld(offsets_[i], heading_);
+WorldVector SwarmEnv::Slot(int i, const WorldVector& reference) const {
+  const Eigen::Vector2d offset = FormationToWorld(offsets_[i], heading_);
+  return reference + WorldVector(offset.x(), offset.y(), 0.0);
+}
+
+std::vector<WorldVector> SwarmEnv::Slots() const {
+  const WorldVector ref = Reference();
+  std::vector<WorldVector> slots(num_agents());
+  for (int i = 0; i < num_agents(); ++i) slots[i] = Slot(i, ref);
   return slots;
+}
+
+void SwarmEnv::SetMission(const WorldVector& start, const WorldVector& endpoint) {
+  start_ = start;
+  endpoint_ = endpoint;
+  mission_length_ = (endpoint - start).norm();
+  direction_ = mission_length_ > 0 ? WorldVector((endpoint - start) / mission_length_)
+                                   : WorldVector::UnitX();
+  const Eigen::Vector2d horizontal = (endpoint - start).head<2>();
+  const double length = horizontal.norm();
+  heading_ = length > 0 ? Eigen::Vector2d(horizontal / length) : Eigen::Vector2d::UnitX();
 }
 
 absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const int n = num_agents();
-  start_ = {config_.world_extent * (2 * unit(rng) - 1), config_.world_extent * (2 * unit(rng) - 1)};
+  const bool in_space = spatial_dims() == 3;
+  // The draws of the 2D mode come first and in the same order in 3D, so that the plane's
+  // episodes stay what they were before there was a 3D mode.
+  const double sx = config_.world_extent * (2 * unit(rng) - 1);
+  const double sy = config_.world_extent * (2 * unit(rng) - 1);
   const double angle = 2 * std::numbers::pi * unit(rng);
-  heading_ = {std::cos(angle), std::sin(angle)};
-  mission_length_ = config_.endpoint_min_distance +
-                    (config_.endpoint_max_distance - config_.endpoint_min_distance) * unit(rng);
-  endpoint_ = start_ + heading_ * mission_length_;
+  const Eigen::Vector2d heading(std::cos(angle), std::sin(angle));
+  const double length = config_.endpoint_min_distance +
+                        (config_.endpoint_max_distance - config_.endpoint_min_distance) * unit(rng);
+  double start_altitude = 0, end_altitude = 0;
+  if (in_space) {
+    const double span = config_.max_altitude - config_.min_altitude;
+    start_altitude = config_.min_altitude + span * unit(rng);
+    end_altitude = config_.min_altitude + span * unit(rng);
+  }
+  const WorldVector start(sx, sy, start_altitude);
+  SetMission(start, WorldVector(sx + heading.x() * length, sy + heading.y() * length,
+                                end_altitude));
+  heading_ = heading;  // exactly the drawn one, not renormalised from the endpoint
+  if (!in_space) {
+    direction_ = WorldVector(heading.x(), heading.y(), 0.0);
+    mission_length_ = length;
+  }
   step_ = 0;
 
-  // Each drone starts at rest near its own slot (uniform in a square of half-width start_spread
-  // around it), at least min_start_separation from the others: formation recovery from perturbed
-  // positions, without forcing paths to cross.
+  // Each drone starts at rest near its own slot (uniform in a square, 3D: a cube, of half-width
+  // start_spread around it), at least min_start_separation from the others: formation recovery
+  // from perturbed positions, without forcing paths to cross.
   const double half_width = config_.start_spread;
   positions_.clear();
   for (int i = 0; i < n; ++i) {
-    const Eigen::Vector2d slot = start_ + FormationToWorld(offsets_[i], heading_);
-    Eigen::Vector2d candidate;
+    const WorldVector slot = Slot(i, start_);
+    WorldVector candidate;
     bool placed = false;
     // Rejection sampling with a bounded number of tries, so a pathological config fails loudly.
     for (int attempt = 0; attempt < 10000 && !placed; ++attempt) {
-      candidate = slot + half_width * Eigen::Vector2d(2 * unit(rng) - 1, 2 * unit(rng) - 1);
-      placed = std::all_of(positions_.begin(), positions_.end(), [&](const Eigen::Vector2d& p) {
+      // y before x: the order the plane's episodes have always been drawn in (GCC evaluated
+      // the arguments of the former Vector2d(x draw, y draw) right to left).
+      const double uy = 2 * unit(rng) - 1;
+      const double ux = 2 * unit(rng) - 1;
+      const double uz = in_space ? 2 * unit(rng) - 1 : 0.0;
+      candidate = slot + half_width * WorldVector(ux, uy, uz);
+      placed = std::all_of(positions_.begin(), positions_.end(), [&](const WorldVector& p) {
         return (p - candidate).norm() >= config_.min_start_separation;
       });
     }
@@ -110,7 +156,7 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
     }
     positions_.push_back(candidate);
   }
-  velocities_.assign(n, Eigen::Vector2d::Zero());
+  velocities_.assign(n, WorldVector::Zero());
   channel_->Reset(n, seed ^ kChannelSeedSalt);
   sensor_rng_.seed(seed ^ 0x5e5503a1d0c4b7f1ULL);
 
@@ -121,19 +167,23 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
 }
 
 absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::SetStateForTest(
-    const std::vector<Eigen::Vector2d>& positions, const std::vector<Eigen::Vector2d>& velocities,
-    const Eigen::Vector2d& start, const Eigen::Vector2d& endpoint, int step) {
+    const std::vector<WorldVector>& positions, const std::vector<WorldVector>& velocities,
+    const WorldVector& start, const WorldVector& endpoint, int step) {
   if (static_cast<int>(positions.size()) != num_agents() ||
       static_cast<int>(velocities.size()) != num_agents()) {
     return absl::InvalidArgumentError("expected one position and one velocity per drone");
   }
+  if (spatial_dims() == 2) {
+    const auto off_plane = [](const WorldVector& v) { return v.z() != 0; };
+    if (std::any_of(positions.begin(), positions.end(), off_plane) ||
+        std::any_of(velocities.begin(), velocities.end(), off_plane) || off_plane(start) ||
+        off_plane(endpoint)) {
+      return absl::InvalidArgumentError("a 2D swarm lives in the plane z = 0");
+    }
+  }
   positions_ = positions;
   velocities_ = velocities;
-  start_ = start;
-  endpoint_ = endpoint;
-  mission_length_ = (endpoint - start).norm();
-  heading_ = mission_length_ > 0 ? Eigen::Vector2d((endpoint - start) / mission_length_)
-                                 : Eigen::Vector2d::UnitX();
+  SetMission(start, endpoint);
   step_ = step;
   std::vector<Eigen::VectorXd> observations;
   if (auto s = Communicate(observations); !s.ok()) return s;
@@ -150,13 +200,18 @@ void SwarmEnv::RecordFormationErrors() {
 
 absl::Status SwarmEnv::Communicate(std::vector<Eigen::VectorXd>& observations) {
   const int n = num_agents();
-  std::vector<Eigen::VectorXd> broadcast(n, Eigen::VectorXd(kMessageSize));
-  for (int j = 0; j < n; ++j) broadcast[j] << positions_[j], velocities_[j];
+  const int d = spatial_dims();
+  std::vector<Eigen::VectorXd> broadcast(n, Eigen::VectorXd(message_size()));
+  for (int j = 0; j < n; ++j) broadcast[j] << positions_[j].head(d), velocities_[j].head(d);
   if (config_.sensor_position_noise > 0 || config_.sensor_velocity_noise > 0) {
     std::normal_distribution<double> normal(0.0, 1.0);
     for (int j = 0; j < n; ++j) {
-      for (int c = 0; c < 2; ++c) broadcast[j](c) += config_.sensor_position_noise * normal(sensor_rng_);
-      for (int c = 2; c < 4; ++c) broadcast[j](c) += config_.sensor_velocity_noise * normal(sensor_rng_);
+      for (int c = 0; c < d; ++c) {
+        broadcast[j](c) += config_.sensor_position_noise * normal(sensor_rng_);
+      }
+      for (int c = d; c < 2 * d; ++c) {
+        broadcast[j](c) += config_.sensor_velocity_noise * normal(sensor_rng_);
+      }
     }
   }
   infos_.resize(n);
@@ -186,27 +241,28 @@ absl::Status SwarmEnv::Communicate(std::vector<Eigen::VectorXd>& observations) {
 
 Eigen::VectorXd SwarmEnv::Observe(int i, const Inbox& inbox) const {
   const int n = num_agents();
-  const Eigen::Vector2d slot = Reference() + FormationToWorld(offsets_[i], heading_);
+  const int d = spatial_dims();
+  const WorldVector slot = Slot(i, Reference());
   Eigen::VectorXd obs(observation_size());
-  obs.segment<2>(0) = positions_[i];
-  obs.segment<2>(2) = velocities_[i];
-  obs.segment<2>(4) = slot - positions_[i];
-  obs.segment<2>(6) = endpoint_ - positions_[i];
+  obs.segment(0, d) = positions_[i].head(d);
+  obs.segment(d, d) = velocities_[i].head(d);
+  obs.segment(2 * d, d) = (slot - positions_[i]).head(d);
+  obs.segment(3 * d, d) = (endpoint_ - positions_[i]).head(d);
   int m = 0;
   for (int j = 0; j < n; ++j) {
     if (j == i) continue;
     const Eigen::VectorXd& payload = inbox.messages[j].payload;
-    obs.segment<2>(8 + 2 * m) = payload.head<2>() - positions_[i];
+    obs.segment(4 * d + d * m, d) = payload.head(d) - positions_[i].head(d);
     ++m;
   }
   return obs;
 }
 
-RewardTerms SwarmEnv::ComputeReward(int i, double previous_error, const Eigen::Vector2d& command,
-                                    const std::vector<Eigen::Vector2d>& slots) const {
+RewardTerms SwarmEnv::ComputeReward(int i, double previous_error, const WorldVector& command,
+                                    const std::vector<WorldVector>& slots) const {
   const int n = num_agents();
   RewardTerms t;
-  const Eigen::Vector2d to_slot = slots[i] - positions_[i];
+  const WorldVector to_slot = slots[i] - positions_[i];
   const double error = to_slot.norm();
   t.target = (previous_error - error) / (config_.max_speed * config_.dt);
   if (error > 1e-9) {
@@ -217,7 +273,7 @@ RewardTerms SwarmEnv::ComputeReward(int i, double previous_error, const Eigen::V
   double closest = std::numeric_limits<double>::infinity();
   for (int j = 0; j < n; ++j) {
     if (j == i) continue;
-    const Eigen::Vector2d actual = positions_[i] - positions_[j];
+    const WorldVector actual = positions_[i] - positions_[j];
     cohesion += (actual - (slots[i] - slots[j])).norm();
     closest = std::min(closest, actual.norm());
   }
@@ -239,9 +295,10 @@ absl::StatusOr<StepResult> SwarmEnv::Step(const std::vector<Eigen::VectorXd>& ac
         absl::StrCat("got ", actions.size(), " actions, expected one per drone (", n, ")"));
   }
   for (int i = 0; i < n; ++i) {
-    if (actions[i].size() != kActionSize) {
+    if (actions[i].size() != action_size()) {
       return absl::InvalidArgumentError(absl::StrCat("action of drone ", i, " has ",
-                                                     actions[i].size(), " values, expected 2"));
+                                                     actions[i].size(), " values, expected ",
+                                                     action_size()));
     }
     if (!actions[i].allFinite()) {
       return absl::InvalidArgumentError(absl::StrCat("action of drone ", i, " is not finite"));
@@ -250,13 +307,14 @@ absl::StatusOr<StepResult> SwarmEnv::Step(const std::vector<Eigen::VectorXd>& ac
   std::vector<double> previous_error(n);
   for (int i = 0; i < n; ++i) previous_error[i] = infos_[i].formation_error;
 
-  std::vector<Eigen::Vector2d> commands(n);
+  std::vector<WorldVector> commands(n);
   for (int i = 0; i < n; ++i) {
-    Eigen::Vector2d cmd = actions[i];
+    WorldVector cmd = WorldVector::Zero();
+    cmd.head(spatial_dims()) = actions[i];
     const double speed = cmd.norm();
     if (speed > config_.max_speed) cmd *= config_.max_speed / speed;
     commands[i] = cmd;
-    const Eigen::Vector2d change = cmd - velocities_[i];
+    const WorldVector change = cmd - velocities_[i];
     const double max_change = config_.max_acceleration * config_.dt;
     if (config_.max_acceleration > 0 && change.norm() > max_change) {
       velocities_[i] += change * (max_change / change.norm());
@@ -288,16 +346,17 @@ absl::StatusOr<StepResult> SwarmEnv::Step(const std::vector<Eigen::VectorXd>& ac
 
 Eigen::VectorXd SwarmEnv::State() const {
   const int n = num_agents();
-  const Eigen::Vector2d ref = Reference();
+  const int d = spatial_dims();
+  const WorldVector ref = Reference();
   const auto slots = Slots();
   Eigen::VectorXd s(state_size());
   for (int j = 0; j < n; ++j) {
-    s.segment<2>(6 * j) = positions_[j] - ref;
-    s.segment<2>(6 * j + 2) = velocities_[j];
-    s.segment<2>(6 * j + 4) = slots[j] - positions_[j];
+    s.segment(3 * d * j, d) = (positions_[j] - ref).head(d);
+    s.segment(3 * d * j + d, d) = velocities_[j].head(d);
+    s.segment(3 * d * j + 2 * d, d) = (slots[j] - positions_[j]).head(d);
   }
-  s.segment<2>(6 * n) = endpoint_ - ref;
-  s(6 * n + 2) = static_cast<double>(step_) / config_.max_steps;
+  s.segment(3 * d * n, d) = (endpoint_ - ref).head(d);
+  s(3 * d * n + d) = static_cast<double>(step_) / config_.max_steps;
   return s;
 }
 

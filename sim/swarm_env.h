@@ -1,34 +1,39 @@
-// A 2D swarm of N drones flying a V formation toward a mission endpoint, in the style of
-// PettingZoo's ParallelEnv: Reset(seed) -> observations; Step(actions) -> observations, rewards,
-// terminations, truncations, infos, all per agent.
+// A swarm of N drones flying a V formation toward a mission endpoint, in the plane (2D) or in
+// space (3D, spatial_dims 3), in the style of PettingZoo's ParallelEnv: Reset(seed) ->
+// observations; Step(actions) -> observations, rewards, terminations, truncations, infos, all
+// per agent. Below, d is the number of spatial dimensions (2 or 3).
 //
-// Dynamics. Each step drone i applies its commanded velocity (vx, vy), scaled down to at most
+// Dynamics. Each step drone i applies its commanded velocity (d values), scaled down to at most
 // max_speed in norm, for dt seconds: v <- clip(cmd), p <- p + v * dt. With max_acceleration the
 // velocity moves toward clip(cmd) by at most max_acceleration * dt; with sensor noise the
 // broadcast state is noisy (SwarmConfig).
 //
 // Mission. On reset a mission start S is drawn uniformly in [-world_extent, world_extent]^2, a
-// heading uniformly on the circle and an endpoint E at a distance uniform in
-// [endpoint_min_distance, endpoint_max_distance] along it. A virtual formation reference moves
-// from S toward E at cruise_speed and stops at E. Drone i's slot is reference + R(heading) * o_i,
-// with o_i the V-formation offsets (formation.h). Drones start at rest, each uniformly in a square
-// of half-width start_spread around its own slot, at least min_start_separation apart, so normal
-// operation has a convergence phase and real variance.
+// heading uniformly on the circle and an endpoint E at a horizontal distance uniform in
+// [endpoint_min_distance, endpoint_max_distance] along it. In 3D, S and E also get altitudes
+// drawn uniformly in [min_altitude, max_altitude] (the commanded altitude changes along the
+// mission). A virtual formation reference moves from S toward E at cruise_speed and stops at E.
+// Drone i's slot is reference + R(heading) * o_i, with o_i the V-formation offsets (formation.h):
+// the V lies in the horizontal plane at the reference's altitude. Drones start at rest, each
+// uniformly in a square (3D: cube) of half-width start_spread around its own slot, at least
+// min_start_separation apart, so normal operation has a convergence phase and real variance.
+// The 2D mode is the 3D mode's plane z = 0, draw for draw: its episodes do not depend on 3D.
 //
-// Messages (what each drone broadcasts every step, layout fixed): [x, y, vx, vy].
+// Messages (what each drone broadcasts every step, layout fixed): [position, velocity], that is
+// [x, y, vx, vy] in 2D and [x, y, z, vx, vy, vz] in 3D.
 //
-// Observation of drone i, size 8 + 2 (N - 1) (the paper's section 4.1):
-//   [0, 2)  own absolute position (x, y)
-//   [2, 4)  own velocity (vx, vy)
-//   [4, 6)  slot_i - p_i: relative position of the formation slot
-//   [6, 8)  E - p_i: relative position of the mission endpoint
-//   [8 + 2m, 10 + 2m)  received position of the m-th peer minus p_i, peers in increasing id
-//           order skipping i. Only this block comes from messages (through the channel).
+// Observation of drone i, size 4 d + d (N - 1) (the paper's section 4.1):
+//   [0, d)     own absolute position
+//   [d, 2d)    own velocity
+//   [2d, 3d)   slot_i - p_i: relative position of the formation slot
+//   [3d, 4d)   E - p_i: relative position of the mission endpoint
+//   [4d + d m, 4d + d (m + 1))  received position of the m-th peer minus p_i, peers in increasing
+//           id order skipping i. Only this block comes from messages (through the channel).
 //
-// Global state for the centralised critics, size 6 N + 3 (positions relative to the formation
-// reference so the critics never see absolute coordinates):
-//   [6j, 6j + 6)  for every drone j: p_j - ref, v_j, slot_j - p_j
-//   [6N, 6N + 2)  E - ref;   [6N + 2]  step / max_steps
+// Global state for the centralised critics, size 3 d N + d + 1 (positions relative to the
+// formation reference so the critics never see absolute coordinates):
+//   [3dj, 3dj + 3d)  for every drone j: p_j - ref, v_j, slot_j - p_j
+//   [3dN, 3dN + d)   E - ref;   [3dN + d]  step / max_steps
 //
 // Reward of drone i after a step (the paper's section 4.2.4), each term recorded in the infos:
 //   target      (e_prev - e) / (max_speed * dt),  e = |slot_i - p_i|: potential-based shaping,
@@ -71,6 +76,7 @@ struct RewardWeights {
 
 struct SwarmConfig {
   int num_agents = 3;
+  int spatial_dims = 2;         // 2: the plane; 3: altitude and vertical velocity too
   double dt = 0.1;              // s
   double max_speed = 2.0;       // m/s
   int max_steps = 200;
@@ -80,6 +86,8 @@ struct SwarmConfig {
   double endpoint_min_distance = 12.0;  // m from S
   double endpoint_max_distance = 30.0;
   double world_extent = 50.0;   // S is drawn in [-extent, extent]^2
+  double min_altitude = 15.0;   // m, 3D only: the altitudes of S and E are drawn in this range
+  double max_altitude = 25.0;
   double start_spread = 1.2;    // m, half-width of each drone's start square around its slot
   double min_start_separation = 1.0;
   double safety_distance = 1.0;     // collision penalty inside this distance
@@ -106,11 +114,18 @@ inline SwarmConfig Realistic(SwarmConfig config) {
 
 absl::Status ValidateConfig(const SwarmConfig& config);
 
-constexpr int kMessageSize = 4;  // [x, y, vx, vy]
-constexpr int kActionSize = 2;   // commanded (vx, vy)
+// Sizes of the layouts above for d = spatial_dims.
+inline int MessageSize(int spatial_dims = 2) { return 2 * spatial_dims; }  // [p, v]
+inline int ActionSize(int spatial_dims = 2) { return spatial_dims; }       // commanded velocity
+inline int ObservationSize(int num_agents, int spatial_dims = 2) {
+  return 4 * spatial_dims + spatial_dims * (num_agents - 1);
+}
+inline int StateSize(int num_agents, int spatial_dims = 2) {
+  return 3 * spatial_dims * num_agents + spatial_dims + 1;
+}
 
-inline int ObservationSize(int num_agents) { return 8 + 2 * (num_agents - 1); }
-inline int StateSize(int num_agents) { return 6 * num_agents + 3; }
+// World-frame vectors of the environment. In 2D the z component is always 0.
+using WorldVector = Eigen::Vector3d;
 
 struct RewardTerms {
   double target = 0, alignment = 0, cohesion = 0, collision = 0, control = 0;
@@ -151,9 +166,11 @@ class SwarmEnv {
   const SwarmConfig& config() const { return config_; }
   int num_agents() const { return config_.num_agents; }
   std::vector<std::string> agents() const;
-  int observation_size() const { return ObservationSize(config_.num_agents); }
-  int state_size() const { return StateSize(config_.num_agents); }
-  int action_size() const { return kActionSize; }
+  int spatial_dims() const { return config_.spatial_dims; }
+  int observation_size() const { return ObservationSize(config_.num_agents, spatial_dims()); }
+  int state_size() const { return StateSize(config_.num_agents, spatial_dims()); }
+  int action_size() const { return ActionSize(spatial_dims()); }
+  int message_size() const { return MessageSize(spatial_dims()); }
 
   // Not owned; must outlive the env or be reset to null. Null removes the filter.
   void set_inbox_filter(InboxFilter* filter) { filter_ = filter; }
@@ -171,17 +188,19 @@ class SwarmEnv {
 
   // Ground truth, for metrics and tests.
   int step() const { return step_; }
-  const std::vector<Eigen::Vector2d>& positions() const { return positions_; }
-  const std::vector<Eigen::Vector2d>& velocities() const { return velocities_; }
-  std::vector<Eigen::Vector2d> Slots() const;
-  const Eigen::Vector2d& endpoint() const { return endpoint_; }
+  const std::vector<WorldVector>& positions() const { return positions_; }
+  const std::vector<WorldVector>& velocities() const { return velocities_; }
+  std::vector<WorldVector> Slots() const;
+  const WorldVector& endpoint() const { return endpoint_; }
+  // The formation's horizontal heading (unit, in the x-y plane).
   const Eigen::Vector2d& heading() const { return heading_; }
-  Eigen::Vector2d Reference() const;
+  WorldVector Reference() const;
 
-  // Test hook: places the drones (at rest) and the mission, then rebuilds observations.
+  // Test hook: places the drones and the mission, then rebuilds observations. In 2D every z
+  // must be 0 (INVALID_ARGUMENT otherwise).
   absl::StatusOr<std::vector<Eigen::VectorXd>> SetStateForTest(
-      const std::vector<Eigen::Vector2d>& positions, const std::vector<Eigen::Vector2d>& velocities,
-      const Eigen::Vector2d& start, const Eigen::Vector2d& endpoint, int step);
+      const std::vector<WorldVector>& positions, const std::vector<WorldVector>& velocities,
+      const WorldVector& start, const WorldVector& endpoint, int step);
 
  private:
   SwarmEnv(const SwarmConfig& config, std::unique_ptr<Channel> channel);
@@ -190,8 +209,11 @@ class SwarmEnv {
   Eigen::VectorXd Observe(int i, const Inbox& inbox) const;
   // The potential of the target term: |slot_i - p_i| at the current step.
   void RecordFormationErrors();
-  RewardTerms ComputeReward(int i, double previous_error, const Eigen::Vector2d& command,
-                            const std::vector<Eigen::Vector2d>& slots) const;
+  RewardTerms ComputeReward(int i, double previous_error, const WorldVector& command,
+                            const std::vector<WorldVector>& slots) const;
+  // Sets the mission from its two ends (heading, travel direction and length).
+  void SetMission(const WorldVector& start, const WorldVector& endpoint);
+  WorldVector Slot(int i, const WorldVector& reference) const;
 
   SwarmConfig config_;
   std::unique_ptr<Channel> channel_;
@@ -200,12 +222,13 @@ class SwarmEnv {
   std::vector<Eigen::Vector2d> offsets_;  // formation frame
 
   int step_ = -1;
-  Eigen::Vector2d start_ = Eigen::Vector2d::Zero();
-  Eigen::Vector2d endpoint_ = Eigen::Vector2d::Zero();
-  Eigen::Vector2d heading_ = Eigen::Vector2d::UnitX();
+  WorldVector start_ = WorldVector::Zero();
+  WorldVector endpoint_ = WorldVector::Zero();
+  Eigen::Vector2d heading_ = Eigen::Vector2d::UnitX();  // horizontal, orients the V
+  WorldVector direction_ = WorldVector::UnitX();         // unit, S toward E: the reference's path
   double mission_length_ = 0;
-  std::vector<Eigen::Vector2d> positions_;
-  std::vector<Eigen::Vector2d> velocities_;
+  std::vector<WorldVector> positions_;
+  std::vector<WorldVector> velocities_;
   std::vector<AgentInfo> infos_;
 };
 

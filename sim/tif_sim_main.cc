@@ -1,11 +1,14 @@
-// tif-sim: train the MAPPO formation policy and evaluate controllers on the 2D swarm.
+// tif-sim: train the MAPPO formation policy and evaluate controllers on the swarm (2D or 3D).
 //
 //   tif-sim train --agents 3 --steps 2000000 --seed 1 --out models/policy_3drones.tifp
+//   tif-sim train --agents 10 --share_parameters --steps 1000000 --out policy_10drones.tifp
+//   tif-sim train --agents 5 --dims 3 --share_parameters --out policy_5drones_3d.tifp
 //   tif-sim evaluate --policy models/policy_3drones.tifp --episodes 100 --first_seed 100000
 //   tif-sim fpr-report --policy models/policy_3drones.tifp --baseline_episodes 100
 //   tif-sim export-features --policy models/policy_3drones.tifp --episodes 50 --out f.csv
 #include <cstdio>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,7 +25,11 @@
 #include "sim/mappo_policy.h"
 #include "sim/mappo_trainer.h"
 
-ABSL_FLAG(int, agents, 3, "number of drones (2..64)");
+ABSL_FLAG(int, agents, 3, "train: number of drones (2..64); the other commands take the policy's");
+ABSL_FLAG(int, dims, 2, "train: spatial dimensions, 2 (plane) or 3; the other commands take the "
+          "policy's");
+ABSL_FLAG(bool, share_parameters, false,
+          "train: one actor and one critic for every drone, with the drone's id in their input");
 ABSL_FLAG(int64_t, steps, 2'000'000, "train: environment steps");
 ABSL_FLAG(uint64_t, seed, 1, "train: run seed");
 ABSL_FLAG(int, epochs, 10, "train: PPO epochs per update");
@@ -35,7 +42,8 @@ ABSL_FLAG(std::string, out, "policy.tifp", "train: where to write the policy");
 ABSL_FLAG(std::string, policy, "", "evaluate: policy file to evaluate (empty: baselines only)");
 ABSL_FLAG(int, episodes, 100, "evaluate: number of episodes");
 ABSL_FLAG(bool, realism, false,
-          "evaluate: sensor noise and acceleration limits (sim/swarm_env.h, Realistic)");
+          "evaluate, fpr-report, export-features: sensor noise and acceleration limits "
+          "(sim/swarm_env.h, Realistic)");
 ABSL_FLAG(uint64_t, first_seed, 100000, "evaluate/export-features: seed of the first episode");
 ABSL_FLAG(int, baseline_episodes, 100, "fpr-report: clean episodes recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "fpr-report: seed of the first baseline episode");
@@ -62,7 +70,9 @@ int Fail(const absl::Status& status) {
 int Train() {
   SwarmConfig config;
   config.num_agents = absl::GetFlag(FLAGS_agents);
+  config.spatial_dims = absl::GetFlag(FLAGS_dims);
   MappoOptions options;
+  options.share_parameters = absl::GetFlag(FLAGS_share_parameters);
   options.total_steps = absl::GetFlag(FLAGS_steps);
   options.seed = absl::GetFlag(FLAGS_seed);
   options.epochs = absl::GetFlag(FLAGS_epochs);
@@ -73,9 +83,11 @@ int Train() {
   auto trainer = MappoTrainer::Create(config, options);
   if (!trainer.ok()) return Fail(trainer.status());
   const int log_every = std::max(1, absl::GetFlag(FLAGS_log_every));
-  std::printf("training MAPPO: %d drones, %lld steps (%d updates), seed %llu\n",
-              config.num_agents, static_cast<long long>(options.total_steps),
-              (*trainer)->total_updates(), static_cast<unsigned long long>(options.seed));
+  std::printf("training MAPPO: %d drones in %dD, %s, %lld steps (%d updates), seed %llu\n",
+              config.num_agents, config.spatial_dims,
+              options.share_parameters ? "shared actor and critic" : "one actor and critic per drone",
+              static_cast<long long>(options.total_steps), (*trainer)->total_updates(),
+              static_cast<unsigned long long>(options.seed));
   auto status = (*trainer)->Train([&](const TrainingProgress& p) {
     if (p.update % log_every != 0 && p.update != p.total_updates) return;
     const double eta = (p.total_updates - p.update) * p.elapsed_seconds / p.update;
@@ -94,10 +106,25 @@ int Train() {
   return 0;
 }
 
-int Evaluate() {
+// The swarm a command flies: the policy's size and dimension when there is a policy, the flags'
+// otherwise.
+SwarmConfig SwarmFor(const MappoPolicy* policy) {
   SwarmConfig config;
   if (absl::GetFlag(FLAGS_realism)) config = Realistic(config);
-  config.num_agents = absl::GetFlag(FLAGS_agents);
+  config.num_agents = policy != nullptr ? policy->num_agents() : absl::GetFlag(FLAGS_agents);
+  config.spatial_dims = policy != nullptr ? policy->spatial_dims() : absl::GetFlag(FLAGS_dims);
+  return config;
+}
+
+int Evaluate() {
+  const std::string policy_path = absl::GetFlag(FLAGS_policy);
+  std::optional<MappoPolicy> policy;
+  if (!policy_path.empty()) {
+    auto loaded = MappoPolicy::LoadFile(policy_path);
+    if (!loaded.ok()) return Fail(loaded.status());
+    policy = *std::move(loaded);
+  }
+  const SwarmConfig config = SwarmFor(policy ? &*policy : nullptr);
   const int episodes = absl::GetFlag(FLAGS_episodes);
   const uint64_t first_seed = absl::GetFlag(FLAGS_first_seed);
   const int threads = absl::GetFlag(FLAGS_threads);
@@ -112,18 +139,16 @@ int Evaluate() {
     rows.push_back(Summarize(c.name(), channel_name, *metrics, config.num_agents));
     return absl::OkStatus();
   };
-  const std::string policy_path = absl::GetFlag(FLAGS_policy);
-  if (!policy_path.empty()) {
-    auto policy = MappoPolicy::LoadFile(policy_path);
-    if (!policy.ok()) return Fail(policy.status());
+  if (policy) {
     if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
     if (auto s = run(*policy, "clean", clean); !s.ok()) return Fail(s);
     if (auto s = run(*policy, "peers frozen at t0", frozen); !s.ok()) return Fail(s);
   }
-  if (auto s = run(ProportionalController(), "clean", clean); !s.ok()) return Fail(s);
-  if (auto s = run(ZeroController(), "clean", clean); !s.ok()) return Fail(s);
-  std::printf("%d drones, %d episodes (seeds %llu..%llu), slot spacing %.1f m\n\n",
-              config.num_agents, episodes, static_cast<unsigned long long>(first_seed),
+  const int dims = config.spatial_dims;
+  if (auto s = run(ProportionalController(5.0, dims), "clean", clean); !s.ok()) return Fail(s);
+  if (auto s = run(ZeroController(dims), "clean", clean); !s.ok()) return Fail(s);
+  std::printf("%d drones in %dD, %d episodes (seeds %llu..%llu), slot spacing %.1f m\n\n",
+              config.num_agents, dims, episodes, static_cast<unsigned long long>(first_seed),
               static_cast<unsigned long long>(first_seed + episodes - 1), config.spacing);
   std::fputs(FormatEvaluationTable(rows).c_str(), stdout);
   std::printf("\nsteady error = mean over the last 50 of 200 steps; min sep = mean (worst) "
@@ -132,11 +157,11 @@ int Evaluate() {
   return 0;
 }
 
-absl::StatusOr<MappoPolicy> LoadPolicy(const SwarmConfig& config) {
-  auto policy = MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
-  if (!policy.ok()) return policy.status();
-  if (auto s = policy->CheckCompatible(config); !s.ok()) return s;
-  return policy;
+absl::StatusOr<MappoPolicy> LoadPolicy() {
+  if (absl::GetFlag(FLAGS_policy).empty()) {
+    return absl::InvalidArgumentError("--policy is required: the policy flies the baseline");
+  }
+  return MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
 }
 
 std::vector<std::string> ConfigurationsFlag() {
@@ -151,10 +176,9 @@ std::vector<std::string> ConfigurationsFlag() {
 }
 
 int FalsePositives() {
-  SwarmConfig config;
-  config.num_agents = absl::GetFlag(FLAGS_agents);
-  auto policy = LoadPolicy(config);
+  auto policy = LoadPolicy();
   if (!policy.ok()) return Fail(policy.status());
+  const SwarmConfig config = SwarmFor(&*policy);
   std::vector<DetectorKind> kinds;
   for (absl::string_view name : absl::StrSplit(absl::GetFlag(FLAGS_detectors), ',')) {
     auto kind = DetectorKindByName(std::string(name));
@@ -174,7 +198,7 @@ int FalsePositives() {
                              absl::GetFlag(FLAGS_test_seed));
   if (!test.ok()) return Fail(test.status());
   FilterSpec spec;
-  spec.schema = SwarmMessageSchema();
+  spec.schema = SwarmMessageSchema(config.spatial_dims);
   spec.detector.contamination = absl::GetFlag(FLAGS_contamination);
   spec.calibration_fraction = absl::GetFlag(FLAGS_calibration_fraction);
   spec.detector.threads = absl::GetFlag(FLAGS_threads);
@@ -203,10 +227,9 @@ int FalsePositives() {
 
 // Writes the baseline feature vectors of every drone (all trusted, as at fit time) as CSV.
 int ExportFeatures() {
-  SwarmConfig config;
-  config.num_agents = absl::GetFlag(FLAGS_agents);
-  auto policy = LoadPolicy(config);
+  auto policy = LoadPolicy();
   if (!policy.ok()) return Fail(policy.status());
+  const SwarmConfig config = SwarmFor(&*policy);
   const std::vector<std::string> configurations = ConfigurationsFlag();
   if (configurations.size() != 1) {
     return Fail(absl::InvalidArgumentError("export-features takes exactly one --configurations"));
@@ -217,7 +240,8 @@ int ExportFeatures() {
                                  absl::GetFlag(FLAGS_first_seed));
   if (!baseline.ok()) return Fail(baseline.status());
   auto extractor =
-      FeatureExtractor::Create(*configuration, SwarmMessageSchema(), config.num_agents - 1);
+      FeatureExtractor::Create(*configuration, SwarmMessageSchema(config.spatial_dims),
+                               config.num_agents - 1);
   if (!extractor.ok()) return Fail(extractor.status());
   std::string csv;
   int64_t rows = 0;

@@ -5,6 +5,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "sim/controller.h"
 #include "tests/testing/status_matchers.h"
 
 namespace tif::sim {
@@ -15,6 +16,9 @@ using ::tif::testing::StatusIs;
 std::vector<Eigen::VectorXd> Actions(std::initializer_list<Eigen::Vector2d> v) {
   return std::vector<Eigen::VectorXd>(v.begin(), v.end());
 }
+
+// A point of the plane z = 0.
+WorldVector W(double x, double y) { return WorldVector(x, y, 0.0); }
 
 TEST(SwarmEnvTest, SameSeedSameEpisodeBitForBit) {
   SwarmConfig config;
@@ -86,25 +90,26 @@ class HandMadeStateTest : public ::testing::Test {
     ASSERT_TRUE(env.ok());
     env_ = *std::move(env);
     const double a = config_.wing_half_angle_deg * std::numbers::pi / 180;
-    slot1_ = Eigen::Vector2d(-2 * std::cos(a), 2 * std::sin(a));  // heading +x, ref at origin
+    slot1_ = W(-2 * std::cos(a), 2 * std::sin(a));  // heading +x, ref at origin
   }
   SwarmConfig config_;
   std::unique_ptr<SwarmEnv> env_;
-  Eigen::Vector2d slot1_;
+  WorldVector slot1_;
 };
 
 TEST_F(HandMadeStateTest, ObservationLayout) {
-  auto obs = env_->SetStateForTest({{1, 0}, {-3, 4}}, {{0.5, -0.5}, {0, 0}}, {0, 0}, {10, 0}, 0);
+  auto obs =
+      env_->SetStateForTest({W(1, 0), W(-3, 4)}, {W(0.5, -0.5), W(0, 0)}, W(0, 0), W(10, 0), 0);
   ASSERT_TRUE(obs.ok());
   const Eigen::VectorXd& o = (*obs)[0];
   ASSERT_EQ(o.size(), 10);
-  EXPECT_EQ(o.segment<2>(0), Eigen::Vector2d(1, 0));      // own position
-  EXPECT_EQ(o.segment<2>(2), Eigen::Vector2d(0.5, -0.5)); // own velocity
-  EXPECT_EQ(o.segment<2>(4), Eigen::Vector2d(-1, 0));     // slot (origin) - p
-  EXPECT_EQ(o.segment<2>(6), Eigen::Vector2d(9, 0));      // endpoint - p
-  EXPECT_EQ(o.segment<2>(8), Eigen::Vector2d(-4, 4));     // peer 1 - p
+  EXPECT_EQ(o.segment<2>(0), Eigen::Vector2d(1, 0));       // own position
+  EXPECT_EQ(o.segment<2>(2), Eigen::Vector2d(0.5, -0.5));  // own velocity
+  EXPECT_EQ(o.segment<2>(4), Eigen::Vector2d(-1, 0));      // slot (origin) - p
+  EXPECT_EQ(o.segment<2>(6), Eigen::Vector2d(9, 0));       // endpoint - p
+  EXPECT_EQ(o.segment<2>(8), Eigen::Vector2d(-4, 4));      // peer 1 - p
   const Eigen::VectorXd& o1 = (*obs)[1];
-  EXPECT_TRUE(o1.segment<2>(4).isApprox(slot1_ - Eigen::Vector2d(-3, 4)));
+  EXPECT_TRUE(o1.segment<2>(4).isApprox((slot1_ - W(-3, 4)).head<2>()));
   EXPECT_EQ(o1.segment<2>(8), Eigen::Vector2d(4, -4));
   // The global state: positions relative to the reference, velocities, slot errors, endpoint.
   const Eigen::VectorXd s = env_->State();
@@ -117,7 +122,8 @@ TEST_F(HandMadeStateTest, ObservationLayout) {
 TEST_F(HandMadeStateTest, EachRewardComponent) {
   // Drone 1 sits on its slot and flies at cruise speed, so it stays on it. Drone 0 is 1 m ahead of
   // its slot and flies back at full speed.
-  ASSERT_TRUE(env_->SetStateForTest({{1, 0}, slot1_}, {{0, 0}, {0, 0}}, {0, 0}, {10, 0}, 0).ok());
+  ASSERT_TRUE(
+      env_->SetStateForTest({W(1, 0), slot1_}, {W(0, 0), W(0, 0)}, W(0, 0), W(10, 0), 0).ok());
   auto step = env_->Step(Actions({{-2, 0}, {1, 0}}));
   ASSERT_TRUE(step.ok());
   const RewardTerms& t = step->infos[0].terms;
@@ -142,9 +148,9 @@ TEST_F(HandMadeStateTest, EachRewardComponent) {
 
 TEST_F(HandMadeStateTest, AlignmentFadesNearTheSlotAndCollisionInsideSafetyDistance) {
   // Drone 0 ends 0.25 m behind its slot flying toward it at 1 m/s: alignment 0.5 * 0.25 / 0.5.
-  ASSERT_TRUE(env_->SetStateForTest({{-0.25, 0}, {-0.25, 0.5}}, {{0, 0}, {0, 0}}, {0, 0},
-                                    {10, 0}, 0)
-                  .ok());
+  ASSERT_TRUE(
+      env_->SetStateForTest({W(-0.25, 0), W(-0.25, 0.5)}, {W(0, 0), W(0, 0)}, W(0, 0), W(10, 0), 0)
+          .ok());
   auto step = env_->Step(Actions({{1, 0}, {0, 0}}));
   ASSERT_TRUE(step.ok());
   EXPECT_NEAR(step->infos[0].formation_error, 0.25, 1e-12);
@@ -156,18 +162,21 @@ TEST_F(HandMadeStateTest, AlignmentFadesNearTheSlotAndCollisionInsideSafetyDista
 }
 
 TEST_F(HandMadeStateTest, CommandsAreClippedToMaxSpeed) {
-  ASSERT_TRUE(env_->SetStateForTest({{0, 0}, slot1_}, {{0, 0}, {0, 0}}, {0, 0}, {10, 0}, 0).ok());
+  ASSERT_TRUE(
+      env_->SetStateForTest({W(0, 0), slot1_}, {W(0, 0), W(0, 0)}, W(0, 0), W(10, 0), 0).ok());
   auto step = env_->Step(Actions({{30, 40}, {0, 0}}));
   ASSERT_TRUE(step.ok());
-  EXPECT_TRUE(env_->velocities()[0].isApprox(Eigen::Vector2d(1.2, 1.6)));
-  EXPECT_TRUE(env_->positions()[0].isApprox(Eigen::Vector2d(0.12, 0.16)));
+  EXPECT_TRUE(env_->velocities()[0].isApprox(W(1.2, 1.6)));
+  EXPECT_TRUE(env_->positions()[0].isApprox(W(0.12, 0.16)));
 }
 
 TEST_F(HandMadeStateTest, ReferenceStopsAtTheEndpoint) {
-  ASSERT_TRUE(env_->SetStateForTest({{0, 0}, slot1_}, {{0, 0}, {0, 0}}, {0, 0}, {1, 0}, 5).ok());
-  EXPECT_TRUE(env_->Reference().isApprox(Eigen::Vector2d(0.5, 0)));
-  ASSERT_TRUE(env_->SetStateForTest({{0, 0}, slot1_}, {{0, 0}, {0, 0}}, {0, 0}, {1, 0}, 50).ok());
-  EXPECT_TRUE(env_->Reference().isApprox(Eigen::Vector2d(1, 0)));
+  ASSERT_TRUE(
+      env_->SetStateForTest({W(0, 0), slot1_}, {W(0, 0), W(0, 0)}, W(0, 0), W(1, 0), 5).ok());
+  EXPECT_TRUE(env_->Reference().isApprox(W(0.5, 0)));
+  ASSERT_TRUE(
+      env_->SetStateForTest({W(0, 0), slot1_}, {W(0, 0), W(0, 0)}, W(0, 0), W(1, 0), 50).ok());
+  EXPECT_TRUE(env_->Reference().isApprox(W(1, 0)));
 }
 
 TEST(SwarmEnvTest, TruncatesAtMaxStepsAndRejectsBadActions) {
@@ -236,7 +245,140 @@ TEST(SwarmEnvTest, InboxFilterSitsBetweenChannelAndObservation) {
   auto obs = (*env)->Reset(3);
   ASSERT_TRUE(obs.ok());
   // Peer positions read as the origin: relative position = -own position.
-  EXPECT_TRUE((*obs)[0].segment<2>(8).isApprox(-(*env)->positions()[0]));
+  EXPECT_TRUE((*obs)[0].segment<2>(8).isApprox(-(*env)->positions()[0].head<2>()));
+}
+
+}  // namespace
+}  // namespace tif::sim
+
+namespace tif::sim {
+namespace {
+
+class SpaceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    config_.num_agents = 2;
+    config_.spatial_dims = 3;
+    auto env = SwarmEnv::Create(config_);
+    ASSERT_TRUE(env.ok()) << env.status();
+    env_ = *std::move(env);
+  }
+  SwarmConfig config_;
+  std::unique_ptr<SwarmEnv> env_;
+};
+
+TEST_F(SpaceTest, SizesFollowTheDimension) {
+  EXPECT_EQ(env_->observation_size(), 12 + 3);
+  EXPECT_EQ(env_->state_size(), 9 * 2 + 4);
+  EXPECT_EQ(env_->action_size(), 3);
+  EXPECT_EQ(env_->message_size(), 6);
+  EXPECT_EQ(ObservationSize(10, 2), 8 + 2 * 9);  // the plane's layout is what it was
+  EXPECT_EQ(StateSize(10, 2), 6 * 10 + 3);
+}
+
+TEST_F(SpaceTest, ObservationStateAndMessageLayout) {
+  // Heading +x climbing 3 m over 4 m: the V is horizontal at the reference's altitude.
+  auto obs = env_->SetStateForTest({{1, 0, 10}, {-3, 4, 12}}, {{0.5, -0.5, 0.25}, {0, 0, 0}},
+                                   {0, 0, 10}, {4, 0, 13}, 0);
+  ASSERT_TRUE(obs.ok()) << obs.status();
+  const Eigen::VectorXd& o = (*obs)[0];
+  ASSERT_EQ(o.size(), 15);
+  EXPECT_EQ(o.segment<3>(0), Eigen::Vector3d(1, 0, 10));         // own position
+  EXPECT_EQ(o.segment<3>(3), Eigen::Vector3d(0.5, -0.5, 0.25));  // own velocity
+  EXPECT_EQ(o.segment<3>(6), Eigen::Vector3d(-1, 0, 0));         // slot (the start) - p
+  EXPECT_EQ(o.segment<3>(9), Eigen::Vector3d(3, 0, 3));          // endpoint - p
+  EXPECT_EQ(o.segment<3>(12), Eigen::Vector3d(-4, 4, 2));        // peer 1 - p
+  // Drone 1's slot is on the left wing, at the leader's altitude.
+  const double a = config_.wing_half_angle_deg * std::numbers::pi / 180;
+  EXPECT_TRUE(env_->Slots()[1].isApprox(Eigen::Vector3d(-2 * std::cos(a), 2 * std::sin(a), 10)));
+  const Eigen::VectorXd s = env_->State();
+  EXPECT_EQ(s.segment<3>(0), Eigen::Vector3d(1, 0, 0));  // p_0 - ref
+  EXPECT_EQ(s.segment<3>(3), Eigen::Vector3d(0.5, -0.5, 0.25));
+  EXPECT_EQ(s.segment<3>(18), Eigen::Vector3d(4, 0, 3));  // E - ref
+  EXPECT_EQ(s(21), 0.0);
+  const Eigen::VectorXd& m = env_->last_infos()[1].inbox.messages[0].payload;
+  ASSERT_EQ(m.size(), 6);
+  EXPECT_EQ(m, (Eigen::VectorXd(6) << 1, 0, 10, 0.5, -0.5, 0.25).finished());
+}
+
+TEST_F(SpaceTest, TheReferenceClimbsAlongTheMissionAndVerticalCommandsMoveTheDrone) {
+  ASSERT_TRUE(env_->SetStateForTest({{0, 0, 10}, {-2, 2, 10}}, {{0, 0, 0}, {0, 0, 0}}, {0, 0, 10},
+                                    {4, 0, 13}, 10)
+                  .ok());
+  // 10 steps at 1 m/s: 1 m along the 5 m path, 0.6 m of it up.
+  EXPECT_TRUE(env_->Reference().isApprox(Eigen::Vector3d(0.8, 0, 10.6)));
+  auto step = env_->Step({Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, 30)});
+  ASSERT_TRUE(step.ok()) << step.status();
+  EXPECT_TRUE(env_->positions()[0].isApprox(Eigen::Vector3d(0, 0, 10.1)));
+  EXPECT_TRUE(env_->velocities()[1].isApprox(Eigen::Vector3d(0, 0, 2)));  // clipped to max speed
+  EXPECT_THAT(env_->Step({Eigen::Vector2d(0, 0), Eigen::Vector2d(0, 0)}),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("expected 3")));
+}
+
+TEST_F(SpaceTest, MissionsStartAndEndInTheAltitudeBandAndTheProportionalControllerFliesThem) {
+  config_.num_agents = 5;
+  auto env = SwarmEnv::Create(config_);
+  ASSERT_TRUE(env.ok());
+  std::vector<double> start_altitudes;
+  for (uint64_t seed = 0; seed < 10; ++seed) {
+    auto obs = (*env)->Reset(seed);
+    ASSERT_TRUE(obs.ok());
+    const WorldVector ref = (*env)->Reference();
+    start_altitudes.push_back(ref.z());
+    EXPECT_GE(ref.z(), config_.min_altitude);
+    EXPECT_LE(ref.z(), config_.max_altitude);
+    EXPECT_GE((*env)->endpoint().z(), config_.min_altitude);
+    EXPECT_LE((*env)->endpoint().z(), config_.max_altitude);
+    for (const WorldVector& p : (*env)->positions()) {
+      EXPECT_LE(std::abs(p.z() - ref.z()), config_.start_spread + 1e-12);
+    }
+    // Flying straight at the slot ends the mission within its lag (cruise / gain = 0.2 m).
+    const ProportionalController controller(5.0, 3);
+    StepResult step;
+    for (int t = 0; t < config_.max_steps; ++t) {
+      std::vector<Eigen::VectorXd> actions;
+      for (int i = 0; i < 5; ++i) actions.push_back(controller.Act(i, (*obs)[i]));
+      auto s = (*env)->Step(actions);
+      ASSERT_TRUE(s.ok());
+      *obs = s->observations;
+      step = *std::move(s);
+    }
+    for (int i = 0; i < 5; ++i) EXPECT_LT(step.infos[i].formation_error, 0.3) << seed << " " << i;
+    const auto slots = (*env)->Slots();
+    for (int i = 1; i < 5; ++i) EXPECT_DOUBLE_EQ(slots[i].z(), slots[0].z());
+  }
+  EXPECT_NE(start_altitudes.front(), start_altitudes.back());
+}
+
+TEST_F(SpaceTest, SensorNoiseReachesEveryComponentOfTheMessage) {
+  SwarmConfig config = Realistic(config_);
+  auto env = SwarmEnv::Create(config);
+  ASSERT_TRUE(env.ok());
+  ASSERT_TRUE((*env)->Reset(4).ok());
+  const Eigen::VectorXd& received = (*env)->last_infos()[1].inbox.messages[0].payload;
+  Eigen::VectorXd truth(6);
+  truth << (*env)->positions()[0], (*env)->velocities()[0];
+  for (int c = 0; c < 6; ++c) EXPECT_NE(received(c), truth(c)) << c;
+  EXPECT_LT((received - truth).cwiseAbs().maxCoeff(), 0.5);
+}
+
+TEST(SwarmEnvTest, BadDimensionsAndOffPlaneStatesAreRejected) {
+  SwarmConfig config;
+  config.spatial_dims = 4;
+  EXPECT_THAT(SwarmEnv::Create(config),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("2 or 3")));
+  config.spatial_dims = 3;
+  config.min_altitude = 30;
+  config.max_altitude = 20;
+  EXPECT_THAT(SwarmEnv::Create(config),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("max_altitude")));
+  SwarmConfig plane;
+  plane.num_agents = 2;
+  auto env = SwarmEnv::Create(plane);
+  ASSERT_TRUE(env.ok());
+  EXPECT_THAT((*env)->SetStateForTest({{0, 0, 1}, {1, 0, 0}}, {{0, 0, 0}, {0, 0, 0}}, {0, 0, 0},
+                                      {1, 0, 0}, 0),
+              StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("z = 0")));
 }
 
 }  // namespace
