@@ -10,7 +10,10 @@
 namespace tif::client {
 
 absl::Status OracleFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
-  const MessageSchema schema = SwarmMessageSchema();
+  if (inboxes.empty()) return absl::OkStatus();
+  // The swarm's messages are [p, v]: their size gives the dimension.
+  const MessageSchema schema =
+      SwarmMessageSchema(static_cast<int>(inboxes[0].messages[0].payload.size()) / 2);
   const bool model = method_ == RecoveryMethod::kModel;
   if (model && dynamics_.size() != inboxes.size()) {
     return absl::FailedPreconditionError(absl::StrCat(
@@ -80,50 +83,73 @@ absl::Status MedianGateFilter::Filter(int, std::vector<sim::Inbox>& inboxes) {
   return absl::OkStatus();
 }
 
-absl::Status KalmanFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
+template <int Dims>
+void KalmanFilter::FilterMessage(int step, int receiver, int sender, sim::ReceivedMessage& m) {
+  constexpr int kStates = 2 * Dims;  // [p, v]
+  using Vector = Eigen::Matrix<double, kStates, 1>;
+  using Matrix = Eigen::Matrix<double, kStates, kStates>;
   const double dt = options_.dt;
+  const Vector z = m.payload.head<kStates>();
+  auto it = tracks_.find({receiver, sender});
+  Matrix r = Matrix::Zero();
+  for (int a = 0; a < Dims; ++a) {
+    r(a, a) = std::pow(options_.position_std, 2);
+    r(a + Dims, a + Dims) = std::pow(options_.velocity_std, 2);
+  }
+  if (it == tracks_.end()) {
+    tracks_[{receiver, sender}] = {z, r, step};
+    return;
+  }
+  Track& t = it->second;
+  const Vector x = t.x;
+  const Matrix p = t.p;
+  const double g = dt * std::max(1, step - t.step);
+  Matrix f = Matrix::Identity();
+  for (int a = 0; a < Dims; ++a) f(a, a + Dims) = g;
+  // White-acceleration process noise.
+  const double q = options_.acceleration_std * options_.acceleration_std;
+  Matrix qm = Matrix::Zero();
+  for (int a = 0; a < Dims; ++a) {
+    qm(a, a) = q * std::pow(g, 4) / 4;
+    qm(a, a + Dims) = qm(a + Dims, a) = q * std::pow(g, 3) / 2;
+    qm(a + Dims, a + Dims) = q * g * g;
+  }
+  const Vector x_pred = f * x;
+  const Matrix p_pred = f * p * f.transpose() + qm;
+  const Vector innovation = z - x_pred;
+  const Matrix s = p_pred + r;
+  const Matrix s_inv = s.inverse();
+  const double d2 = innovation.dot(s_inv * innovation);
+  t.step = step;
+  if (d2 > (Dims == 3 ? options_.gate_3d : options_.gate)) {
+    m.flagged = true;
+    m.payload.head<kStates>() = x_pred;
+    t.x = x_pred;
+    t.p = p_pred;
+    return;
+  }
+  const Matrix k = p_pred * s_inv;
+  t.x = x_pred + k * innovation;
+  t.p = (Matrix::Identity() - k) * p_pred;
+}
+
+absl::Status KalmanFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
   for (int i = 0; i < static_cast<int>(inboxes.size()); ++i) {
     for (int j = 0; j < static_cast<int>(inboxes[i].messages.size()); ++j) {
       if (j == i) continue;
       sim::ReceivedMessage& m = inboxes[i].messages[j];
-      const Eigen::Vector4d z = m.payload.head<4>();
-      auto it = tracks_.find({i, j});
-      Eigen::Matrix4d r = Eigen::Matrix4d::Zero();
-      r.diagonal() << std::pow(options_.position_std, 2), std::pow(options_.position_std, 2),
-          std::pow(options_.velocity_std, 2), std::pow(options_.velocity_std, 2);
-      if (it == tracks_.end()) {
-        tracks_[{i, j}] = {z, r, step};
-        continue;
+      switch (m.payload.size()) {
+        case 4:
+          FilterMessage<2>(step, i, j, m);
+          break;
+        case 6:
+          FilterMessage<3>(step, i, j, m);
+          break;
+        default:
+          return absl::InvalidArgumentError(absl::StrCat(
+              "the Kalman gate filters messages [p, v] of 4 or 6 values; the message from ", j,
+              " to ", i, " has ", m.payload.size()));
       }
-      Track& t = it->second;
-      const double g = dt * std::max(1, step - t.step);
-      Eigen::Matrix4d f = Eigen::Matrix4d::Identity();
-      f(0, 2) = f(1, 3) = g;
-      // White-acceleration process noise.
-      const double q = options_.acceleration_std * options_.acceleration_std;
-      Eigen::Matrix4d qm = Eigen::Matrix4d::Zero();
-      for (int a = 0; a < 2; ++a) {
-        qm(a, a) = q * std::pow(g, 4) / 4;
-        qm(a, a + 2) = qm(a + 2, a) = q * std::pow(g, 3) / 2;
-        qm(a + 2, a + 2) = q * g * g;
-      }
-      const Eigen::Vector4d x_pred = f * t.x;
-      const Eigen::Matrix4d p_pred = f * t.p * f.transpose() + qm;
-      const Eigen::Vector4d innovation = z - x_pred;
-      const Eigen::Matrix4d s = p_pred + r;
-      const Eigen::Matrix4d s_inv = s.inverse();
-      const double d2 = innovation.dot(s_inv * innovation);
-      t.step = step;
-      if (d2 > options_.gate) {
-        m.flagged = true;
-        m.payload.head<4>() = x_pred;
-        t.x = x_pred;
-        t.p = p_pred;
-        continue;
-      }
-      const Eigen::Matrix4d k = p_pred * s_inv;
-      t.x = x_pred + k * innovation;
-      t.p = (Eigen::Matrix4d::Identity() - k) * p_pred;
     }
   }
   return absl::OkStatus();

@@ -5,9 +5,10 @@
 //                     outlier when it is more than `threshold` robust deviations (1.4826 MAD,
 //                     floored) from the median of the last `window` received messages; an
 //                     outlying message is replaced by that median
-//   KalmanFilter      per (receiver, sender) constant-velocity Kalman filter on [x, y, vx, vy]
-//                     with a chi-square innovation gate (4 dof, 99.9%: 18.47); a gated message is
-//                     replaced by the prediction and not used for the update
+//   KalmanFilter      per (receiver, sender) constant-velocity Kalman filter on [p, v] (2D or
+//                     3D, from the message size) with a chi-square innovation gate at 99.9%
+//                     (4 dof: 18.47, 6 dof: 22.46); a gated message is replaced by the
+//                     prediction and not used for the update
 // Each marks the messages it judged untrusted (`flagged`), so detection is scored the same way
 // for every arm. Reset at episode boundaries.
 #ifndef TIF_CLIENT_BASELINE_FILTERS_H_
@@ -73,7 +74,8 @@ class KalmanFilter final : public ResettableFilter {
     double acceleration_std = 2.0;  // process noise, m/s^2
     double position_std = 0.05;     // measurement noise of a clean message
     double velocity_std = 0.1;
-    double gate = 18.47;            // chi-square, 4 dof, 99.9%
+    double gate = 18.47;            // chi-square, 4 dof, 99.9%: messages [x, y, vx, vy]
+    double gate_3d = 22.46;         // chi-square, 6 dof, 99.9%: messages [x, y, z, vx, vy, vz]
   };
   KalmanFilter() : KalmanFilter(Options{}) {}
   explicit KalmanFilter(const Options& options) : options_(options) {}
@@ -82,10 +84,13 @@ class KalmanFilter final : public ResettableFilter {
 
  private:
   struct Track {
-    Eigen::Vector4d x;
-    Eigen::Matrix4d p;
+    Eigen::VectorXd x;
+    Eigen::MatrixXd p;
     int step;
   };
+  // The filter for messages of `Dims` spatial dimensions (fixed sizes: 4 or 6 states).
+  template <int Dims>
+  void FilterMessage(int step, int receiver, int sender, sim::ReceivedMessage& m);
   Options options_;
   std::map<std::pair<int, int>, Track> tracks_;
 };

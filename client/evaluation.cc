@@ -106,7 +106,7 @@ absl::StatusOr<std::vector<std::shared_ptr<const DynamicsModel>>> Evaluator::Ora
   if (auto s = RecordBaseline(); !s.ok()) return s;
   FilterSpec spec;
   spec.configuration = kDynamicsConfiguration;
-  spec.schema = SwarmMessageSchema();
+  spec.schema = SwarmMessageSchema(config_.spatial_dims);
   spec.schema.dt = config_.dt;
   spec.detector.kind = DetectorKind::kDynamics;
   spec.recovery = RecoveryMethod::kModel;
@@ -126,7 +126,7 @@ absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
       {{"_", "-"}});
   if (fitted_.count(swarm)) return swarm;
   if (auto s = RecordBaseline(); !s.ok()) return s;
-  tif::v1::DetectorSpec p = SwarmDetectorSpec(config_.dt);
+  tif::v1::DetectorSpec p = SwarmDetectorSpec(config_.dt, config_.spatial_dims);
   p.set_kind(spec.detector);
   if (!spec.uses_dynamics()) p.set_feature_configuration(spec.configuration);
   p.set_recovery(RecoveryMethodName(spec.recovery));

@@ -85,6 +85,7 @@ class Evaluator {
   // Records the clean baseline (once; later calls reuse it).
   absl::Status RecordBaseline();
   absl::StatusOr<ScenarioResult> Run(const ScenarioSpec& spec);
+  const sim::SwarmConfig& config() const { return config_; }
 
  private:
   absl::StatusOr<std::string> EnsureFitted(const ScenarioSpec& spec);

@@ -329,16 +329,20 @@ std::string HeadlineTable(const std::vector<ScenarioResult>& results) {
   return GroupTable(results, "compromise type (mean formation error, m)", TypeKey);
 }
 
-std::string TargetsTable(const std::vector<ScenarioResult>& results) {
-  struct Row {
-    Stat f1[2], improvement[2], oracle_improvement[2], clean_fpr, nominal_cost;
-    std::map<std::string, Stat> f1_by_type;
-    int worse_than_none = 0, worse_than_kalman_types = 0, scenarios = 0;
-    std::map<std::string, Stat> tif_by_type_process, kalman_by_type_process;
-  };
-  std::map<std::string, Row> rows;
+namespace {
+
+// What the targets table says about one method over a set of scenarios.
+struct MethodRow {
+  Stat f1[2], improvement[2], oracle_improvement[2], clean_fpr, nominal_cost;
+  std::map<std::string, Stat> f1_by_type;
+  int worse_than_none = 0, scenarios = 0;
+  std::map<std::string, Stat> tif_by_type_process, kalman_by_type_process;
+};
+
+std::map<std::string, MethodRow> SummariseMethods(const std::vector<ScenarioResult>& results) {
+  std::map<std::string, MethodRow> rows;
   for (const auto& r : results) {
-    Row& row = rows[MethodKey(r)];
+    MethodRow& row = rows[MethodKey(r)];
     const int bursts = r.spec.compromise.process == sim::CompromiseProcess::kBursts ? 1 : 0;
     row.f1[bursts].Add(r.Arm("tif")->detection.f1());
     row.improvement[bursts].Add(r.ImprovementPercent("tif"));
@@ -355,32 +359,63 @@ std::string TargetsTable(const std::vector<ScenarioResult>& results) {
         r.Arm("tif")->mean_formation_error > r.Arm("no_filter")->mean_formation_error ? 1 : 0;
     ++row.scenarios;
   }
-  std::string out =
-      "| method | mean F1 independent | mean F1 bursts | lowest type F1 | clean-channel FPR | "
-      "share of oracle, independent | share of oracle, bursts | scenarios worse than no filter | "
-      "(type, process) groups worse than Kalman | nominal cost % |\n"
-      "|---|---|---|---|---|---|---|---|---|---|\n";
-  for (auto& [method, row] : rows) {
-    double lowest = 1;
-    for (const auto& [type, f1] : row.f1_by_type) lowest = std::min(lowest, f1.mean());
-    int worse_groups = 0;
-    for (const auto& [tp, tif] : row.tif_by_type_process) {
-      worse_groups += tif.mean() > row.kalman_by_type_process[tp].mean() ? 1 : 0;
+  return rows;
+}
+
+std::string F1Cell(const Stat& s) {
+  return s.values.empty() ? std::string("-") : absl::StrFormat("%.3f", s.mean());
+}
+
+// The cells of the targets table after the method's name, from F1 to the nominal cost.
+std::string TargetCells(MethodRow& row) {
+  double lowest = 1;
+  for (const auto& [type, f1] : row.f1_by_type) lowest = std::min(lowest, f1.mean());
+  int worse_groups = 0;
+  for (const auto& [tp, tif] : row.tif_by_type_process) {
+    worse_groups += tif.mean() > row.kalman_by_type_process[tp].mean() ? 1 : 0;
+  }
+  auto share = [](const Stat& tif, const Stat& oracle) {
+    return tif.values.empty() ? std::string("-") : absl::StrFormat("%.2f", Share(tif, oracle));
+  };
+  return absl::StrFormat(" %s | %s | %.3f | %.2f%% | %s | %s | %d of %d | %d of %d | %+.2f |",
+                         F1Cell(row.f1[0]), F1Cell(row.f1[1]), lowest, 100 * row.clean_fpr.mean(),
+                         share(row.improvement[0], row.oracle_improvement[0]),
+                         share(row.improvement[1], row.oracle_improvement[1]),
+                         row.worse_than_none, row.scenarios, worse_groups,
+                         static_cast<int>(row.tif_by_type_process.size()),
+                         row.nominal_cost.mean());
+}
+
+constexpr char kTargetHeader[] =
+    " mean F1 independent | mean F1 bursts | lowest type F1 | clean-channel FPR | "
+    "share of oracle, independent | share of oracle, bursts | scenarios worse than no filter | "
+    "(type, process) groups worse than Kalman | nominal cost % |\n";
+
+}  // namespace
+
+std::string TargetsTable(const std::vector<ScenarioResult>& results) {
+  std::string out = absl::StrCat("| method |", kTargetHeader,
+                                 "|---|---|---|---|---|---|---|---|---|---|\n");
+  for (auto& [method, row] : SummariseMethods(results)) {
+    absl::StrAppend(&out, "| ", method, " |", TargetCells(row), "\n");
+  }
+  return out;
+}
+
+std::string CompareTable(const std::vector<EvaluationResults>& runs) {
+  std::string out = absl::StrCat(
+      "| swarm | method | scenarios | improvement independent % | improvement bursts % |",
+      kTargetHeader, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const EvaluationResults& run : runs) {
+    for (auto& [method, row] : SummariseMethods(run.scenarios)) {
+      auto improvement = [](const Stat& s) {
+        return s.values.empty() ? std::string("-") : absl::StrFormat("%+.1f", s.mean());
+      };
+      absl::StrAppendFormat(&out, "| %d drones, %dD | %s | %d | %s | %s |%s\n", run.num_agents,
+                            run.spatial_dims, method, row.scenarios,
+                            improvement(row.improvement[0]), improvement(row.improvement[1]),
+                            TargetCells(row));
     }
-    auto f1 = [](const Stat& s) {
-      return s.values.empty() ? std::string("-") : absl::StrFormat("%.3f", s.mean());
-    };
-    auto share = [](const Stat& tif, const Stat& oracle) {
-      return tif.values.empty() ? std::string("-") : absl::StrFormat("%.2f", Share(tif, oracle));
-    };
-    absl::StrAppendFormat(&out, "| %s | %s | %s | %.3f | %.2f%% | %s | %s | %d of %d | %d of %d | %+.2f |\n",
-                          method, f1(row.f1[0]), f1(row.f1[1]), lowest,
-                          100 * row.clean_fpr.mean(),
-                          share(row.improvement[0], row.oracle_improvement[0]),
-                          share(row.improvement[1], row.oracle_improvement[1]),
-                          row.worse_than_none, row.scenarios, worse_groups,
-                          static_cast<int>(row.tif_by_type_process.size()),
-                          row.nominal_cost.mean());
   }
   return out;
 }

@@ -19,6 +19,10 @@ std::string HeadlineTable(const std::vector<ScenarioResult>& results);
 // false-positive rate, share of the oracle's improvement, scenarios worse than no filter,
 // (type, process) groups worse than the Kalman gate, nominal cost.
 std::string TargetsTable(const std::vector<ScenarioResult>& results);
+// The targets table of several runs side by side, one row per run and method, with the swarm
+// (drones, dimensions) and the mean improvement over no filter: how the figures change with N
+// and the dimension (tif-client --compare).
+std::string CompareTable(const std::vector<EvaluationResults>& runs);
 
 // Creates `dir` and writes report.md, scenarios.csv, scenarios.json,
 // fig1_error_by_type.svg, fig2_improvement_by_type_and_rate.svg and

@@ -118,6 +118,7 @@ std::string ResultsToJson(const EvaluationResults& results) {
   const json j = {{"format", kFormat},
                   {"command_line", results.command_line},
                   {"grid_size", results.grid_size},
+                  {"swarm", {{"drones", results.num_agents}, {"spatial_dims", results.spatial_dims}}},
                   {"shard", {{"index", results.shard.index}, {"count", results.shard.count}}},
                   {"scenarios", scenarios}};
   return j.dump(1) + "\n";
@@ -135,6 +136,10 @@ absl::StatusOr<EvaluationResults> ResultsFromJson(const std::string& text,
     EvaluationResults results;
     results.command_line = j.at("command_line").get<std::string>();
     results.grid_size = j.at("grid_size").get<int>();
+    if (j.contains("swarm")) {
+      results.num_agents = j.at("swarm").at("drones").get<int>();
+      results.spatial_dims = j.at("swarm").at("spatial_dims").get<int>();
+    }
     results.shard.index = j.at("shard").at("index").get<int>();
     results.shard.count = j.at("shard").at("count").get<int>();
     for (const auto& s : j.at("scenarios")) results.scenarios.push_back(ScenarioFromJson(s));
@@ -151,6 +156,8 @@ absl::StatusOr<EvaluationResults> MergeShards(const std::vector<EvaluationResult
   EvaluationResults merged;
   merged.command_line = first.command_line;
   merged.grid_size = first.grid_size;
+  merged.num_agents = first.num_agents;
+  merged.spatial_dims = first.spatial_dims;
   std::set<int> seen_shards;
   std::map<int, const ScenarioResult*> by_index;
   for (const auto& s : shards) {

@@ -17,6 +17,8 @@ struct EvaluationResults {
   std::string command_line;  // repeats the whole (unsharded) run
   int grid_size = 0;         // scenarios in the whole grid
   Shard shard;               // which slice these are; 0/1 for a whole or merged run
+  int num_agents = 3;        // the swarm flown (files written before it was recorded: 3, 2D)
+  int spatial_dims = 2;
   std::vector<ScenarioResult> scenarios;  // ascending grid_index
 };
 

@@ -9,6 +9,8 @@ absl::StatusOr<EvaluationResults> RunGrid(Evaluator& evaluator,
   EvaluationResults run;
   run.command_line = command_line;
   run.grid_size = static_cast<int>(grid.size());
+  run.num_agents = evaluator.config().num_agents;
+  run.spatial_dims = evaluator.config().spatial_dims;
   run.shard = shard;
   std::vector<int> mine;
   for (int j = 0; j < run.grid_size; ++j) {

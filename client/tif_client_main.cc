@@ -69,6 +69,9 @@ ABSL_FLAG(uint64_t, first_seed, 700000, "seed of the first evaluation episode");
 ABSL_FLAG(std::string, shard, "", "run only slice i/n of the grid (scenario j when j mod n = i)");
 ABSL_FLAG(std::string, merge, "",
           "instead of running: merge these shard report directories (comma list) into --out");
+ABSL_FLAG(std::string, compare, "",
+          "instead of running: the targets of these report directories (comma list, e.g. one per "
+          "swarm size or dimension) side by side");
 
 namespace tif::client {
 namespace {
@@ -97,14 +100,19 @@ std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& opti
       absl::GetFlag(FLAGS_realism) ? " --realism" : "");
 }
 
+// The results in the report directory `dir`.
+absl::StatusOr<EvaluationResults> LoadResults(const std::string& dir) {
+  const std::string path = dir + "/scenarios.json";
+  auto text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  return ResultsFromJson(*text, path);
+}
+
 int Merge(const std::string& dirs, const std::string& out) {
   std::vector<EvaluationResults> shards;
   const std::vector<std::string> list = absl::StrSplit(dirs, ',', absl::SkipEmpty());
   for (const std::string& dir : list) {
-    const std::string path = dir + "/scenarios.json";
-    auto text = ReadFile(path);
-    if (!text.ok()) return Fail(text.status());
-    auto results = ResultsFromJson(*text, path);
+    auto results = LoadResults(dir);
     if (!results.ok()) return Fail(results.status());
     shards.push_back(*std::move(results));
   }
@@ -117,15 +125,37 @@ int Merge(const std::string& dirs, const std::string& out) {
   return 0;
 }
 
+// Prints the targets of whole runs side by side (one row per run and method).
+int Compare(const std::string& dirs) {
+  std::vector<EvaluationResults> runs;
+  const std::vector<std::string> list = absl::StrSplit(dirs, ',', absl::SkipEmpty());
+  for (const std::string& dir : list) {
+    auto results = LoadResults(dir);
+    if (!results.ok()) return Fail(results.status());
+    if (results->shard.count > 1) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          dir, " holds shard ", results->shard.index, "/", results->shard.count,
+          " of a run: merge the shards first (--merge), then compare the whole run")));
+    }
+    std::printf("%s: %d drones in %dD, %zu scenarios (%s)\n", dir.c_str(), results->num_agents,
+                results->spatial_dims, results->scenarios.size(), results->command_line.c_str());
+    runs.push_back(*std::move(results));
+  }
+  std::printf("\n%s", CompareTable(runs).c_str());
+  return 0;
+}
+
 int Main() {
   const std::string out = absl::GetFlag(FLAGS_out);
   if (!absl::GetFlag(FLAGS_merge).empty()) return Merge(absl::GetFlag(FLAGS_merge), out);
+  if (!absl::GetFlag(FLAGS_compare).empty()) return Compare(absl::GetFlag(FLAGS_compare));
 
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) return Fail(policy.status());
-  // The swarm is the policy's: its file says how many drones it flies.
+  // The swarm is the policy's: its file says how many drones it flies and in how many dimensions.
   sim::SwarmConfig config;
   config.num_agents = policy->num_agents();
+  config.spatial_dims = policy->spatial_dims();
   if (absl::GetFlag(FLAGS_realism)) config = sim::Realistic(config);
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 
@@ -175,8 +205,8 @@ int Main() {
   if (!credentials.ok()) return Fail(credentials.status());
   TrustClient client(address, *token, RetryPolicy{}, *credentials);
   Evaluator evaluator(config, &*policy, &client, options);
-  std::printf("tif-client: %d drones (the policy's swarm), recording %d clean baseline "
-              "episodes...\n", config.num_agents, options.baseline_episodes);
+  std::printf("tif-client: %d drones in %dD (the policy's swarm), recording %d clean baseline "
+              "episodes...\n", config.num_agents, config.spatial_dims, options.baseline_episodes);
   std::fflush(stdout);
   if (auto s = evaluator.RecordBaseline(); !s.ok()) return Fail(s);
 

@@ -19,12 +19,13 @@ absl::Status FromGrpc(const grpc::Status& s) {
 
 using convert::FrameToProto;
 
-tif::v1::DetectorSpec SwarmDetectorSpec(double dt) {
+tif::v1::DetectorSpec SwarmDetectorSpec(double dt, int spatial_dims) {
   tif::v1::DetectorSpec spec;
   auto* schema = spec.mutable_schema();
-  schema->set_message_size(4);
+  schema->set_message_size(2 * spatial_dims);
+  schema->set_spatial_dims(spatial_dims);
   schema->set_position_offset(0);
-  schema->set_velocity_offset(2);
+  schema->set_velocity_offset(spatial_dims);
   schema->set_dt(dt);
   return spec;
 }

@@ -22,9 +22,9 @@
 
 namespace tif::client {
 
-// A detector spec for the simulator's messages ([x, y, vx, vy], positions at 0, velocities at 2),
-// every other field left to the service's defaults.
-tif::v1::DetectorSpec SwarmDetectorSpec(double dt = 0.1);
+// A detector spec for the simulator's messages ([x, y, vx, vy] in 2D, [x, y, z, vx, vy, vz] in
+// 3D: positions first, velocities after them), every other field left to the service's defaults.
+tif::v1::DetectorSpec SwarmDetectorSpec(double dt = 0.1, int spatial_dims = 2);
 
 // Every call carries its swarm in this metadata header, so an L7 proxy in front of several
 // replicas (Envoy with ring-hash routing, docker/k8s/) keeps a swarm's agents on one replica.

@@ -25,6 +25,11 @@ uint64_t EpisodeSeed(uint64_t run_seed, int64_t episode) {
 
 constexpr double kHalfLog2Pi = 0.91893853320467274178;  // 0.5 * log(2 pi)
 
+// A shared learner's batch (every drone's samples) is split into this many column blocks whose
+// forward and backward passes run in parallel; the block gradients are added in block order, so
+// the result depends on this constant and not on the thread count.
+constexpr int kSharedBlocks = 4;
+
 }  // namespace
 
 struct MappoTrainer::AgentLearner {
@@ -128,14 +133,25 @@ absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
   out.states.resize(env.state_size(), horizon + 1);
   EpisodeMetricsAccumulator metrics(config_);
   std::vector<Eigen::VectorXd> commands(n);
+  Eigen::MatrixXd shared_inputs;
+  Eigen::MatrixXd shared_means;
   for (int t = 0; t < horizon; ++t) {
     out.states.col(t) = env.State();
+    if (shared) {
+      // One network for every drone: one batched pass per step instead of N single ones.
+      const AgentLearner& l = *learners_[0];
+      shared_inputs.resize(l.observation_normalizer.size(), n);
+      for (int i = 0; i < n; ++i) {
+        shared_inputs.col(i) = SharedActorInput((*observations)[i], i, n);
+      }
+      shared_means = l.actor.Forward(l.observation_normalizer.Normalize(shared_inputs));
+    }
     for (int i = 0; i < n; ++i) {
       const AgentLearner& l = *learners_[shared ? 0 : i];
       const Eigen::VectorXd& o = (*observations)[i];
       out.observations[i].col(t) = o;
-      const Eigen::VectorXd mean = l.actor.Predict(
-          l.observation_normalizer.Normalize(shared ? SharedActorInput(o, i, n) : o));
+      const Eigen::VectorXd mean = shared ? Eigen::VectorXd(shared_means.col(i))
+                                          : l.actor.Predict(l.observation_normalizer.Normalize(o));
       Eigen::VectorXd a(action);
       double log_prob = 0;
       for (int d = 0; d < action; ++d) {
@@ -216,10 +232,36 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
   const int actor_params = l.actor.num_parameters();
   Eigen::VectorXd actor_theta(actor_params + action);
   Eigen::VectorXd critic_theta;
-  MlpCache cache;
+
+  // Passes over column blocks (one block for a per-drone learner: its drones run in parallel
+  // already).
+  const int blocks = shared ? kSharedBlocks : 1;
+  const int threads = shared ? options_.threads : 1;
+  std::vector<int> edge(blocks + 1);
+  for (int c = 0; c <= blocks; ++c) edge[c] = static_cast<int>(int64_t{batch} * c / blocks);
+  std::vector<MlpCache> caches(blocks);
+  std::vector<Eigen::VectorXd> block_grads(blocks);
+  const auto forward = [&](const Mlp& net, const Eigen::MatrixXd& x) {
+    Eigen::MatrixXd y(net.output_size(), batch);
+    ParallelFor(blocks, threads, [&](int c) {
+      const int width = edge[c + 1] - edge[c];
+      y.middleCols(edge[c], width) = net.Forward(x.middleCols(edge[c], width), &caches[c]);
+    });
+    return y;
+  };
+  const auto backward = [&](const Mlp& net, const Eigen::MatrixXd& grad_output) {
+    ParallelFor(blocks, threads, [&](int c) {
+      const int width = edge[c + 1] - edge[c];
+      block_grads[c] = net.Backward(caches[c], grad_output.middleCols(edge[c], width));
+    });
+    Eigen::VectorXd sum = block_grads[0];
+    for (int c = 1; c < blocks; ++c) sum += block_grads[c];
+    return sum;
+  };
+
   for (int epoch = 0; epoch < options_.epochs; ++epoch) {
     // Actor: clipped surrogate plus entropy bonus.
-    const Eigen::MatrixXd mean = l.actor.Forward(obs, &cache);
+    const Eigen::MatrixXd mean = forward(l.actor, obs);
     const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
     Eigen::MatrixXd grad_mean(action, batch);
     Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(action);
@@ -241,14 +283,14 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
     }
     grad_log_std.array() -= options_.entropy_coef;
     Eigen::VectorXd actor_grad(actor_params + action);
-    actor_grad << l.actor.Backward(cache, grad_mean), grad_log_std;
+    actor_grad << backward(l.actor, grad_mean), grad_log_std;
     actor_theta << l.actor.GetParameters(), l.log_std;
     l.actor_optimizer.Step(actor_grad, actor_theta);
     l.actor.SetParameters(actor_theta.head(actor_params));
     l.log_std = actor_theta.tail(action);
 
     // Critic: clipped value loss on normalised returns.
-    const Eigen::MatrixXd v = l.critic.Forward(states, &cache);
+    const Eigen::MatrixXd v = forward(l.critic, states);
     Eigen::MatrixXd grad_v(1, batch);
     for (int b = 0; b < batch; ++b) {
       const double change = v(0, b) - old_values(b);
@@ -265,7 +307,7 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
       grad_v(0, b) = g / batch;
     }
     critic_theta = l.critic.GetParameters();
-    l.critic_optimizer.Step(l.critic.Backward(cache, grad_v), critic_theta);
+    l.critic_optimizer.Step(backward(l.critic, grad_v), critic_theta);
     l.critic.SetParameters(critic_theta);
   }
   // Normalisers follow the data only after the update, so that the update saw the same inputs

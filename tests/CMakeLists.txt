@@ -63,7 +63,7 @@ add_test(NAME monitoring
 set_tests_properties(monitoring PROPERTIES TIMEOUT 300)
 
 tif_test(fault_test
-  SOURCES integration/crash_restart_test.cc
+  SOURCES integration/crash_restart_test.cc integration/space_service_test.cc
   LIBS tif_client tif_server tif_proto tif_sim tif_models tif_common)
 target_compile_definitions(fault_test PRIVATE TIF_SERVER_BIN="$<TARGET_FILE:tif-server>")
 add_dependencies(fault_test tif-server)
@@ -101,7 +101,12 @@ add_test(NAME api_compat
           ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
 set_tests_properties(api_compat PROPERTIES TIMEOUT 300)
 
-# tif-client takes the swarm size from the policy file (a 4-drone policy, a one-scenario grid).
+# tif-client takes the swarm size and dimension from the policy file (a 4-drone 2D policy and a
+# 3-drone 3D parameter-sharing one, each on a one-scenario grid through the embedded service).
 add_test(NAME client_swarm_size
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/client_swarm_size_test.sh ${CMAKE_BINARY_DIR}/bin)
-set_tests_properties(client_swarm_size PROPERTIES TIMEOUT 300)
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/client_swarm_size_test.sh ${CMAKE_BINARY_DIR}/bin
+          4 2)
+add_test(NAME client_swarm_3d
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/client_swarm_size_test.sh ${CMAKE_BINARY_DIR}/bin
+          3 3 --share_parameters)
+set_tests_properties(client_swarm_size client_swarm_3d PROPERTIES TIMEOUT 300)

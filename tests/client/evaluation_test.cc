@@ -80,6 +80,40 @@ TEST(BaselineFiltersTest, KalmanGatesAJumpAndPassesSmoothMotion) {
   EXPECT_EQ(flagged_clean, 0);
 }
 
+// In 3D the gate works on [x, y, z, vx, vy, vz]: a jump in altitude alone is gated, and the
+// prediction replaces all six values.
+TEST(BaselineFiltersTest, KalmanGatesAVerticalJumpInSpace) {
+  KalmanFilter kalman;
+  int flagged_clean = 0;
+  bool flagged_jump = false;
+  for (int step = 0; step < 60; ++step) {
+    std::vector<sim::Inbox> inboxes(2);
+    for (int i = 0; i < 2; ++i) {
+      inboxes[i].messages.resize(2);
+      for (int j = 0; j < 2; ++j) {
+        Eigen::VectorXd m(6);
+        m << 0.1 * step, 0.05 * step, 20 + 0.02 * step, 1.0, 0.5, 0.2;
+        if (j == 1 && step == 40) m(2) += 3.0;
+        inboxes[i].messages[j].payload = m;
+      }
+    }
+    ASSERT_TRUE(kalman.Filter(step, inboxes).ok());
+    const bool flagged = inboxes[0].messages[1].flagged;
+    if (step == 40) {
+      flagged_jump = flagged;
+      EXPECT_NEAR(inboxes[0].messages[1].payload(2), 20.8, 0.2);  // replaced by the prediction
+      EXPECT_NEAR(inboxes[0].messages[1].payload(5), 0.2, 0.05);
+    } else {
+      flagged_clean += flagged;
+    }
+  }
+  EXPECT_TRUE(flagged_jump);
+  EXPECT_EQ(flagged_clean, 0);
+  std::vector<sim::Inbox> odd(2);
+  for (auto& inbox : odd) inbox.messages.assign(2, sim::ReceivedMessage{Eigen::VectorXd::Zero(5)});
+  EXPECT_EQ(kalman.Filter(61, odd).code(), absl::StatusCode::kInvalidArgument);
+}
+
 // A tiny grid end to end through the embedded service.
 TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
   auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +

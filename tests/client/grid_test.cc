@@ -10,6 +10,7 @@
 #include "server/embedded_server.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 
 namespace tif::client {
 namespace {
@@ -125,6 +126,26 @@ TEST(ResultsIoTest, RoundTripsLosslesslyAndRejectsOtherFiles) {
     EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
     EXPECT_THAT(std::string(r.status().message()), HasSubstr("bad.json"));
   }
+}
+
+// The swarm a run flew is recorded; files written before it was are read as 3 drones in 2D.
+TEST(ResultsIoTest, TheSwarmIsRecordedAndTheCompareTableShowsIt) {
+  EvaluationResults run = FakeShard(2, {});
+  run.num_agents = 5;
+  run.spatial_dims = 3;
+  auto back = ResultsFromJson(ResultsToJson(run), "run.json");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->num_agents, 5);
+  EXPECT_EQ(back->spatial_dims, 3);
+  nlohmann::json old_file = nlohmann::json::parse(ResultsToJson(FakeShard(2, {})));
+  ASSERT_EQ(old_file.erase("swarm"), 1u);
+  auto old = ResultsFromJson(old_file.dump(), "old.json");
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ(old->num_agents, 3);
+  EXPECT_EQ(old->spatial_dims, 2);
+  const std::string table = CompareTable({*old, run});
+  EXPECT_THAT(table, HasSubstr("| 3 drones, 2D |"));
+  EXPECT_THAT(table, HasSubstr("| 5 drones, 3D |"));
 }
 
 TEST(ResultsIoTest, MergeChecksThatShardsMakeOneWholeRun) {

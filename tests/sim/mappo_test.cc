@@ -145,3 +145,94 @@ TEST_F(PolicyFileTest, MissingFileIsNotFound) {
 
 }  // namespace
 }  // namespace tif::sim
+
+namespace tif::sim {
+namespace {
+
+// Parameter sharing in space: one actor and one critic for four drones in 3D.
+SwarmConfig SharedSwarm() {
+  SwarmConfig config;
+  config.num_agents = 4;
+  config.spatial_dims = 3;
+  return config;
+}
+
+MappoOptions SharedRun(int threads) {
+  MappoOptions o = SmallRun();
+  o.share_parameters = true;
+  o.threads = threads;
+  return o;
+}
+
+TEST(SharedMappoTest, ResultDoesNotDependOnThreadCountAndRepeats) {
+  auto a = MappoTrainer::Create(SharedSwarm(), SharedRun(1));
+  auto b = MappoTrainer::Create(SharedSwarm(), SharedRun(2));
+  auto c = MappoTrainer::Create(SharedSwarm(), SharedRun(2));
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok()) << a.status();
+  ASSERT_TRUE((*a)->RunUpdates(2).ok());
+  ASSERT_TRUE((*b)->RunUpdates(2).ok());
+  ASSERT_TRUE((*c)->RunUpdates(2).ok());
+  EXPECT_EQ((*a)->Policy().ToBytes(), (*b)->Policy().ToBytes());
+  EXPECT_EQ((*b)->Policy().ToBytes(), (*c)->Policy().ToBytes());
+}
+
+TEST(SharedMappoTest, OneNetworkForEveryDroneThatKnowsWhichDroneItFlies) {
+  auto trainer = MappoTrainer::Create(SharedSwarm(), SharedRun(2));
+  ASSERT_TRUE(trainer.ok());
+  ASSERT_TRUE((*trainer)->RunUpdates(3).ok());
+  const MappoPolicy policy = (*trainer)->Policy();
+  EXPECT_TRUE(policy.shared());
+  EXPECT_EQ(policy.num_agents(), 4);
+  EXPECT_EQ(policy.spatial_dims(), 3);
+  EXPECT_EQ(&policy.actor(0), &policy.actor(3));
+  EXPECT_EQ(policy.observation_size(), ObservationSize(4, 3));
+  EXPECT_EQ(policy.actor(0).network.input_size(), ObservationSize(4, 3) + 4);
+  // The same observation flown by two drones: the id makes the difference.
+  auto env = SwarmEnv::Create(SharedSwarm());
+  auto obs = (*env)->Reset(2);
+  ASSERT_TRUE(obs.ok());
+  const Eigen::VectorXd a0 = policy.Act(0, (*obs)[1]);
+  const Eigen::VectorXd a1 = policy.Act(1, (*obs)[1]);
+  ASSERT_EQ(a0.size(), 3);
+  EXPECT_GT((a0 - a1).norm(), 1e-6);
+}
+
+TEST(SharedMappoTest, ShortTrainingInSpaceImprovesTheReturn) {
+  auto trainer = MappoTrainer::Create(SharedSwarm(), SharedRun(2));
+  ASSERT_TRUE(trainer.ok());
+  const double before = MeanReturn((*trainer)->Policy(), SharedSwarm());
+  ASSERT_TRUE((*trainer)->RunUpdates(20).ok());
+  const double after = MeanReturn((*trainer)->Policy(), SharedSwarm());
+  EXPECT_GT(after, before + 30.0) << "before " << before << " after " << after;
+}
+
+TEST(SharedMappoTest, FileRoundTripKeepsTheLayoutAndTheActions) {
+  auto trainer = MappoTrainer::Create(SharedSwarm(), SharedRun(2));
+  ASSERT_TRUE((*trainer)->RunUpdates(1).ok());
+  const MappoPolicy policy = (*trainer)->Policy();
+  auto loaded = MappoPolicy::FromBytes(policy.ToBytes());
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_TRUE(loaded->shared());
+  EXPECT_EQ(loaded->spatial_dims(), 3);
+  TIF_EXPECT_OK(loaded->CheckCompatible(SharedSwarm()));
+  SwarmConfig plane = SharedSwarm();
+  plane.spatial_dims = 2;
+  EXPECT_THAT(loaded->CheckCompatible(plane),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("3D")));
+  auto env = SwarmEnv::Create(SharedSwarm());
+  auto obs = (*env)->Reset(11);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(policy.Act(i, (*obs)[i]), loaded->Act(i, (*obs)[i]));
+}
+
+// Files written before there was a 3D mode (format version 1) still load, as 2D per-drone ones.
+TEST(SharedMappoTest, VersionOneFilesLoadAsPlanePerDronePolicies) {
+  auto policy = MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) + "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  EXPECT_EQ(policy->spatial_dims(), 2);
+  EXPECT_FALSE(policy->shared());
+  TIF_EXPECT_OK(policy->CheckCompatible(SwarmConfig{}));
+  EXPECT_NE(&policy->actor(0), &policy->actor(1));
+}
+
+}  // namespace
+}  // namespace tif::sim
