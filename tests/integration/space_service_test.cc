@@ -73,6 +73,17 @@ std::string ProbeScores(const ServerProcess& server, const std::vector<Frame>& f
   auto stub = tif::v1::TrustService::NewStub(
       grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
   std::string out;
+  {
+    // The closed-loop flight left the agent at its last step: probe a new episode.
+    grpc::ClientContext ctx;
+    tif::v1::ResetAgentRequest reset;
+    reset.set_name("swarms/space/agents/drone_0");
+    tif::v1::ResetAgentResponse done;
+    if (const grpc::Status s = stub->ResetAgent(&ctx, reset, &done); !s.ok()) {
+      ADD_FAILURE() << "ResetAgent: " << s.error_message();
+      return "";
+    }
+  }
   for (int t = 0; t < 40; ++t) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
@@ -81,7 +92,10 @@ std::string ProbeScores(const ServerProcess& server, const std::vector<Frame>& f
     r.set_agent("drone_0");
     *r.mutable_frame() = convert::FrameToProto(frames[t]);
     tif::v1::ScoreResponse response;
-    if (!stub->Score(&ctx, r, &response).ok()) return "";
+    if (const grpc::Status s = stub->Score(&ctx, r, &response); !s.ok()) {
+      ADD_FAILURE() << "Score at frame " << t << ": " << s.error_message();
+      return "";
+    }
     out += response.SerializeAsString();
   }
   return out;
