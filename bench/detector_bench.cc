@@ -192,7 +192,10 @@ void BM_DynamicsPerMessage(benchmark::State& state) {
     s.sender = 1;
     Eigen::Vector2d p(0, 0), v(1, 0);
     for (int t = 0; t < steps; ++t) {
-      v = 0.95 * v + 0.1 * Eigen::Vector2d(normal(rng), normal(rng));
+      // Two statements: the order of draws inside one argument list is unspecified.
+      const double ax = normal(rng);
+      const double ay = normal(rng);
+      v = 0.95 * v + 0.1 * Eigen::Vector2d(ax, ay);
       p += 0.1 * v;
       Eigen::VectorXd m(4);
       m << p, v;

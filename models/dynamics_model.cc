@@ -93,9 +93,16 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
     cov = cov_;
   }
   const Eigen::MatrixXd& f = model.transition();
+  // Scratch per thread: a fit runs millions of predictions, and products that allocate their
+  // result each time spent more in malloc and free than in arithmetic.
+  thread_local Eigen::VectorXd next_mean;
+  thread_local Eigen::MatrixXd half;
   for (; s < steps; ++s) {
-    mean = f * mean;
-    cov = f * cov * f.transpose() + model.process_noise();
+    next_mean.noalias() = f * mean;
+    mean.swap(next_mean);
+    half.noalias() = f * cov;
+    cov.noalias() = half * f.transpose();
+    cov += model.process_noise();
   }
   if (continued != nullptr) {
     continued->steps = steps;
@@ -146,8 +153,8 @@ double SenderTrack::ScaledDistance(const DynamicsModel& model, int64_t step,
 double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
                                       const Eigen::VectorXd& message,
                                       TrackPrediction* continued) const {
-  Eigen::VectorXd mean;
-  Eigen::MatrixXd cov;
+  thread_local Eigen::VectorXd mean;  // scratch per thread (see Predict)
+  thread_local Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, continued);
   return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), message - mean);
 }
@@ -177,11 +184,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     }
     return a;
   }
-  Eigen::VectorXd mean;
-  Eigen::MatrixXd cov;
+  // Scratch per thread (see Predict): reused, not reallocated, message after message.
+  thread_local Eigen::VectorXd mean, r;
+  thread_local Eigen::MatrixXd cov;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
   Predict(model, step, mean, cov, continued);
-  const Eigen::VectorXd r = message - mean;
-  const Eigen::LDLT<Eigen::MatrixXd> innovation_cov(cov + model.measurement_noise());
+  r = message - mean;
+  innovation_cov.compute(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
   a.trusted = a.distance <= model.threshold();
