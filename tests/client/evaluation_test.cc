@@ -52,63 +52,59 @@ TEST(DetectionMetricsTest, CountsAndScoresOnHandMadeLabels) {
   EXPECT_EQ(none.recall(), 1.0);
 }
 
-TEST(BaselineFiltersTest, KalmanGatesAJumpAndPassesSmoothMotion) {
-  KalmanFilter kalman;
+// 60 steps of smooth constant-velocity messages between two drones, with a 3 m jump in one
+// component of sender 1's message at step 40. Returns what receiver 0 got at step 40 and counts
+// the flags.
+struct JumpRun {
   int flagged_clean = 0;
   bool flagged_jump = false;
+  Eigen::VectorXd at_jump;
+};
+JumpRun RunJump(KalmanFilter& kalman, const Eigen::VectorXd& start, const Eigen::VectorXd& rate,
+                int jump_component) {
+  JumpRun run;
   for (int step = 0; step < 60; ++step) {
     std::vector<sim::Inbox> inboxes(2);
     for (int i = 0; i < 2; ++i) {
       inboxes[i].messages.resize(2);
       for (int j = 0; j < 2; ++j) {
-        Eigen::VectorXd m(4);
-        m << 0.1 * step, 0.05 * step, 1.0, 0.5;
-        if (j == 1 && step == 40) m(0) += 3.0;
+        Eigen::VectorXd m = start + step * rate;
+        if (j == 1 && step == 40) m(jump_component) += 3.0;
         inboxes[i].messages[j].payload = m;
       }
     }
-    ASSERT_TRUE(kalman.Filter(step, inboxes).ok());
+    EXPECT_TRUE(kalman.Filter(step, inboxes).ok());
     const bool flagged = inboxes[0].messages[1].flagged;
     if (step == 40) {
-      flagged_jump = flagged;
-      EXPECT_NEAR(inboxes[0].messages[1].payload(0), 4.0, 0.2);  // replaced by the prediction
+      run.flagged_jump = flagged;
+      run.at_jump = inboxes[0].messages[1].payload;
     } else {
-      flagged_clean += flagged;
+      run.flagged_clean += flagged;
     }
   }
-  EXPECT_TRUE(flagged_jump);
-  EXPECT_EQ(flagged_clean, 0);
+  return run;
+}
+
+TEST(BaselineFiltersTest, KalmanGatesAJumpAndPassesSmoothMotion) {
+  KalmanFilter kalman;
+  const JumpRun run = RunJump(kalman, (Eigen::VectorXd(4) << 0, 0, 1.0, 0.5).finished(),
+                              (Eigen::VectorXd(4) << 0.1, 0.05, 0, 0).finished(), 0);
+  EXPECT_TRUE(run.flagged_jump);
+  EXPECT_EQ(run.flagged_clean, 0);
+  EXPECT_NEAR(run.at_jump(0), 4.0, 0.2);  // replaced by the prediction
 }
 
 // In 3D the gate works on [x, y, z, vx, vy, vz]: a jump in altitude alone is gated, and the
 // prediction replaces all six values.
 TEST(BaselineFiltersTest, KalmanGatesAVerticalJumpInSpace) {
   KalmanFilter kalman;
-  int flagged_clean = 0;
-  bool flagged_jump = false;
-  for (int step = 0; step < 60; ++step) {
-    std::vector<sim::Inbox> inboxes(2);
-    for (int i = 0; i < 2; ++i) {
-      inboxes[i].messages.resize(2);
-      for (int j = 0; j < 2; ++j) {
-        Eigen::VectorXd m(6);
-        m << 0.1 * step, 0.05 * step, 20 + 0.02 * step, 1.0, 0.5, 0.2;
-        if (j == 1 && step == 40) m(2) += 3.0;
-        inboxes[i].messages[j].payload = m;
-      }
-    }
-    ASSERT_TRUE(kalman.Filter(step, inboxes).ok());
-    const bool flagged = inboxes[0].messages[1].flagged;
-    if (step == 40) {
-      flagged_jump = flagged;
-      EXPECT_NEAR(inboxes[0].messages[1].payload(2), 20.8, 0.2);  // replaced by the prediction
-      EXPECT_NEAR(inboxes[0].messages[1].payload(5), 0.2, 0.05);
-    } else {
-      flagged_clean += flagged;
-    }
-  }
-  EXPECT_TRUE(flagged_jump);
-  EXPECT_EQ(flagged_clean, 0);
+  const JumpRun run =
+      RunJump(kalman, (Eigen::VectorXd(6) << 0, 0, 20, 1.0, 0.5, 0.2).finished(),
+              (Eigen::VectorXd(6) << 0.1, 0.05, 0.02, 0, 0, 0).finished(), 2);
+  EXPECT_TRUE(run.flagged_jump);
+  EXPECT_EQ(run.flagged_clean, 0);
+  EXPECT_NEAR(run.at_jump(2), 20.8, 0.2);  // replaced by the prediction
+  EXPECT_NEAR(run.at_jump(5), 0.2, 0.05);
   std::vector<sim::Inbox> odd(2);
   for (auto& inbox : odd) inbox.messages.assign(2, sim::ReceivedMessage{Eigen::VectorXd::Zero(5)});
   EXPECT_EQ(kalman.Filter(61, odd).code(), absl::StatusCode::kInvalidArgument);
