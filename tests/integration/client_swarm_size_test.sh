@@ -2,7 +2,8 @@
 # tif-client flies the swarm its policy file was trained for, in its dimension: a (briefly
 # trained) policy of <agents> drones in <dims>D runs a one-scenario grid through the embedded
 # service (fit, closed-loop calibration, filter, recovery), and the run says so and writes its
-# report. Usage: client_swarm_size_test.sh <bin dir> <agents> <dims> [extra tif-sim train flags]
+# report. No metrics port (--metrics_address=): ctest runs the 2D and 3D cases at once.
+# Usage: client_swarm_size_test.sh <bin dir> <agents> <dims> [extra tif-sim train flags]
 set -euo pipefail
 bin="$1"
 agents="$2"
@@ -14,7 +15,8 @@ trap 'rm -rf "$work"' EXIT
   --out "$work/policy.tifp" >/dev/null
 "$bin/tif-client" --policy "$work/policy.tifp" --types offset --rates 0.2 \
   --process independent --detectors dynamics --configurations comprehensive --recoveries model \
-  --episodes 1 --baseline_episodes 6 --calibration_episodes 2 --out "$work/report" \
+  --episodes 1 --baseline_episodes 6 --calibration_episodes 2 --metrics_address= \
+  --out "$work/report" \
   > "$work/out.txt" 2>&1 || { cat "$work/out.txt"; exit 1; }
 grep -q "tif-client: $agents drones in ${dims}D (the policy's swarm)" "$work/out.txt" \
   || { echo "tif-client did not fly the policy's $agents drones in ${dims}D:"; cat "$work/out.txt"; exit 1; }
