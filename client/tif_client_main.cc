@@ -153,9 +153,7 @@ int Main() {
   auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
   if (!policy.ok()) return Fail(policy.status());
   // The swarm is the policy's: its file says how many drones it flies and in how many dimensions.
-  sim::SwarmConfig config;
-  config.num_agents = policy->num_agents();
-  config.spatial_dims = policy->spatial_dims();
+  sim::SwarmConfig config = policy->Swarm();
   if (absl::GetFlag(FLAGS_realism)) config = sim::Realistic(config);
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 

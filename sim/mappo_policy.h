@@ -59,6 +59,12 @@ class MappoPolicy final : public Controller {
   // INVALID_ARGUMENT when the policy was trained for another swarm size, dimension or
   // observation layout.
   absl::Status CheckCompatible(const SwarmConfig& config) const;
+  // `config` with the swarm this policy flies: its size and its dimension.
+  SwarmConfig Swarm(SwarmConfig config = {}) const {
+    config.num_agents = num_agents();
+    config.spatial_dims = spatial_dims();
+    return config;
+  }
 
   std::string name() const override { return "mappo"; }
   Eigen::VectorXd Act(int agent, const Eigen::VectorXd& observation) const override;

@@ -182,9 +182,13 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
   const int batch = static_cast<int>(agents.size()) * episodes * horizon;
   const int action = ActionSize(config_.spatial_dims);
   const bool shared = options_.share_parameters;
-  // A shared learner's inputs carry the drone's id; a per-drone learner's are the raw ones.
-  const auto with_id = [&](const Eigen::MatrixXd& x, int agent) -> Eigen::MatrixXd {
-    return shared ? SharedActorInput(x, agent, n) : x;
+  // A shared learner's inputs carry the drone's id; a per-drone learner's are the raw ones (no
+  // copy). The result is valid until the next call.
+  Eigen::MatrixXd id_buffer;
+  const auto with_id = [&](const Eigen::MatrixXd& x, int agent) -> const Eigen::MatrixXd& {
+    if (!shared) return x;
+    id_buffer = SharedActorInput(x, agent, n);
+    return id_buffer;
   };
   l.actor_optimizer.set_learning_rate(lr);
   l.critic_optimizer.set_learning_rate(lr);
@@ -203,7 +207,7 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
       raw_obs.middleCols(offset, horizon) = with_id(b.observations[i], i);
       actions.middleCols(offset, horizon) = b.actions[i];
       old_log_probs.segment(offset, horizon) = b.log_probs[i];
-      const Eigen::MatrixXd states = with_id(b.states, i);
+      const Eigen::MatrixXd& states = with_id(b.states, i);
       raw_states.middleCols(offset, horizon) = states.leftCols(horizon);
       // Values of every state of the episode plus the bootstrap state after truncation.
       const Eigen::MatrixXd v_norm = l.critic.Forward(l.state_normalizer.Normalize(states));

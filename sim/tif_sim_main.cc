@@ -111,8 +111,9 @@ int Train() {
 SwarmConfig SwarmFor(const MappoPolicy* policy) {
   SwarmConfig config;
   if (absl::GetFlag(FLAGS_realism)) config = Realistic(config);
-  config.num_agents = policy != nullptr ? policy->num_agents() : absl::GetFlag(FLAGS_agents);
-  config.spatial_dims = policy != nullptr ? policy->spatial_dims() : absl::GetFlag(FLAGS_dims);
+  if (policy != nullptr) return policy->Swarm(config);
+  config.num_agents = absl::GetFlag(FLAGS_agents);
+  config.spatial_dims = absl::GetFlag(FLAGS_dims);
   return config;
 }
 

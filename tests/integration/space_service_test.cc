@@ -106,9 +106,7 @@ TEST(SpaceServiceTest, ThreeDimensionalSwarmFitsFiltersRecoversAndSurvivesAKill)
                                            "/models/policy_5drones_3d.tifp");
   ASSERT_TRUE(policy.ok()) << policy.status();
   ASSERT_EQ(policy->spatial_dims(), 3);
-  sim::SwarmConfig config;
-  config.num_agents = policy->num_agents();
-  config.spatial_dims = 3;
+  const sim::SwarmConfig config = policy->Swarm();
   auto baseline = sim::RecordBaseline(config, *policy, {}, 20, 5000);
   ASSERT_TRUE(baseline.ok()) << baseline.status();
   auto probe = sim::RecordBaseline(config, *policy, {}, 1, 5050);
