@@ -21,9 +21,6 @@ absl::Status ValidateFrameShape(const Frame& frame, const MessageSchema& schema,
                                                    " sender ids but ", frame.messages.size(),
                                                    " messages"));
   }
-  if (frame.senders.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(where, "frame has no messages"));
-  }
   if (frame.step < 0) {
     return absl::InvalidArgumentError(absl::StrCat(where, "frame step is ", frame.step,
                                                    ", expected >= 0"));
@@ -135,14 +132,17 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
         "motion_model recovery needs schema.position_offset and schema.velocity_offset");
   }
   const Frame* first = nullptr;
+  int num_senders = 0;  // the most any frame had
   for (const Episode& e : baseline) {
-    if (!e.empty()) {
-      first = &e.front();
-      break;
+    for (const Frame& frame : e) {
+      if (first == nullptr) first = &frame;
+      num_senders = std::max(num_senders, static_cast<int>(frame.senders.size()));
     }
   }
   if (first == nullptr) return absl::InvalidArgumentError("baseline is empty: no frames to fit on");
-  const int num_senders = static_cast<int>(first->senders.size());
+  if (num_senders == 0) return absl::InvalidArgumentError("baseline frames hold no messages");
+  if (!dynamics) num_senders = static_cast<int>(first->senders.size());
+  if (num_senders == 0) return absl::InvalidArgumentError("the first baseline frame is empty");
   const bool has_own = first->own.size() > 0;
   // Every episode, baseline and calibration, must have the first frame's shape.
   for (int part = 0; part < 2; ++part) {
@@ -152,9 +152,14 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
         const Frame& frame = episodes[e][t];
         const std::string where = absl::StrCat(part == 0 ? "baseline" : "calibration",
                                                " episode ", e, " frame ", t, ": ");
+        if (dynamics && frame.senders.empty()) continue;
         if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
-        if (static_cast<int>(frame.senders.size()) != num_senders ||
-            (frame.own.size() > 0) != has_own) {
+        // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
+        // feature detectors' fixed-width inter-agent features need every sender at fit time.
+        const bool count_ok = dynamics
+                                  ? static_cast<int>(frame.senders.size()) <= num_senders
+                                  : static_cast<int>(frame.senders.size()) == num_senders;
+        if (!count_ok || (frame.own.size() > 0) != has_own) {
           return absl::InvalidArgumentError(absl::StrCat(
               where, "has ", frame.senders.size(), " senders",
               frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
@@ -267,6 +272,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
   for (const Episode& e : calibration) AppendLinks(e, held);
   DynamicsOptions options;
   options.false_alarm_budget = spec.detector.false_alarm_budget;
+  options.max_condition_scale = spec.detector.max_condition_scale;
   options.resync_after = spec.resync_after;
   auto dynamics = DynamicsModel::Fit(fit, held, spec.schema, options);
   if (!dynamics.ok()) return dynamics.status();
@@ -296,10 +302,10 @@ size_t FilterModel::MemoryBytes() const {
 
 absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
   if (auto s = ValidateFrameShape(frame, spec_.schema, ""); !s.ok()) return s;
-  if (static_cast<int>(frame.senders.size()) != num_senders_) {
-    return absl::InvalidArgumentError(absl::StrCat("frame has ", frame.senders.size(),
-                                                   " messages, the detector was fitted on ",
-                                                   num_senders_, " senders per frame"));
+  if (dynamics_ == nullptr && static_cast<int>(frame.senders.size()) > num_senders_) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame has ", frame.senders.size(), " messages, the detector was fitted on ",
+        num_senders_, " senders per frame (at most that many: missing ones are predicted)"));
   }
   if ((frame.own.size() > 0) != has_own_) {
     return absl::InvalidArgumentError(has_own_
@@ -397,6 +403,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
     }
     spec.detector.kind = DetectorKind::kDynamics;
     spec.detector.false_alarm_budget = dynamics->options().false_alarm_budget;
+    spec.detector.max_condition_scale = dynamics->options().max_condition_scale;
     return std::shared_ptr<const FilterModel>(
         new FilterModel(spec, std::nullopt, static_cast<int>(*senders), *has_own != 0, nullptr,
                         std::move(dynamics)));
@@ -434,6 +441,10 @@ void AgentFilter::Reset() {
   tracks_.clear();
   histories_.clear();
   untrusted_run_.clear();
+  last_heard_.clear();
+  windows_.clear();
+  own_track_ = SenderTrack();
+  own_window_.Clear();
   last_step_ = -1;
   started_ = false;
 }
@@ -465,8 +476,13 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
     const Frame& frame, std::vector<TrackAssessment>* assessments) const {
   if (auto s = CheckFrame(frame); !s.ok()) return s;
   if (model_->dynamics() != nullptr) return EvaluateDynamics(frame, assessments);
-  Eigen::MatrixXd features = tracker_->Extract(frame);
   const size_t n = frame.messages.size();
+  // Fixed-width features need every fitted sender: missing ones stand in as recovered.
+  Frame completed;
+  const bool partial = static_cast<int>(n) < model_->num_senders();
+  if (partial) completed = CompleteForFeatures(frame);
+  const Frame& full = partial ? completed : frame;
+  Eigen::MatrixXd features = tracker_->Extract(full);
   std::vector<TrustDecision> decisions(n);
   Eigen::VectorXd row(features.cols());
   auto decide_all = [&] {
@@ -481,7 +497,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
   const uint32_t groups = model_->extractor().configuration().groups;
   if (decide_all() && (groups & (kInterAgent | kFormation)) && n > 1) {
     // Consensus pass: flagged messages appear to the others as their recovered values.
-    std::vector<Eigen::VectorXd> as_other = frame.messages;
+    std::vector<Eigen::VectorXd> as_other = full.messages;
     for (size_t k = 0; k < n; ++k) {
       if (decisions[k].trusted) continue;
       const auto it = histories_.find(frame.senders[k]);
@@ -494,7 +510,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
     // distorted its comparisons is trusted when that one no longer counts; a message trusted
     // in the first pass stays trusted. Each keeps its better-scoring decision.
     const std::vector<TrustDecision> first = decisions;
-    features = tracker_->Extract(frame, as_other);
+    features = tracker_->Extract(full, as_other);
     decide_all();
     for (size_t k = 0; k < n; ++k) {
       if (first[k].score > decisions[k].score) decisions[k] = first[k];
@@ -513,7 +529,67 @@ absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
     v.output = frame.messages[k];
     if (!d.trusted) RecoverFromHistory(frame.step, v);
   }
+  PredictAbsent(frame, verdict);
   return verdict;
+}
+
+std::vector<int> AgentFilter::AbsentSenders(const Frame& frame) const {
+  std::vector<int> absent;
+  for (const auto& [sender, step] : last_heard_) {
+    if (frame.step - step > kMaxAbsentSteps) continue;
+    if (std::find(frame.senders.begin(), frame.senders.end(), sender) == frame.senders.end()) {
+      absent.push_back(sender);
+    }
+  }
+  return absent;
+}
+
+void AgentFilter::PredictAbsent(const Frame& frame, FrameVerdict& verdict) const {
+  for (const int sender : AbsentSenders(frame)) {
+    MessageVerdict v;
+    v.sender = sender;
+    v.score = 0;
+    v.trust = 0;
+    v.trusted = false;
+    v.missing = true;
+    const auto track = tracks_.find(sender);
+    if (model_->dynamics() != nullptr && recovery_ == RecoveryMethod::kModel &&
+        track != tracks_.end() && track->second.initialized()) {
+      v.output = track->second.Predicted(*model_->dynamics(), frame.step);
+      v.recovered = true;
+    } else {
+      RecoverFromHistory(frame.step, v);
+    }
+    verdict.absent.push_back(std::move(v));
+  }
+}
+
+Frame AgentFilter::CompleteForFeatures(const Frame& frame) const {
+  Frame full = frame;
+  const MessageSchema& schema = model_->spec().schema;
+  for (const int sender : AbsentSenders(frame)) {
+    if (static_cast<int>(full.messages.size()) >= model_->num_senders()) break;
+    const auto it = histories_.find(sender);
+    if (it == histories_.end()) continue;
+    if (auto recovered = it->second.Recover(recovery_, frame.step, schema)) {
+      full.senders.push_back(sender);
+      full.messages.push_back(*std::move(recovered));
+    }
+  }
+  // Nothing known of the rest: the mean of what is there (or the receiver's own state) is the
+  // value that least distorts the others' inter-agent features. Negative ids: no reference.
+  Eigen::VectorXd fill = frame.own.size() > 0 ? frame.own : Eigen::VectorXd();
+  if (!frame.messages.empty()) {
+    fill = Eigen::VectorXd::Zero(schema.message_size);
+    for (const auto& m : frame.messages) fill += m;
+    fill /= static_cast<double>(frame.messages.size());
+  }
+  if (fill.size() == 0) fill = Eigen::VectorXd::Zero(schema.message_size);
+  for (int id = -1; static_cast<int>(full.messages.size()) < model_->num_senders(); --id) {
+    full.senders.push_back(id);
+    full.messages.push_back(fill);
+  }
+  return full;
 }
 
 absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
@@ -524,15 +600,22 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
   verdict.step = frame.step;
   verdict.messages.resize(n);
   if (assessments != nullptr) assessments->resize(n);
+  std::vector<double> levels;
+  for (const auto& [sender, window] : windows_) {
+    if (window.ready()) levels.push_back(window.Level());
+  }
+  if (own_window_.ready()) levels.push_back(own_window_.Level());
+  const double scale = dynamics.ConditionScale(std::move(levels));
+  verdict.condition_scale = scale;
   const SenderTrack none;
   for (size_t k = 0; k < n; ++k) {
     MessageVerdict& v = verdict.messages[k];
     v.sender = frame.senders[k];
     const auto it = tracks_.find(v.sender);
     const SenderTrack& track = it == tracks_.end() ? none : it->second;
-    TrackAssessment a =
-        track.Assess(dynamics, v.sender, frame.step, frame.messages[k], frame.own);
-    v.score = DynamicsModel::ScoreOf(a.distance);
+    TrackAssessment a = track.Assess(dynamics, v.sender, frame.step, frame.messages[k],
+                                     frame.own, nullptr, CommitPlan::kEither, scale);
+    v.score = DynamicsModel::ScoreOf(a.distance / scale);
     // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
     const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
     v.trust = std::isfinite(z) ? 1 / (1 + std::exp(-z)) : (z > 0 ? 1.0 : 0.0);
@@ -551,6 +634,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
     }
     if (assessments != nullptr) (*assessments)[k] = std::move(a);
   }
+  PredictAbsent(frame, verdict);
   return verdict;
 }
 
@@ -571,9 +655,12 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
       auto [it, inserted] = histories_.try_emplace(v.sender, model_->spec().history_window);
       it->second.AddTrusted(frame.step, frame.messages[k]);
     }
+    last_heard_[v.sender] = frame.step;
     if (dynamics) {  // the track keeps its own re-acquisition rule
-      tracks_[v.sender].Commit(*model_->dynamics(), frame.step, frame.messages[k],
-                               assessments[k], v.trusted);
+      SenderTrack& track = tracks_[v.sender];
+      if (track.initialized()) windows_[v.sender].Add(assessments[k].distance);
+      track.Commit(*model_->dynamics(), frame.step, frame.messages[k], assessments[k],
+                   v.trusted);
       continue;
     }
     int& run = untrusted_run_[v.sender];
@@ -584,6 +671,15 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
     becomes_reference[k] = v.trusted || last_received || resynchronise;
   }
   if (tracker_) tracker_->Commit(frame, becomes_reference);
+  if (dynamics && frame.own.size() > 0) {
+    // The receiver's own state: always believed, its residuals are conditions, not attacks.
+    const DynamicsModel& model = *model_->dynamics();
+    const bool first = !own_track_.initialized();
+    const TrackAssessment a = own_track_.Assess(model, -1, frame.step, frame.own,
+                                                Eigen::VectorXd(), nullptr, CommitPlan::kEither);
+    if (!first) own_window_.Add(a.distance);
+    own_track_.Commit(model, frame.step, frame.own, a, true);
+  }
   last_step_ = frame.step;
   started_ = true;
   return verdict;

@@ -137,7 +137,9 @@ class FilterModel {
       const std::vector<Episode>& calibration = {});
 
   // INVALID_ARGUMENT naming the field when a frame does not match what the model was fitted on
-  // (sender count, duplicate senders, own state presence, message sizes, NaN/Inf).
+  // (duplicate senders, own state presence, message sizes, NaN/Inf, more senders than the
+  // baseline's frames had for the feature detectors). A frame may lack any sender's message,
+  // or have none (a lossy link): missing senders are predicted (FrameVerdict::absent).
   absl::Status ValidateFrame(const Frame& frame) const;
 
   const FilterSpec& spec() const { return spec_; }
@@ -191,13 +193,29 @@ struct MessageVerdict {
   bool trusted = true;
   bool recovered = false;  // output is a recovered message, not the received one
   bool withheld = false;   // untrusted and nothing to recover from: output is empty
+  // No message came from this sender this step (a lost packet, a sender out of range); the
+  // output is where the filter expects it (recovered), and nothing was judged: score 0,
+  // trust 0, trusted false. Only in FrameVerdict::absent.
+  bool missing = false;
   Eigen::VectorXd output;  // what the policy should see (empty when withheld)
 };
 
 struct FrameVerdict {
   int64_t step = 0;
   std::vector<MessageVerdict> messages;  // in frame order
+  // Senders this filter has heard in the episode that sent nothing this step, for at most
+  // kMaxAbsentSteps steps after their last message, in sender order (missing = true): a lost
+  // packet is not a compromise; the policy is shown the sender's predicted (dynamics) or
+  // recovered (feature detectors) message instead of losing the peer. Longer absences are not
+  // listed: the sender has left, and a prediction that old is no estimate.
+  std::vector<MessageVerdict> absent;
+  // How much the gates are widened for a change of conditions this receiver's links show
+  // together (DynamicsModel::ConditionScale); 1 in baseline conditions and for feature detectors.
+  double condition_scale = 1;
 };
+
+// Steps an absent sender is still predicted for (FrameVerdict::absent).
+inline constexpr int64_t kMaxAbsentSteps = 30;
 
 // Not thread-safe: the owner (the service's registry) serialises calls per agent.
 class AgentFilter {
@@ -226,6 +244,14 @@ class AgentFilter {
                                                 std::vector<TrackAssessment>* assessments) const;
   // The recovered output of an untrusted message from the sender's trusted history.
   void RecoverFromHistory(int64_t step, MessageVerdict& v) const;
+  // Senders heard in this episode, within kMaxAbsentSteps, that are not in `frame`.
+  std::vector<int> AbsentSenders(const Frame& frame) const;
+  // The predicted messages of the absent senders (FrameVerdict::absent).
+  void PredictAbsent(const Frame& frame, FrameVerdict& verdict) const;
+  // The frame as the feature extractor needs it: every fitted sender present, a missing one as
+  // its recovered message, or (nothing to recover from) the mean of the messages present.
+  // The frame's own messages come first, in their order.
+  Frame CompleteForFeatures(const Frame& frame) const;
 
   std::shared_ptr<const FilterModel> model_;
   RecoveryMethod recovery_;
@@ -233,6 +259,12 @@ class AgentFilter {
   std::map<int, SenderTrack> tracks_;         // dynamics
   std::map<int, SenderHistory> histories_;
   std::map<int, int> untrusted_run_;  // consecutive untrusted messages per sender
+  std::map<int, int64_t> last_heard_;  // step of each sender's last message this episode
+  // Dynamics: each link's recent residual level and the receiver's own state's track and
+  // level (the condition scale's evidence; the own state is the one link no sender controls).
+  std::map<int, ResidualWindow> windows_;
+  SenderTrack own_track_;
+  ResidualWindow own_window_;
   int64_t last_step_ = -1;
   bool started_ = false;
 };

@@ -13,8 +13,10 @@
 namespace tif {
 namespace {
 
-// 2: aided and start scales after the horizon scales. 1 is still read (no aided scales: 1 throughout).
-constexpr uint32_t kDynamicsVersion = 2;
+// 3: the condition scale's bound, reference and trigger at the end (earlier versions: no
+// adaptation). 2: aided and start scales after the horizon scales. 1 is still read (no aided
+// scales: 1 throughout).
+constexpr uint32_t kDynamicsVersion = 3;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 
 // Huge finite inputs overflow; an overflowed distance is as far as a distance can be.
@@ -79,6 +81,40 @@ std::vector<size_t> SampleIndices(size_t total, size_t count) {
 }  // namespace
 
 double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
+
+void ResidualWindow::Add(double distance) {
+  // A log, so that one enormous distance (a random value) counts as one large value, not as
+  // an overflow; distances of zero (a noiseless exact relation) are floored.
+  const double level = std::log(std::clamp(distance, 1e-300, 1e300));
+  values_[next_] = std::isfinite(level) ? level : 690.0;
+  next_ = (next_ + 1) % kWindow;
+  count_ = std::min(count_ + 1, kWindow);
+}
+
+double ResidualWindow::Level() const {
+  double sorted[kWindow];
+  std::copy(values_, values_ + count_, sorted);
+  const int k = static_cast<int>(kLevelQuantile * (count_ - 1) + 0.5);
+  std::nth_element(sorted, sorted + k, sorted + count_);
+  return sorted[k];
+}
+
+double DynamicsModel::ConditionScale(std::vector<double> levels) const {
+  if (levels.empty() || !(options_.max_condition_scale > 1)) return 1;
+  // The k-th smallest level with k = floor(n / 2): fewer than half of the links cannot push it
+  // above an honest link's level (and the median is less biased low than the lower median,
+  // which matters: the gate's false alarms grow fast when the scale falls short). Two links
+  // cannot outvote one liar: the smaller level.
+  const size_t n = levels.size();
+  const size_t k = (n - 1) / 2;
+  std::nth_element(levels.begin(), levels.begin() + k, levels.end());
+  const double excess = levels[k] - baseline_level_;
+  if (!(excess > condition_trigger_)) return 1;
+  // Plus one spread of a window's level: the false alarms grow much faster when the scale
+  // falls short than they fall when it overshoots, and a level estimated from a window falls
+  // short about as often as it overshoots.
+  return std::min(std::exp(excess + condition_margin_), options_.max_condition_scale);
+}
 
 void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
                           Eigen::MatrixXd& cov, TrackPrediction* continued) const {
@@ -161,7 +197,8 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
 
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                                    TrackPrediction* continued, CommitPlan plan) const {
+                                    TrackPrediction* continued, CommitPlan plan,
+                                    double condition_scale) const {
   TrackAssessment a;
   const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
@@ -170,7 +207,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     replay = !model.repeats_are_normal() && message == last_received_;
     a.chained = !replay && Mahalanobis(model.noise_ldlt(),
                                        message - model.transition() * last_received_) <=
-                               model.threshold();
+                               model.threshold() * condition_scale;
   }
   if (!initialized_) {
     a.recoverable = false;
@@ -188,12 +225,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;
   thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
+  const double threshold = model.threshold() * condition_scale;
   Predict(model, step, mean, cov, continued);
   r = message - mean;
   innovation_cov.compute(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
-  a.trusted = a.distance <= model.threshold();
+  a.trusted = a.distance <= threshold;
   // What the commit will need: with kAsAssessed, only the state of the decision taken.
   const bool may_trust = plan == CommitPlan::kEither || a.trusted;
   const bool may_reject = plan == CommitPlan::kEither || !a.trusted;
@@ -225,10 +263,11 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     // own (growing) spread would let any velocity in after a long compromise.
     const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
     const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
-    if (d2_v <= model.velocity_threshold()) {
+    if (d2_v <= model.velocity_threshold() * condition_scale) {
       // A robust measurement: the farther the velocity is from the prediction, the noisier it is
       // taken to be, so a corrupted velocity that slips through barely moves the state.
-      const Eigen::MatrixXd s = cov_vv + q_vv * std::max(1.0, d2_v / p);
+      const Eigen::MatrixXd s =
+          cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
       const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
       a.prediction = mean + gain * r_v;
       a.covariance = cov - gain * cov.middleRows(v, p);
@@ -241,6 +280,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     a.context_track = model.ContextDistance(sender, a.prediction, own);
   }
   return a;
+}
+
+Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step) const {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd cov;
+  Predict(model, step, mean, cov, nullptr);
+  return mean;
 }
 
 void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
@@ -312,6 +358,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
       !(options.context_quantile > 0 && options.context_quantile < 1)) {
     return absl::InvalidArgumentError(
         "resync_after and context_after must be >= 0 and context_quantile in (0, 1)");
+  }
+  if (!(options.max_condition_scale >= 1 && options.max_condition_scale <= 1e6)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_condition_scale is ", options.max_condition_scale, ", expected 1 to 1e6"));
   }
   const int d = schema.message_size;
   const bool has_v = schema.has_velocity();
@@ -664,12 +714,51 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
   }
   RunCalibration(calibration, threshold_, distances);
   calibration_messages_ = static_cast<int64_t>(distances.size());
+  FitConditionLevels(calibration);
   std::vector<double> scores(distances.size());
   for (size_t i = 0; i < distances.size(); ++i) scores[i] = ScoreOf(distances[i]);
   const double median = Median(scores);
   for (double& s : scores) s = std::abs(s - median);
   score_spread_ = std::max(1e-6, 1.4826 * Median(scores));
   return absl::OkStatus();
+}
+
+void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+  // The tracks as they run in service (the calibrated threshold deciding), each link's window
+  // over its flight: the reference is the upper quartile of the log distances, the trigger the 99.5th
+  // percentile of the windows' levels above it. A lower median over several links rarely
+  // reaches what one link's window reaches, so in baseline conditions the scale stays 1.
+  std::vector<double> logs, levels;
+  const Eigen::VectorXd no_own;
+  for (const LinkSequence* sequence : calibration) {
+    const LinkSequence& s = *sequence;
+    SenderTrack track;
+    ResidualWindow window;
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+      const bool first = !track.initialized();
+      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], own,
+                                             nullptr, CommitPlan::kAsAssessed);
+      if (!first) {
+        window.Add(a.distance);
+        logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
+        if (window.ready()) levels.push_back(window.Level());
+      }
+      track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
+    }
+  }
+  if (logs.size() < 100 || levels.size() < 100) return;
+  {
+    const size_t k = static_cast<size_t>(ResidualWindow::kLevelQuantile * (logs.size() - 1) + 0.5);
+    std::nth_element(logs.begin(), logs.begin() + k, logs.end());
+    baseline_level_ = logs[k];
+  }
+  for (double& l : levels) l -= baseline_level_;
+  condition_trigger_ = std::max(0.0, ConformalQuantile(levels, 0.005));
+  const double center = Median(levels);
+  std::vector<double> deviations;
+  for (const double l : levels) deviations.push_back(std::abs(l - center));
+  condition_margin_ = 1.4826 * Median(deviations);
 }
 
 size_t DynamicsModel::MemoryBytes() const {
@@ -719,6 +808,10 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
     w.Vector(c.mean);
     w.Matrix(c.covariance);
   }
+  w.F64(options_.max_condition_scale);
+  w.F64(baseline_level_);
+  w.F64(condition_trigger_);
+  w.F64(condition_margin_);
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
@@ -813,6 +906,25 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
     model->contexts_.push_back(std::move(c));
   }
   model->context_threshold_ = *context_threshold;
+  if (*version >= 3) {
+    auto bound = r.F64();
+    auto level = r.F64();
+    auto trigger = r.F64();
+    auto margin = r.F64();
+    if (!bound.ok() || !level.ok() || !trigger.ok() || !margin.ok()) {
+      return r.Error("truncated condition levels");
+    }
+    if (!(*bound >= 1 && *bound <= 1e6) || !std::isfinite(*level) || !(*trigger >= 0) ||
+        !(*margin >= 0 && *margin < 100)) {
+      return r.Error("dynamics condition levels are out of range");
+    }
+    model->condition_margin_ = *margin;
+    model->options_.max_condition_scale = *bound;
+    model->baseline_level_ = *level;
+    model->condition_trigger_ = *trigger;
+  } else {
+    model->options_.max_condition_scale = 1;  // fitted before adaptation existed: none
+  }
   const int d = model->schema_.message_size;
   if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
       !q->allFinite() || process->rows() != d || process->cols() != d ||

@@ -96,6 +96,33 @@ struct DynamicsOptions {
   int resync_after = 50;  // 0: never re-acquire
   int context_after = 3;   // 0: no context re-acquisition
   double context_quantile = 0.99;  // of baseline context distances: context_threshold
+  // Bound of the condition scale (ConditionScale): how much wider than the baseline's the
+  // residuals of every sender may become (noisier sensors, faster flight) before the gate
+  // stops following them. In units of d2, so 25 follows sensor noise up to 5x the baseline's.
+  double max_condition_scale = 25;  // >= 1; 1: no adaptation
+};
+
+// The recent size of one link's residuals: the upper quartile of the log distances of its
+// last kWindow messages. A quantile, so that a compromise that hits a share of a link's
+// messages (bursts, independent corruption) barely moves it, while a change of conditions that
+// widens every residual moves it at once; the upper quartile rather than the median because
+// a change often widens some directions more than others (sensor noise grows, the process
+// noise does not), and the gate's false alarms come from the widest.
+class ResidualWindow {
+ public:
+  static constexpr int kWindow = 48;
+  static constexpr double kLevelQuantile = 0.9;
+  static constexpr int kReady = 6;  // messages before the window has a level
+  void Add(double distance);
+  bool ready() const { return count_ >= kReady; }
+  // REQUIRES: ready().
+  double Level() const;
+  void Clear() { count_ = next_ = 0; }
+
+ private:
+  double values_[kWindow] = {};
+  int count_ = 0;
+  int next_ = 0;
 };
 
 // The messages one receiver got from one sender in one episode, in step order, with the
@@ -152,10 +179,18 @@ class SenderTrack {
   bool initialized() const { return initialized_; }
   // REQUIRES: message and own (possibly empty) follow the model's schema; step increases.
   // `continued`, when given, is read and updated (see TrackPrediction); `plan`: see CommitPlan.
+  // `condition_scale` (DynamicsModel::ConditionScale, >= 1) widens every gate by that factor
+  // in d2: the distance reported stays unscaled, the decision and the score use distance /
+  // condition_scale.
   TrackAssessment Assess(const DynamicsModel& model, int sender, int64_t step,
                          const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                          TrackPrediction* continued = nullptr,
-                         CommitPlan plan = CommitPlan::kEither) const;
+                         CommitPlan plan = CommitPlan::kEither,
+                         double condition_scale = 1) const;
+  // Where the sender is expected at `step` (> the track's step) without a message: the
+  // prediction (an absent sender: a lost packet). REQUIRES: initialized().
+  Eigen::VectorXd Predicted(const DynamicsModel& model, int64_t step) const;
+  int64_t last_received_step() const { return last_received_step_; }
   // Assess's distance alone, for a track that has a state (the fit's horizon runs).
   double PredictedDistance(const DynamicsModel& model, int64_t step,
                            const Eigen::VectorXd& message, TrackPrediction* continued) const;
@@ -216,6 +251,15 @@ class DynamicsModel {
   // Whether the baseline ever repeated a message bit for bit (else a repeat is a replay).
   bool repeats_are_normal() const { return repeats_are_normal_; }
   double threshold() const { return threshold_; }                    // on d2
+  // The change of conditions the residual levels of one receiver's links say (each link's
+  // ResidualWindow level, and the receiver's own state's): 1 while their median is within
+  // what the baseline's own windows showed, else how much larger the residuals are than the
+  // baseline's (the ratio of upper quartiles, in d2), at most options().max_condition_scale.
+  // Fewer than half of the links (a compromised minority) cannot raise it above what an
+  // honest link shows; with two links, the smaller. Empty: 1.
+  double ConditionScale(std::vector<double> levels) const;
+  double baseline_level() const { return baseline_level_; }
+  double condition_trigger() const { return condition_trigger_; }
   double velocity_threshold() const { return velocity_threshold_; }
   double context_bound() const { return context_bound_; }  // 0: no first-message check
   // Squared Mahalanobis distance of the sender's position relative to the receiver, in the frame
@@ -303,7 +347,14 @@ class DynamicsModel {
   // The relative position of `message` in the frame of own's velocity; false without one.
   bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                         Eigen::VectorXd& out) const;
+  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
+  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
   double score_spread_ = 1;
+  // The upper quartile of clean calibration messages' log distances, and how far above it a window's
+  // level went in calibration (its upper quantile): the condition scale's reference and trigger.
+  double baseline_level_ = 0;
+  double condition_trigger_ = std::numeric_limits<double>::infinity();
+  double condition_margin_ = 0;  // a robust spread of the windows' levels in calibration
   int64_t fit_pairs_ = 0;
   int64_t calibration_messages_ = 0;
 };

@@ -40,6 +40,8 @@ struct DetectorSpec {
   double contamination = 0.05;  // the paper's detectors: share of normal data flagged
   // dynamics: the share of clean messages flagged in clean flight (dynamics_model.h)
   double false_alarm_budget = 0.01;
+  // Dynamics: the bound of the condition scale (DynamicsOptions::max_condition_scale).
+  double max_condition_scale = 25;
   int n_neighbors = 20;         // LOF
   bool sklearn_exact = false;   // LOF: no distance floor (scikit-learn parity)
   // LOF distance floor (not sklearn_exact), see the file comment.

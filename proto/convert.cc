@@ -45,6 +45,14 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
                                                    spec.detector.false_alarm_budget,
                                                    ", expected (0, 0.5]"));
   }
+  spec.detector.max_condition_scale =
+      p.has_max_condition_scale() ? p.max_condition_scale() : DetectorSpec().max_condition_scale;
+  if (!(spec.detector.max_condition_scale >= 1 && spec.detector.max_condition_scale <= 1e6)) {
+    return rpc::InvalidField("spec.max_condition_scale",
+                             absl::StrCat("spec.max_condition_scale is ",
+                                          spec.detector.max_condition_scale,
+                                          ", expected 1 (no adaptation) to 1e6"));
+  }
   spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
   spec.detector.seed = p.seed();
   spec.detector.sklearn_exact = p.sklearn_exact();
@@ -87,6 +95,9 @@ tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {
   p.set_feature_configuration(spec.configuration);
   p.set_contamination(spec.detector.contamination);
   p.set_false_alarm_budget(spec.detector.false_alarm_budget);
+  if (spec.detector.kind == DetectorKind::kDynamics) {
+    p.set_max_condition_scale(spec.detector.max_condition_scale);
+  }
   p.set_n_neighbors(spec.detector.n_neighbors);
   p.set_seed(spec.detector.seed);
   p.set_sklearn_exact(spec.detector.sklearn_exact);

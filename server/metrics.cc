@@ -105,6 +105,15 @@ ServiceMetrics::ServiceMetrics(std::shared_ptr<prometheus::Registry> registry, i
                       .Name("tif_recoveries_total")
                       .Help("Untrusted messages replaced by a recovered one, by recovery method.")
                       .Register(*registry_)),
+      missing_(prometheus::BuildCounter()
+                   .Name("tif_messages_missing_total")
+                   .Help("Senders absent from a frame (lost packets) that were predicted, by swarm.")
+                   .Register(*registry_)),
+      condition_scale_(prometheus::BuildHistogram()
+                           .Name("tif_condition_scale")
+                           .Help("Gate widening for a change of conditions per scored frame "
+                                 "(1: the baseline's conditions), by swarm.")
+                           .Register(*registry_)),
       auth_failures_(prometheus::BuildCounter()
                          .Name("tif_auth_failures_total")
                          .Help("Calls refused for a missing, invalid or foreign bearer token.")
@@ -171,9 +180,15 @@ std::string ServiceMetrics::SwarmLabel(const std::string& swarm) {
   return "other";
 }
 
-void ServiceMetrics::OnVerdicts(const std::string& swarm, int trusted, int untrusted, int recovered,
+void ServiceMetrics::OnVerdicts(const std::string& swarm, const VerdictCounts& counts,
                                 const std::string& recovery_method, double seconds) {
   const std::string label = SwarmLabel(swarm);
+  const int trusted = counts.trusted, untrusted = counts.untrusted, recovered = counts.recovered;
+  if (counts.missing > 0) missing_.Add({{"swarm", label}}).Increment(counts.missing);
+  condition_scale_
+      .Add({{"swarm", label}},
+           prometheus::Histogram::BucketBoundaries{1, 1.25, 1.5, 2, 3, 5, 8, 12, 18, 25, 50})
+      .Observe(counts.condition_scale);
   if (trusted > 0) scored_.Add({{"swarm", label}, {"decision", "trusted"}}).Increment(trusted);
   if (untrusted > 0) {
     scored_.Add({{"swarm", label}, {"decision", "untrusted"}}).Increment(untrusted);

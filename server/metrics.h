@@ -40,7 +40,7 @@ class ServiceMetrics final : public CoreObserver {
   void HttpHandled(const std::string& route, int status, double seconds);
 
   // CoreObserver
-  void OnVerdicts(const std::string& swarm, int trusted, int untrusted, int recovered,
+  void OnVerdicts(const std::string& swarm, const VerdictCounts& counts,
                   const std::string& recovery_method, double seconds) override;
   void OnFit(double seconds) override;
   void OnDetectorCount(int count) override;
@@ -61,6 +61,8 @@ class ServiceMetrics final : public CoreObserver {
   prometheus::Family<prometheus::Histogram>& http_duration_;
   prometheus::Family<prometheus::Counter>& scored_;
   prometheus::Family<prometheus::Counter>& recoveries_;
+  prometheus::Family<prometheus::Counter>& missing_;
+  prometheus::Family<prometheus::Histogram>& condition_scale_;
   prometheus::Family<prometheus::Counter>& auth_failures_;
   prometheus::Gauge& fitted_;
   prometheus::Histogram& fit_duration_;

@@ -29,6 +29,7 @@ void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageV
   out->set_trusted(v.trusted);
   out->set_recovered(v.recovered);
   out->set_withheld(v.withheld);
+  out->set_missing(v.missing);
   if (with_values) {
     out->mutable_values()->Reserve(static_cast<int>(v.output.size()));
     for (Eigen::Index i = 0; i < v.output.size(); ++i) out->add_values(v.output(i));
@@ -203,13 +204,15 @@ void TrustCore::Observe(const std::string& swarm, const FrameVerdict& verdict,
                         RecoveryMethod method,
                         std::chrono::steady_clock::time_point started) const {
   if (observer_ == nullptr) return;
-  int trusted = 0, untrusted = 0, recovered = 0;
+  CoreObserver::VerdictCounts counts;
   for (const auto& v : verdict.messages) {
-    (v.trusted ? trusted : untrusted) += 1;
-    recovered += v.recovered ? 1 : 0;
+    (v.trusted ? counts.trusted : counts.untrusted) += 1;
+    counts.recovered += v.recovered ? 1 : 0;
   }
+  counts.missing = static_cast<int>(verdict.absent.size());
+  counts.condition_scale = verdict.condition_scale;
   observer_->OnVerdicts(
-      swarm, trusted, untrusted, recovered, RecoveryMethodName(method),
+      swarm, counts, RecoveryMethodName(method),
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
 }
 
@@ -346,6 +349,8 @@ absl::StatusOr<tif::v1::ScoreResponse> TrustCore::Score(const tif::v1::ScoreRequ
   tif::v1::ScoreResponse out;
   out.set_step(verdict->step);
   for (const auto& v : verdict->messages) VerdictToProto(v, false, out.add_verdicts());
+  for (const auto& v : verdict->absent) VerdictToProto(v, false, out.add_absent());
+  out.set_condition_scale(verdict->condition_scale);
   return out;
 }
 
@@ -362,6 +367,8 @@ absl::StatusOr<tif::v1::FilterResponse> TrustCore::Filter(const tif::v1::FilterR
   tif::v1::FilterResponse out;
   out.set_step(verdict->step);
   for (const auto& v : verdict->messages) VerdictToProto(v, true, out.add_verdicts());
+  for (const auto& v : verdict->absent) VerdictToProto(v, true, out.add_absent());
+  out.set_condition_scale(verdict->condition_scale);
   return out;
 }
 
@@ -432,6 +439,10 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
     for (const auto& v : verdict->messages) {
       VerdictToProto(v, !r.score_only(), result->add_verdicts());
     }
+    for (const auto& v : verdict->absent) {
+      VerdictToProto(v, !r.score_only(), result->add_absent());
+    }
+    result->set_condition_scale(verdict->condition_scale);
   }
   return out;
 }

@@ -75,8 +75,17 @@ class FitSession {
 class CoreObserver {
  public:
   virtual ~CoreObserver() = default;
+  // What one agent's frame gave: messages by decision, recoveries, senders missing from the
+  // frame (predicted), and the condition scale its detector applied.
+  struct VerdictCounts {
+    int trusted = 0;
+    int untrusted = 0;
+    int recovered = 0;
+    int missing = 0;
+    double condition_scale = 1;
+  };
   // One agent's frame was scored (and, for Filter, recovered) in `seconds`.
-  virtual void OnVerdicts(const std::string& swarm, int trusted, int untrusted, int recovered,
+  virtual void OnVerdicts(const std::string& swarm, const VerdictCounts& counts,
                           const std::string& recovery_method, double seconds) = 0;
   virtual void OnFit(double seconds) = 0;
   virtual void OnDetectorCount(int count) = 0;

@@ -312,15 +312,45 @@ TEST_F(AgentFilterTest, BadFramesGetSpecificErrors) {
   f.senders[1] = 1;
   EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("twice")));
   f = world.At(0);
-  f.senders.pop_back();
-  f.messages.pop_back();
+  f.senders.push_back(7);
+  f.messages.push_back(f.messages.back());
   EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument,
-                                         HasSubstr("fitted on 2 senders")));
+                                         HasSubstr("fitted on 2 senders per frame (at most")));
   f = world.At(0);
   f.own.resize(0);
   EXPECT_THAT(filter.Filter(f), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("own")));
   // Nothing above changed the state.
   EXPECT_EQ(filter.last_step(), -1);
+}
+
+// A lossy link: the feature detectors score the messages that came, with a missing sender
+// standing in for the others' inter-agent features as its recovered message, and report the
+// missing sender's recovered message apart (absent), never as a verdict on a message.
+TEST_F(AgentFilterTest, AFrameLackingASenderIsScoredAndTheMissingOneRecovered) {
+  AgentFilter filter(*model_);
+  Circles world(4);
+  for (int t = 0; t < 20; ++t) ASSERT_TRUE(filter.Filter(world.At(t)).ok());
+  Frame lossy = world.At(20);
+  const int missing = lossy.senders[1];
+  const Eigen::VectorXd truth = lossy.messages[1];
+  lossy.senders.erase(lossy.senders.begin() + 1);
+  lossy.messages.erase(lossy.messages.begin() + 1);
+  auto v = filter.Filter(lossy);
+  ASSERT_TRUE(v.ok()) << v.status();
+  ASSERT_EQ(v->messages.size(), 1u);
+  EXPECT_EQ(v->messages[0].sender, lossy.senders[0]);
+  EXPECT_TRUE(v->messages[0].trusted);
+  ASSERT_EQ(v->absent.size(), 1u);
+  EXPECT_EQ(v->absent[0].sender, missing);
+  EXPECT_TRUE(v->absent[0].missing);
+  EXPECT_TRUE(v->absent[0].recovered);
+  ASSERT_EQ(v->absent[0].output.size(), 4);
+  EXPECT_LT((v->absent[0].output.head(2) - truth.head(2)).norm(), 1.0);
+  // The sender comes back: its message is judged as usual.
+  auto back = filter.Filter(world.At(21));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->messages.size(), 2u);
+  EXPECT_TRUE(back->absent.empty());
 }
 
 TEST(FilterModelTest, BadBaselinesAndSpecsAreRejected) {

@@ -387,5 +387,131 @@ TEST(DynamicsFilterTest, CalibrationEpisodesSetTheThresholdAndTheRestIsFitted) {
   EXPECT_GT((*calibrated)->fit_vectors(), (*held_out)->fit_vectors());
 }
 
+
+// A swarm of five senders beside the receiver, each flying its own wandering path, all with
+// sensor noise `noise` on every component (`loud`: one sender's noise instead is `loud_noise`).
+Episode NoisySwarm(uint64_t seed, double noise, int loud = -1, double loud_noise = 0) {
+  std::vector<LinkSequence> links;
+  for (int k = 0; k <= 5; ++k) {
+    const double n = k == loud ? loud_noise : noise;
+    links.push_back(Flight(seed * 10 + k, 200, 0.1, n, n, k));
+  }
+  Episode e;
+  for (size_t t = 0; t < links[0].messages.size(); ++t) {
+    Frame f;
+    f.step = links[0].steps[t];
+    f.own = links[0].messages[t];
+    for (int k = 1; k <= 5; ++k) {
+      f.senders.push_back(k);
+      f.messages.push_back(links[k].messages[t]);
+    }
+    e.push_back(f);
+  }
+  return e;
+}
+
+std::vector<Episode> NoisySwarms(uint64_t first_seed, int count, double noise) {
+  std::vector<Episode> out;
+  for (int i = 0; i < count; ++i) out.push_back(NoisySwarm(first_seed + i, noise));
+  return out;
+}
+
+struct FlightCounts {
+  int flagged = 0, total = 0;  // of the messages after `settle` steps
+  int flagged_of[6] = {};      // by sender
+  double largest_scale = 1;
+};
+
+FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
+                           const std::vector<Episode>& flights, int settle) {
+  FlightCounts c;
+  for (const Episode& e : flights) {
+    AgentFilter filter(model);
+    for (const Frame& f : e) {
+      auto v = filter.Filter(f);
+      EXPECT_TRUE(v.ok()) << v.status();
+      if (!v.ok()) return c;
+      c.largest_scale = std::max(c.largest_scale, v->condition_scale);
+      if (f.step < settle) continue;
+      for (const MessageVerdict& m : v->messages) {
+        ++c.total;
+        c.flagged += m.trusted ? 0 : 1;
+        c.flagged_of[m.sender] += m.trusted ? 0 : 1;
+      }
+    }
+  }
+  return c;
+}
+
+TEST(DynamicsConditionsTest, NoisierSensorsOnEveryLinkWidenTheGateBackToTheBudget) {
+  auto model = FilterModel::Fit(NoisySwarms(1, 30, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  FilterSpec fixed_spec = DynamicsSpec();
+  fixed_spec.detector.max_condition_scale = 1;  // no adaptation
+  auto fixed = FilterModel::Fit(NoisySwarms(1, 30, 0.02), fixed_spec);
+  ASSERT_TRUE(fixed.ok()) << fixed.status();
+  const std::vector<Episode> clean = NoisySwarms(9000, 5, 0.02);
+  const std::vector<Episode> noisy = NoisySwarms(9100, 5, 0.06);  // the sensors got 3x noisier
+  const FlightCounts at_baseline = FilterFlights(*model, clean, 0);
+  EXPECT_LT(static_cast<double>(at_baseline.flagged) / at_baseline.total, 0.02);
+  const FlightCounts adapted = FilterFlights(*model, noisy, 30);
+  const FlightCounts late = FilterFlights(*model, noisy, 100);
+  const FlightCounts not_adapted = FilterFlights(*fixed, noisy, 30);
+  EXPECT_GT(static_cast<double>(not_adapted.flagged) / not_adapted.total, 0.15);
+  EXPECT_LT(static_cast<double>(adapted.flagged) / adapted.total, 0.03)
+      << adapted.flagged << " of " << adapted.total << ", scale up to " << adapted.largest_scale
+      << "; without adaptation " << not_adapted.flagged << " of " << not_adapted.total
+      << "; at baseline " << at_baseline.flagged << " of " << at_baseline.total;
+  EXPECT_LT(static_cast<double>(late.flagged) / late.total, 0.02)
+      << late.flagged << " of " << late.total;
+  EXPECT_GT(adapted.largest_scale, 4);   // about 9: the residuals' variance grew ninefold
+  EXPECT_LE(adapted.largest_scale, 25);  // the spec's bound
+}
+
+TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {
+  auto model = FilterModel::Fit(NoisySwarms(1, 30, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  // Sender 3 of 5 sends noise 10x the baseline's (a compromise, or a broken sensor); two of
+  // five could not move the lower median either.
+  std::vector<Episode> flights;
+  for (int i = 0; i < 5; ++i) flights.push_back(NoisySwarm(9200 + i, 0.02, 3, 0.2));
+  const FlightCounts c = FilterFlights(*model, flights, 0);
+  EXPECT_EQ(c.largest_scale, 1.0);
+  // It stays flagged: its own loudness does not widen its own gate.
+  EXPECT_GT(c.flagged_of[3], 0.5 * 5 * 199);
+}
+
+TEST(DynamicsFilterTest, AMissingMessageIsPredictedNotRefused) {
+  auto model = FilterModel::Fit(NoisySwarms(1, 20, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  AgentFilter filter(*model);
+  const Episode e = NoisySwarm(9300, 0.02);
+  for (int t = 0; t < 50; ++t) ASSERT_TRUE(filter.Filter(e[t]).ok());
+  // Sender 2 falls silent (its packets are lost) from step 50 on.
+  for (int t = 50; t < 50 + kMaxAbsentSteps + 5; ++t) {
+    Frame lossy = e[t];
+    lossy.senders.erase(lossy.senders.begin() + 1);
+    lossy.messages.erase(lossy.messages.begin() + 1);
+    auto v = filter.Filter(lossy);
+    ASSERT_TRUE(v.ok()) << v.status();
+    ASSERT_EQ(v->messages.size(), 4u);
+    if (t - 49 <= kMaxAbsentSteps) {
+      ASSERT_EQ(v->absent.size(), 1u) << "step " << t;
+      const MessageVerdict& a = v->absent[0];
+      EXPECT_EQ(a.sender, 2);
+      EXPECT_TRUE(a.missing && a.recovered && !a.trusted);
+      ASSERT_EQ(a.output.size(), 4);
+      if (t < 55) EXPECT_LT((a.output.head(2) - e[t].messages[1].head(2)).norm(), 0.5);
+    } else {
+      EXPECT_TRUE(v->absent.empty()) << "step " << t << ": a sender silent this long has left";
+    }
+  }
+  // An empty frame (nothing heard) is a frame too.
+  Frame silent;
+  silent.step = 200;
+  silent.own = e[199].own;
+  EXPECT_TRUE(filter.Filter(silent).ok());
+}
+
 }  // namespace
 }  // namespace tif

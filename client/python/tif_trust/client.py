@@ -98,12 +98,14 @@ def receiver_frame(step: int, inbox: Array, receiver: int,
                    own: Optional[Array] = None) -> pb.Frame:
     """What agent `receiver` holds at `step`, from a swarm step's inbox array of shape
     (n_agents, n_agents, message_size): inbox[i, j] is what agent i received from agent j, and
-    the diagonal is each agent's own state (or `own`, one row per agent, when given)."""
+    the diagonal is each agent's own state (or `own`, one row per agent, when given). A row of
+    NaN is a message that did not arrive (a lost packet): the frame lacks it and the service
+    predicts that sender."""
     n = inbox.shape[0]
     own_row = inbox[receiver, receiver] if own is None else own[receiver]
     frame = pb.Frame(step=step, own=own_row.tolist())
     for j in range(n):
-        if j != receiver:
+        if j != receiver and not np.isnan(inbox[receiver, j]).all():
             frame.messages.add(sender=j, values=inbox[receiver, j].tolist())
     return frame
 
@@ -124,7 +126,10 @@ class StepResult:
     `values` is what to feed the policy: trusted messages as received, untrusted ones as the
     service recovered them; a withheld message (untrusted, nothing to recover from) shows what
     was shown for that sender the step before, or the received message at a sender's first step
-    (the C++ client's rule)."""
+    (the C++ client's rule). `missing[i, j]`: nothing came from j (a NaN row of the inbox); its
+    `values` are the service's prediction of j (NaN once j has been silent too long).
+    `condition_scale[i]`: how much receiver i's detector widened its gates for a change of
+    conditions (1 in the baseline's conditions)."""
     step: int
     values: Array
     trusted: npt.NDArray[np.bool_]
@@ -133,6 +138,8 @@ class StepResult:
     recovered: npt.NDArray[np.bool_]
     withheld: npt.NDArray[np.bool_]
     response: pb.StreamFilterResponse
+    missing: npt.NDArray[np.bool_]
+    condition_scale: Array
 
 
 class SwarmStream:
@@ -241,10 +248,18 @@ class SwarmStream:
         score = np.full((n, n), np.nan)
         recovered = np.zeros((n, n), dtype=bool)
         withheld = np.zeros((n, n), dtype=bool)
+        missing = np.zeros((n, n), dtype=bool)
+        condition_scale = np.ones(n)
         if self._step == 0 or self._shown is None or self._shown.shape != inbox.shape:
             self._shown = None
         shown = self._shown
         for i, result in enumerate(response.results):
+            condition_scale[i] = result.condition_scale or 1.0
+            for v in result.absent:
+                missing[i, v.sender] = True
+                recovered[i, v.sender] = v.recovered
+                if not self._score_only and len(v.values) == size:
+                    values[i, v.sender] = v.values
             for v in result.verdicts:
                 j = v.sender
                 trusted[i, j] = v.trusted
@@ -263,7 +278,7 @@ class SwarmStream:
                     values[i, j] = shown[i, j]
         self._shown = values.copy()
         return StepResult(self._step, values, trusted, trust, score, recovered, withheld,
-                          response)
+                          response, missing, condition_scale)
 
 
 class TrustClient:
