@@ -1,6 +1,7 @@
 #include "sim/compromise.h"
 
 #include <cmath>
+#include <cstring>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -20,6 +21,68 @@ std::vector<Eigen::VectorXd> Broadcast(int n, int step) {
     b.push_back(m);
   }
   return b;
+}
+
+// Broadcasts of n drones in `dims` dimensions whose velocities change every step and whose
+// positions integrate them: p_t = p_{t-1} + v_t dt with dt = 0.1, in closed form (polynomials
+// only, so the messages are the same bits wherever the test runs).
+std::vector<Eigen::VectorXd> Moving(int n, int step, int dims) {
+  std::vector<Eigen::VectorXd> b;
+  const double t = step;
+  for (int j = 0; j < n; ++j) {
+    Eigen::VectorXd m(2 * dims);
+    for (int c = 0; c < dims; ++c) {
+      const double base = 1.0 - 0.3 * j - 0.2 * c;
+      const double ramp = 0.01 * (c + 1);
+      m(dims + c) = base + ramp * t;
+      m(c) = 2.0 * j - c + 0.1 * (base * t + ramp * t * (t + 1) / 2);
+    }
+    b.push_back(m);
+  }
+  return b;
+}
+
+// FNV-1a over the bits of every delivered value and label.
+class Checksum {
+ public:
+  void Add(const ReceivedMessage& m) {
+    for (Eigen::Index k = 0; k < m.payload.size(); ++k) {
+      uint64_t bits;
+      const double v = m.payload(k);
+      std::memcpy(&bits, &v, sizeof bits);
+      Mix(bits);
+    }
+    Mix(m.compromised ? 1 : 0);
+  }
+  uint64_t value() const { return hash_; }
+
+ private:
+  void Mix(uint64_t word) {
+    for (int byte = 0; byte < 8; ++byte) {
+      hash_ ^= (word >> (8 * byte)) & 0xff;
+      hash_ *= 0x100000001b3ULL;
+    }
+  }
+  uint64_t hash_ = 0xcbf29ce484222325ULL;
+};
+
+// Every delivery of three episodes of a 4-drone swarm, receivers then senders in the
+// environment's order.
+uint64_t DeliveryChecksum(const CompromiseSpec& spec, int dims) {
+  CompromisedChannel channel(spec);
+  Checksum sum;
+  for (int e = 0; e < 3; ++e) {
+    channel.Reset(4, 77 + e);
+    for (int step = 0; step < 150; ++step) {
+      const auto b = Moving(4, step, dims);
+      for (int r = 0; r < 4; ++r) {
+        for (int s = 0; s < 4; ++s) {
+          if (s != r) sum.Add(channel.Deliver(step, s, r, b));
+        }
+      }
+    }
+  }
+  return sum.value();
 }
 
 struct Tally {
@@ -182,6 +245,66 @@ TEST(CompromiseTest, SameSeedSameDeliveriesAndBadSpecsRejected) {
   EXPECT_THAT(ValidateCompromise(spec), StatusIs(absl::StatusCode::kInvalidArgument));
   EXPECT_THAT(CompromiseTypeByName("jam"), StatusIs(absl::StatusCode::kInvalidArgument));
   EXPECT_EQ(*CompromiseProcessByName("bursts"), CompromiseProcess::kBursts);
+}
+
+// The kinds and processes that existed before drift, ar1, gauss_all, replay, spoof, mimic and
+// takeover give the same deliveries, bit for bit, as the code they were recorded on (commit
+// 85fb60c): adding kinds must not move a single draw of the old ones. The values hold for this
+// toolchain's standard library (its distributions and libm).
+TEST(CompromiseTest, OldKindsAndProcessesKeepTheirDeliveries) {
+  struct Case {
+    CompromiseType type;
+    CompromiseProcess process;
+    bool faulty_agent;
+    int dims;
+    uint64_t checksum;
+  };
+  const std::vector<Case> cases = {
+      {CompromiseType::kFreeze, CompromiseProcess::kIndependent, false, 2, 0xc6c5b25d2eb0ed2bULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kIndependent, false, 3, 0xd435dc25ebd289f3ULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kIndependent, true, 2, 0xf8811a2b97174ba9ULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kIndependent, true, 3, 0xa4d2cd32b16d8cb3ULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kBursts, false, 2, 0x94ebc105452a81e6ULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kBursts, false, 3, 0xf3bbff873d75f97dULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kBursts, true, 2, 0xed5d3423cf91ba9dULL},
+      {CompromiseType::kFreeze, CompromiseProcess::kBursts, true, 3, 0xcd6150e7a2964c9dULL},
+      {CompromiseType::kOffset, CompromiseProcess::kIndependent, false, 2, 0x21907f2ec2d1d11eULL},
+      {CompromiseType::kOffset, CompromiseProcess::kIndependent, false, 3, 0x18daaf945369c7a4ULL},
+      {CompromiseType::kOffset, CompromiseProcess::kIndependent, true, 2, 0x8832fe5b3c3b088dULL},
+      {CompromiseType::kOffset, CompromiseProcess::kIndependent, true, 3, 0xb02810be41e40fc0ULL},
+      {CompromiseType::kOffset, CompromiseProcess::kBursts, false, 2, 0xd9069c9155e64d3ULL},
+      {CompromiseType::kOffset, CompromiseProcess::kBursts, false, 3, 0x54c1f469aa5ebe3cULL},
+      {CompromiseType::kOffset, CompromiseProcess::kBursts, true, 2, 0xc3494c26958286b8ULL},
+      {CompromiseType::kOffset, CompromiseProcess::kBursts, true, 3, 0xf495b56cad27d00cULL},
+      {CompromiseType::kNoise, CompromiseProcess::kIndependent, false, 2, 0x8004b9ecd33ad203ULL},
+      {CompromiseType::kNoise, CompromiseProcess::kIndependent, false, 3, 0x877981b75cb3cadbULL},
+      {CompromiseType::kNoise, CompromiseProcess::kIndependent, true, 2, 0x555904de704667bfULL},
+      {CompromiseType::kNoise, CompromiseProcess::kIndependent, true, 3, 0x6e874284dcdf9914ULL},
+      {CompromiseType::kNoise, CompromiseProcess::kBursts, false, 2, 0xf2bdb06966fe6900ULL},
+      {CompromiseType::kNoise, CompromiseProcess::kBursts, false, 3, 0x34ae5429f4ecfa88ULL},
+      {CompromiseType::kNoise, CompromiseProcess::kBursts, true, 2, 0x4131415e5ed0e464ULL},
+      {CompromiseType::kNoise, CompromiseProcess::kBursts, true, 3, 0xc3556a610b97291bULL},
+      {CompromiseType::kRandom, CompromiseProcess::kIndependent, false, 2, 0xa04e5ad590766257ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kIndependent, false, 3, 0xa419ef17a56c63aaULL},
+      {CompromiseType::kRandom, CompromiseProcess::kIndependent, true, 2, 0xec58e2769b48ebd3ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kIndependent, true, 3, 0xe6f4edd29361dff2ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kBursts, false, 2, 0x122083b0c57602ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kBursts, false, 3, 0x9240756f5e6bc376ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kBursts, true, 2, 0x94670e9a8ad29c7ULL},
+      {CompromiseType::kRandom, CompromiseProcess::kBursts, true, 3, 0x7a6d2b891f63075cULL},
+  };
+  for (const Case& c : cases) {
+    CompromiseSpec spec;
+    spec.type = c.type;
+    spec.process = c.process;
+    spec.faulty_agent = c.faulty_agent;
+    spec.rate = 0.2;
+    const uint64_t got = DeliveryChecksum(spec, c.dims);
+    EXPECT_EQ(got, c.checksum) << CompromiseTypeName(c.type) << " "
+                               << CompromiseProcessName(c.process)
+                               << (c.faulty_agent ? " faulty" : "") << " " << c.dims << "D: 0x"
+                               << std::hex << got;
+  }
 }
 
 }  // namespace
