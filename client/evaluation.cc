@@ -153,7 +153,12 @@ absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
                                             const sim::CompromiseSpec* compromise,
                                             ResettableFilter* filter) {
   std::unique_ptr<sim::Channel> channel;
-  if (compromise != nullptr) channel = std::make_unique<sim::CompromisedChannel>(*compromise);
+  if (compromise != nullptr) {
+    // Spoof and mimic integrate their lie over the environment's own step.
+    sim::CompromiseSpec on_this_swarm = *compromise;
+    on_this_swarm.dt = config_.dt;
+    channel = std::make_unique<sim::CompromisedChannel>(on_this_swarm);
+  }
   auto env = sim::SwarmEnv::Create(config_, std::move(channel));
   if (!env.ok()) return env.status();
   ArmResult result;
@@ -189,7 +194,9 @@ absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
 }
 
 absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
-  if (auto s = sim::ValidateCompromise(spec.compromise); !s.ok()) return s;
+  if (auto s = sim::ValidateCompromiseForSwarm(spec.compromise, config_.num_agents); !s.ok()) {
+    return s;
+  }
   auto swarm = EnsureFitted(spec);
   if (!swarm.ok()) return swarm.status();
   ScenarioResult result;

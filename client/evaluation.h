@@ -84,6 +84,8 @@ class Evaluator {
 
   // Records the clean baseline (once; later calls reuse it).
   absl::Status RecordBaseline();
+  // INVALID_ARGUMENT, before anything is fitted, when the compromise is invalid for this swarm
+  // (sim::ValidateCompromiseForSwarm). The channel steps at the swarm's dt, whatever the spec's.
   absl::StatusOr<ScenarioResult> Run(const ScenarioSpec& spec);
   const sim::SwarmConfig& config() const { return config_; }
 

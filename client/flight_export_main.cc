@@ -38,9 +38,11 @@ ABSL_FLAG(std::string, swarm, "flight-export", "swarm name the detectors are fit
 ABSL_FLAG(int, baseline_episodes, 10, "clean flights recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "seed of the first clean flight");
 ABSL_FLAG(uint64_t, flight_seed, 700000, "seed of the compromised flight");
-ABSL_FLAG(std::string, type, "offset", "compromise type: noise, offset, freeze, random");
+ABSL_FLAG(std::string, type, "offset",
+          "compromise type: noise, offset, freeze, random, drift, ar1, gauss_all, replay, spoof, "
+          "mimic (their parameters at sim/compromise.h's defaults)");
 ABSL_FLAG(double, rate, 0.2, "compromise rate");
-ABSL_FLAG(std::string, process, "bursts", "compromise process: independent or bursts");
+ABSL_FLAG(std::string, process, "bursts", "compromise process: independent, bursts or takeover");
 ABSL_FLAG(std::string, out, "flight.json", "where to write the JSON");
 ABSL_FLAG(std::string, replay, "",
           "instead: read a JSON of this shape (baseline and flight, any swarm size), fit it and "
@@ -195,11 +197,12 @@ int Run() {
   compromise.type = *type;
   compromise.process = *process;
   compromise.rate = absl::GetFlag(FLAGS_rate);
-  if (auto s = sim::ValidateCompromise(compromise); !s.ok()) {
+  const sim::SwarmConfig config;
+  compromise.dt = config.dt;
+  if (auto s = sim::ValidateCompromiseForSwarm(compromise, config.num_agents); !s.ok()) {
     std::fprintf(stderr, "tif-flight: %s\n", s.ToString().c_str());
     return 1;
   }
-  const sim::SwarmConfig config;
   auto baseline = sim::RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_baseline_episodes),
                                       absl::GetFlag(FLAGS_baseline_seed));
   auto flight = sim::RecordBaseline(

@@ -1,6 +1,7 @@
 // The scenario grid of an evaluation run: every combination of compromise type x process x rate x
 // detector x feature configuration x recovery, in that nesting order (so a grid's indices are
-// stable for the same lists), and the slice of it one shard runs.
+// stable for the same lists), and the slice of it one shard runs. A takeover process does not use
+// the rate: it contributes its scenarios once per type, at rate 0, whatever the rates list.
 #ifndef TIF_CLIENT_GRID_H_
 #define TIF_CLIENT_GRID_H_
 
@@ -22,8 +23,8 @@ struct GridOptions {
   std::string detectors = "dynamics";
   std::string configurations = "comprehensive";
   std::string recoveries = "model";
-  // Magnitudes, burst length and the faulty-agent mode shared by every scenario; type, rate and
-  // process are overwritten per scenario.
+  // Magnitudes, burst length, the faulty-agent mode, the takeover's parameters and dt shared by
+  // every scenario; type, rate and process are overwritten per scenario.
   sim::CompromiseSpec compromise;
 };
 

@@ -331,9 +331,29 @@ std::string HeadlineTable(const std::vector<ScenarioResult>& results) {
 
 namespace {
 
+// The processes the targets table has columns for: independent and bursts always, takeover
+// when a run has it (so reports of runs without it keep their columns).
+constexpr int kProcesses = 3;
+int ProcessIndex(const ScenarioResult& r) {
+  switch (r.spec.compromise.process) {
+    case sim::CompromiseProcess::kIndependent: return 0;
+    case sim::CompromiseProcess::kBursts: return 1;
+    case sim::CompromiseProcess::kTakeover: return 2;
+  }
+  return 0;
+}
+
+int ProcessColumns(const std::vector<ScenarioResult>& results) {
+  for (const auto& r : results) {
+    if (r.spec.compromise.process == sim::CompromiseProcess::kTakeover) return 3;
+  }
+  return 2;
+}
+
 // What the targets table says about one method over a set of scenarios.
 struct MethodRow {
-  Stat f1[2], improvement[2], oracle_improvement[2], clean_fpr, nominal_cost;
+  Stat f1[kProcesses], improvement[kProcesses], oracle_improvement[kProcesses], clean_fpr,
+      nominal_cost;
   std::map<std::string, Stat> f1_by_type;
   int worse_than_none = 0, scenarios = 0;
   std::map<std::string, Stat> tif_by_type_process, kalman_by_type_process;
@@ -343,10 +363,10 @@ std::map<std::string, MethodRow> SummariseMethods(const std::vector<ScenarioResu
   std::map<std::string, MethodRow> rows;
   for (const auto& r : results) {
     MethodRow& row = rows[MethodKey(r)];
-    const int bursts = r.spec.compromise.process == sim::CompromiseProcess::kBursts ? 1 : 0;
-    row.f1[bursts].Add(r.Arm("tif")->detection.f1());
-    row.improvement[bursts].Add(r.ImprovementPercent("tif"));
-    row.oracle_improvement[bursts].Add(r.ImprovementPercent("oracle"));
+    const int process = ProcessIndex(r);
+    row.f1[process].Add(r.Arm("tif")->detection.f1());
+    row.improvement[process].Add(r.ImprovementPercent("tif"));
+    row.oracle_improvement[process].Add(r.ImprovementPercent("oracle"));
     row.clean_fpr.Add(r.Arm("tif_clean")->detection.false_positive_rate());
     row.nominal_cost.Add(100 * (r.Arm("tif_clean")->mean_formation_error /
                                     r.Arm("clean")->mean_formation_error -
@@ -366,8 +386,9 @@ std::string F1Cell(const Stat& s) {
   return s.values.empty() ? std::string("-") : absl::StrFormat("%.3f", s.mean());
 }
 
-// The cells of the targets table after the method's name, from F1 to the nominal cost.
-std::string TargetCells(MethodRow& row) {
+// The cells of the targets table after the method's name, from F1 to the nominal cost, for the
+// first `processes` processes.
+std::string TargetCells(MethodRow& row, int processes) {
   double lowest = 1;
   for (const auto& [type, f1] : row.f1_by_type) lowest = std::min(lowest, f1.mean());
   int worse_groups = 0;
@@ -377,44 +398,67 @@ std::string TargetCells(MethodRow& row) {
   auto share = [](const Stat& tif, const Stat& oracle) {
     return tif.values.empty() ? std::string("-") : absl::StrFormat("%.2f", Share(tif, oracle));
   };
-  return absl::StrFormat(" %s | %s | %.3f | %.2f%% | %s | %s | %d of %d | %d of %d | %+.2f |",
-                         F1Cell(row.f1[0]), F1Cell(row.f1[1]), lowest, 100 * row.clean_fpr.mean(),
-                         share(row.improvement[0], row.oracle_improvement[0]),
-                         share(row.improvement[1], row.oracle_improvement[1]),
-                         row.worse_than_none, row.scenarios, worse_groups,
-                         static_cast<int>(row.tif_by_type_process.size()),
-                         row.nominal_cost.mean());
+  std::string out;
+  for (int p = 0; p < processes; ++p) absl::StrAppend(&out, " ", F1Cell(row.f1[p]), " |");
+  absl::StrAppendFormat(&out, " %.3f | %.2f%% |", lowest, 100 * row.clean_fpr.mean());
+  for (int p = 0; p < processes; ++p) {
+    absl::StrAppend(&out, " ", share(row.improvement[p], row.oracle_improvement[p]), " |");
+  }
+  absl::StrAppendFormat(&out, " %d of %d | %d of %d | %+.2f |", row.worse_than_none, row.scenarios,
+                        worse_groups, static_cast<int>(row.tif_by_type_process.size()),
+                        row.nominal_cost.mean());
+  return out;
 }
 
-constexpr char kTargetHeader[] =
-    " mean F1 independent | mean F1 bursts | lowest type F1 | clean-channel FPR | "
-    "share of oracle, independent | share of oracle, bursts | scenarios worse than no filter | "
-    "(type, process) groups worse than Kalman | nominal cost % |\n";
+constexpr const char* kProcessNames[kProcesses] = {"independent", "bursts", "takeover"};
+
+// The header after the first columns, and its rule for `leading` columns before it.
+std::string TargetHeader(int processes, int leading) {
+  std::string out;
+  for (int p = 0; p < processes; ++p) absl::StrAppend(&out, " mean F1 ", kProcessNames[p], " |");
+  absl::StrAppend(&out, " lowest type F1 | clean-channel FPR |");
+  for (int p = 0; p < processes; ++p) {
+    absl::StrAppend(&out, " share of oracle, ", kProcessNames[p], " |");
+  }
+  absl::StrAppend(&out,
+                  " scenarios worse than no filter | (type, process) groups worse than Kalman |"
+                  " nominal cost % |\n|");
+  for (int c = 0; c < leading + 2 * processes + 5; ++c) absl::StrAppend(&out, "---|");
+  return absl::StrCat(out, "\n");
+}
 
 }  // namespace
 
 std::string TargetsTable(const std::vector<ScenarioResult>& results) {
-  std::string out = absl::StrCat("| method |", kTargetHeader,
-                                 "|---|---|---|---|---|---|---|---|---|---|\n");
+  const int processes = ProcessColumns(results);
+  std::string out = absl::StrCat("| method |", TargetHeader(processes, 1));
   for (auto& [method, row] : SummariseMethods(results)) {
-    absl::StrAppend(&out, "| ", method, " |", TargetCells(row), "\n");
+    absl::StrAppend(&out, "| ", method, " |", TargetCells(row, processes), "\n");
   }
   return out;
 }
 
 std::string CompareTable(const std::vector<EvaluationResults>& runs) {
-  std::string out = absl::StrCat(
-      "| swarm | method | scenarios | improvement independent % | improvement bursts % |",
-      kTargetHeader, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  int processes = 2;
+  for (const EvaluationResults& run : runs) {
+    processes = std::max(processes, ProcessColumns(run.scenarios));
+  }
+  std::string out = "| swarm | method | scenarios |";
+  for (int p = 0; p < processes; ++p) {
+    absl::StrAppend(&out, " improvement ", kProcessNames[p], " % |");
+  }
+  absl::StrAppend(&out, TargetHeader(processes, 3 + processes));
   for (const EvaluationResults& run : runs) {
     for (auto& [method, row] : SummariseMethods(run.scenarios)) {
-      auto improvement = [](const Stat& s) {
-        return s.values.empty() ? std::string("-") : absl::StrFormat("%+.1f", s.mean());
-      };
-      absl::StrAppendFormat(&out, "| %d drones, %dD | %s | %d | %s | %s |%s\n", run.num_agents,
-                            run.spatial_dims, method, row.scenarios,
-                            improvement(row.improvement[0]), improvement(row.improvement[1]),
-                            TargetCells(row));
+      absl::StrAppendFormat(&out, "| %d drones, %dD | %s | %d |", run.num_agents, run.spatial_dims,
+                            method, row.scenarios);
+      for (int p = 0; p < processes; ++p) {
+        const Stat& s = row.improvement[p];
+        absl::StrAppend(&out, " ",
+                        s.values.empty() ? std::string("-") : absl::StrFormat("%+.1f", s.mean()),
+                        " |");
+      }
+      absl::StrAppend(&out, TargetCells(row, processes), "\n");
     }
   }
   return out;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <map>
 #include <set>
+#include <type_traits>
 
 #include "absl/strings/str_cat.h"
 #include "nlohmann/json.hpp"
@@ -40,27 +41,63 @@ json ArmToJson(const ScenarioResult& r, const ArmResult& a) {
   return j;
 }
 
+// The parameters of the kinds and the process added after the first files were written: files
+// without them hold none of those kinds, so the defaults read back stand for them.
+json LaterCompromiseFields(const sim::CompromiseSpec& c) {
+  json j = {{"drift_m_per_step", c.drift_m_per_step},
+            {"ar1_rho", c.ar1_rho},
+            {"replay_delay", c.replay_delay},
+            {"spoof_velocity", c.spoof_velocity},
+            {"mimic_acceleration", c.mimic_acceleration},
+            {"mimic_max_velocity", c.mimic_max_velocity},
+            {"dt", c.dt},
+            {"takeover_first", c.takeover_first},
+            {"takeover_last", c.takeover_last},
+            {"takeover_senders", c.takeover_senders}};
+  if (c.ar1_position_m.has_value()) j["ar1_position_m"] = *c.ar1_position_m;
+  return j;
+}
+
+void ReadLaterCompromiseFields(const json& j, sim::CompromiseSpec& c) {
+  auto read = [&j](const char* field, auto& value) {
+    if (j.contains(field)) value = j.at(field).get<std::decay_t<decltype(value)>>();
+  };
+  read("drift_m_per_step", c.drift_m_per_step);
+  read("ar1_rho", c.ar1_rho);
+  read("replay_delay", c.replay_delay);
+  read("spoof_velocity", c.spoof_velocity);
+  read("mimic_acceleration", c.mimic_acceleration);
+  read("mimic_max_velocity", c.mimic_max_velocity);
+  read("dt", c.dt);
+  read("takeover_first", c.takeover_first);
+  read("takeover_last", c.takeover_last);
+  read("takeover_senders", c.takeover_senders);
+  if (j.contains("ar1_position_m")) c.ar1_position_m = j.at("ar1_position_m").get<double>();
+}
+
 json ScenarioToJson(const ScenarioResult& r) {
   const sim::CompromiseSpec& c = r.spec.compromise;
   json arms = json::array();
   for (const auto& a : r.arms) arms.push_back(ArmToJson(r, a));
-  return {{"grid_index", r.grid_index},
-          {"name", r.spec.Name()},
-          {"type", sim::CompromiseTypeName(c.type)},
-          {"rate", c.rate},
-          {"process", sim::CompromiseProcessName(c.process)},
-          {"mean_burst_length", c.mean_burst_length},
-          {"faulty_agent", c.faulty_agent},
-          {"offset_m", c.offset_m},
-          {"noise_position_m", c.noise_position_m},
-          {"noise_velocity", c.noise_velocity},
-          {"random_position_m", c.random_position_m},
-          {"random_velocity", c.random_velocity},
-          {"detector", r.spec.detector},
-          {"configuration", r.spec.configuration},
-          {"recovery", RecoveryMethodName(r.spec.recovery)},
-          {"oracle_share", r.OracleShare()},
-          {"arms", arms}};
+  json j = {{"grid_index", r.grid_index},
+            {"name", r.spec.Name()},
+            {"type", sim::CompromiseTypeName(c.type)},
+            {"rate", c.rate},
+            {"process", sim::CompromiseProcessName(c.process)},
+            {"mean_burst_length", c.mean_burst_length},
+            {"faulty_agent", c.faulty_agent},
+            {"offset_m", c.offset_m},
+            {"noise_position_m", c.noise_position_m},
+            {"noise_velocity", c.noise_velocity},
+            {"random_position_m", c.random_position_m},
+            {"random_velocity", c.random_velocity},
+            {"detector", r.spec.detector},
+            {"configuration", r.spec.configuration},
+            {"recovery", RecoveryMethodName(r.spec.recovery)},
+            {"oracle_share", r.OracleShare()},
+            {"arms", arms}};
+  j.update(LaterCompromiseFields(c));
+  return j;
 }
 
 // Parses one scenario; throws nlohmann's exceptions on missing or mistyped fields, and a
@@ -83,6 +120,7 @@ ScenarioResult ScenarioFromJson(const json& j) {
   c.noise_velocity = j.at("noise_velocity").get<double>();
   c.random_position_m = j.at("random_position_m").get<double>();
   c.random_velocity = j.at("random_velocity").get<double>();
+  ReadLaterCompromiseFields(j, c);
   r.spec.detector = j.at("detector").get<std::string>();
   r.spec.configuration = j.at("configuration").get<std::string>();
   r.spec.recovery = check(RecoveryMethodByName(j.at("recovery").get<std::string>()));

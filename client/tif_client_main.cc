@@ -2,6 +2,7 @@
 //
 //   tif-client [--server host:port] --policy models/policy_3drones.tifp --out report/
 //       [--types noise,offset,freeze,random] [--rates 0.1,0.2,0.3] [--process independent]
+//       (types also drift, ar1, gauss_all, replay, spoof, mimic; processes also bursts, takeover)
 //       [--detectors lof] [--configurations comprehensive,temporal_only]
 //       [--recoveries historical_average,trend_extrapolation] [--episodes 20]
 //
@@ -18,8 +19,9 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/strings/str_format.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/channel_security.h"
@@ -44,14 +46,29 @@ ABSL_FLAG(std::string, metrics_address, "127.0.0.1:9465",
 ABSL_FLAG(std::string, pushgateway, "", "push each scenario's metrics to this host:port");
 ABSL_FLAG(std::string, policy, "models/policy_3drones.tifp", "the pre-trained policy");
 ABSL_FLAG(std::string, out, "report", "report directory");
-ABSL_FLAG(std::string, types, "noise,offset,freeze,random", "compromise types");
+ABSL_FLAG(std::string, types, "noise,offset,freeze,random",
+          "compromise types: noise, offset, freeze, random, drift, ar1, gauss_all, replay, spoof, "
+          "mimic (comma list)");
 ABSL_FLAG(std::string, rates, "0.1,0.2,0.3", "compromise rates");
-ABSL_FLAG(std::string, process, "independent", "independent and/or bursts (comma list)");
+ABSL_FLAG(std::string, process, "independent",
+          "compromise processes: independent, bursts, takeover (comma list; a takeover ignores "
+          "--rates)");
 ABSL_FLAG(double, mean_burst_length, 10.0, "mean burst length, steps");
 ABSL_FLAG(double, offset_m, 4.0, "offset compromise: bias on the position, m (two spacings)");
 ABSL_FLAG(double, noise_m, 2.0, "noise compromise: position noise std, m (one spacing)");
 ABSL_FLAG(double, noise_velocity, 1.0, "noise compromise: velocity noise std, m/s");
 ABSL_FLAG(bool, faulty_agent, false, "a bad sender sends the same corruption to every receiver");
+ABSL_FLAG(double, drift_m_per_step, 0.03, "drift compromise: position bias growth per step, m");
+ABSL_FLAG(double, ar1_rho, 0.9, "ar1 compromise: lag-1 correlation of the position noise");
+ABSL_FLAG(double, ar1_m, -1.0, "ar1 compromise: stationary position noise std, m (< 0: --noise_m)");
+ABSL_FLAG(int, replay_delay, 20, "replay compromise: how many steps old the replayed message is");
+ABSL_FLAG(double, spoof_velocity, 0.3, "spoof compromise: velocity bias, m/s");
+ABSL_FLAG(double, mimic_acceleration, 0.2, "mimic compromise: ramp of the velocity bias, m/s^2");
+ABSL_FLAG(double, mimic_max_velocity, 0.6, "mimic compromise: ceiling of the velocity bias, m/s");
+ABSL_FLAG(int, takeover_first, 30, "takeover process: earliest step a takeover starts");
+ABSL_FLAG(int, takeover_last, 120, "takeover process: the takeover starts before this step");
+ABSL_FLAG(int, takeover_senders, 1,
+          "takeover process: senders taken over at once (fewer than half the swarm)");
 ABSL_FLAG(std::string, detectors, "dynamics",
           "detector kinds: dynamics (the default), lof, iforest, autoencoder");
 ABSL_FLAG(std::string, configurations, "comprehensive",
@@ -83,6 +100,18 @@ int Fail(const absl::Status& s) {
   return 1;
 }
 
+// The flags of the kinds and the process added later, all of them, so the line repeats the run
+// whichever kinds it names.
+std::string LaterCompromiseFlags(const sim::CompromiseSpec& c) {
+  return absl::StrFormat(
+      " --drift_m_per_step %g --ar1_rho %g --ar1_m %g --replay_delay %d --spoof_velocity %g "
+      "--mimic_acceleration %g --mimic_max_velocity %g --takeover_first %d --takeover_last %d "
+      "--takeover_senders %d",
+      c.drift_m_per_step, c.ar1_rho, c.ar1_position_m.value_or(-1.0), c.replay_delay,
+      c.spoof_velocity, c.mimic_acceleration, c.mimic_max_velocity, c.takeover_first,
+      c.takeover_last, c.takeover_senders);
+}
+
 // Everything that determines the results, so the report can say how to repeat the run (the
 // shard is left out: every shard of a run records the same line).
 std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& options) {
@@ -91,13 +120,46 @@ std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& opti
       "tif-client --policy %s --types %s --rates %s --process %s --detectors %s --configurations %s "
       "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
       "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g "
-      "--calibration_episodes %d%s%s",
+      "--calibration_episodes %d%s%s%s",
       absl::GetFlag(FLAGS_policy), grid.types, grid.rates, grid.processes, grid.detectors,
       grid.configurations,
       grid.recoveries, options.episodes, options.baseline_episodes, options.first_seed,
       options.baseline_seed, c.offset_m, c.noise_position_m, c.noise_velocity,
       c.mean_burst_length, options.calibration_episodes, c.faulty_agent ? " --faulty_agent" : "",
-      absl::GetFlag(FLAGS_realism) ? " --realism" : "");
+      absl::GetFlag(FLAGS_realism) ? " --realism" : "", LaterCompromiseFlags(c));
+}
+
+// The compromise parameters of the flags shared by every scenario of the grid, on a swarm
+// stepping dt seconds.
+sim::CompromiseSpec CompromiseFromFlags(double dt) {
+  sim::CompromiseSpec c;
+  c.mean_burst_length = absl::GetFlag(FLAGS_mean_burst_length);
+  c.faulty_agent = absl::GetFlag(FLAGS_faulty_agent);
+  c.offset_m = absl::GetFlag(FLAGS_offset_m);
+  c.noise_position_m = absl::GetFlag(FLAGS_noise_m);
+  c.noise_velocity = absl::GetFlag(FLAGS_noise_velocity);
+  c.drift_m_per_step = absl::GetFlag(FLAGS_drift_m_per_step);
+  c.ar1_rho = absl::GetFlag(FLAGS_ar1_rho);
+  if (absl::GetFlag(FLAGS_ar1_m) >= 0) c.ar1_position_m = absl::GetFlag(FLAGS_ar1_m);
+  c.replay_delay = absl::GetFlag(FLAGS_replay_delay);
+  c.spoof_velocity = absl::GetFlag(FLAGS_spoof_velocity);
+  c.mimic_acceleration = absl::GetFlag(FLAGS_mimic_acceleration);
+  c.mimic_max_velocity = absl::GetFlag(FLAGS_mimic_max_velocity);
+  c.dt = dt;
+  c.takeover_first = absl::GetFlag(FLAGS_takeover_first);
+  c.takeover_last = absl::GetFlag(FLAGS_takeover_last);
+  c.takeover_senders = absl::GetFlag(FLAGS_takeover_senders);
+  return c;
+}
+
+// Every scenario against the swarm it will fly, before any baseline is recorded.
+absl::Status ValidateForSwarm(const std::vector<ScenarioSpec>& grid, int num_agents) {
+  for (const ScenarioSpec& spec : grid) {
+    if (auto s = sim::ValidateCompromiseForSwarm(spec.compromise, num_agents); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(spec.Name(), ": ", s.message()));
+    }
+  }
+  return absl::OkStatus();
 }
 
 // The results in the report directory `dir`.
@@ -164,13 +226,10 @@ int Main() {
   grid_options.detectors = absl::GetFlag(FLAGS_detectors);
   grid_options.configurations = absl::GetFlag(FLAGS_configurations);
   grid_options.recoveries = absl::GetFlag(FLAGS_recoveries);
-  grid_options.compromise.mean_burst_length = absl::GetFlag(FLAGS_mean_burst_length);
-  grid_options.compromise.faulty_agent = absl::GetFlag(FLAGS_faulty_agent);
-  grid_options.compromise.offset_m = absl::GetFlag(FLAGS_offset_m);
-  grid_options.compromise.noise_position_m = absl::GetFlag(FLAGS_noise_m);
-  grid_options.compromise.noise_velocity = absl::GetFlag(FLAGS_noise_velocity);
+  grid_options.compromise = CompromiseFromFlags(config.dt);
   auto grid = BuildGrid(grid_options);
   if (!grid.ok()) return Fail(grid.status());
+  if (auto s = ValidateForSwarm(*grid, config.num_agents); !s.ok()) return Fail(s);
   auto shard = ParseShard(absl::GetFlag(FLAGS_shard));
   if (!shard.ok()) return Fail(shard.status());
 

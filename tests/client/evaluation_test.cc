@@ -159,5 +159,36 @@ TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
   EXPECT_EQ(again->Arm("tif")->episode_errors, result->Arm("tif")->episode_errors);
 }
 
+// A takeover of a minority runs through every arm; one of half the swarm or more is refused
+// before anything is fitted.
+TEST(EvaluatorTest, TakeoverRunsForAMinorityAndIsRefusedForHalfTheSwarm) {
+  auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
+                                           "/models/policy_3drones.tifp");
+  ASSERT_TRUE(policy.ok());
+  EmbeddedServer server;
+  TrustClient client(server.address());
+  EvaluationOptions options;
+  options.baseline_episodes = 6;
+  options.calibration_episodes = 2;
+  options.episodes = 1;
+  Evaluator evaluator(sim::SwarmConfig{}, &*policy, &client, options);
+  ScenarioSpec spec;
+  spec.compromise.type = sim::CompromiseType::kSpoof;
+  spec.compromise.process = sim::CompromiseProcess::kTakeover;
+  spec.compromise.rate = 0;
+  spec.compromise.takeover_senders = 2;
+  auto refused = evaluator.Run(spec);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("takeover_senders"));
+  spec.compromise.takeover_senders = 1;
+  auto result = evaluator.Run(spec);
+  ASSERT_TRUE(result.ok()) << result.status();
+  const ArmResult* oracle = result->Arm("oracle");
+  EXPECT_EQ(oracle->detection.f1(), 1.0);
+  // One sender lies to two receivers from a step in [30, 120) to the last of the episode.
+  EXPECT_GE(oracle->detection.true_positives, 2 * (sim::SwarmConfig{}.max_steps - 120));
+  EXPECT_LE(oracle->detection.true_positives, 2 * (sim::SwarmConfig{}.max_steps - 30));
+}
+
 }  // namespace
 }  // namespace tif::client

@@ -39,6 +39,28 @@ TEST(GridTest, NestsTypesProcessesRatesDetectorsConfigurationsRecoveries) {
   EXPECT_EQ((*grid)[15].compromise.offset_m, 3.0);  // magnitudes carried to every scenario
 }
 
+// The later kinds parse, and a takeover (which draws no rate) comes once per type at rate 0.
+TEST(GridTest, TakeoverScenariosComeOncePerTypeWithoutARate) {
+  GridOptions o;
+  o.types = "drift,ar1,gauss_all,replay,spoof,mimic";
+  o.processes = "bursts,takeover";
+  o.rates = "0.1,0.3";
+  o.detectors = "lof";
+  o.configurations = "comprehensive";
+  o.recoveries = "historical_average";
+  o.compromise.takeover_senders = 2;
+  auto grid = BuildGrid(o);
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  ASSERT_EQ(grid->size(), 6u * 3u);
+  EXPECT_EQ((*grid)[0].Name(), "drift-0.10-bursts/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[1].Name(), "drift-0.30-bursts/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[2].Name(), "drift-0.00-takeover/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[17].Name(), "mimic-0.00-takeover/lof/comprehensive/historical_average");
+  EXPECT_EQ((*grid)[17].compromise.takeover_senders, 2);
+  o.compromise.takeover_last = 10;  // before takeover_first
+  EXPECT_THAT(std::string(BuildGrid(o).status().message()), HasSubstr("takeover_last"));
+}
+
 TEST(GridTest, BadListsNameTheFlagAndTheEntry) {
   const std::vector<std::pair<GridOptions, std::string>> cases = [] {
     std::vector<std::pair<GridOptions, std::string>> c;
@@ -148,6 +170,47 @@ TEST(ResultsIoTest, TheSwarmIsRecordedAndTheCompareTableShowsIt) {
   EXPECT_THAT(table, HasSubstr("| 5 drones, 3D |"));
 }
 
+// The later kinds' parameters are in the file; files written before them read the defaults.
+TEST(ResultsIoTest, LaterCompromiseParametersRoundTripAndOldFilesReadDefaults) {
+  EvaluationResults run = FakeShard(2, {});
+  sim::CompromiseSpec& c = run.scenarios[1].spec.compromise;
+  c.type = sim::CompromiseType::kMimic;
+  c.process = sim::CompromiseProcess::kTakeover;
+  c.drift_m_per_step = 0.05;
+  c.ar1_rho = 0.8;
+  c.ar1_position_m = 0.7;
+  c.replay_delay = 7;
+  c.spoof_velocity = 0.4;
+  c.mimic_acceleration = 0.3;
+  c.mimic_max_velocity = 0.9;
+  c.dt = 0.05;
+  c.takeover_first = 11;
+  c.takeover_last = 22;
+  c.takeover_senders = 2;
+  const std::string json = ResultsToJson(run);
+  auto back = ResultsFromJson(json, "run.json");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(ResultsToJson(*back), json);
+  const sim::CompromiseSpec& b = back->scenarios[1].spec.compromise;
+  EXPECT_EQ(b.type, sim::CompromiseType::kMimic);
+  EXPECT_EQ(b.process, sim::CompromiseProcess::kTakeover);
+  EXPECT_EQ(b.ar1_position_m, 0.7);
+  EXPECT_EQ(b.takeover_senders, 2);
+  EXPECT_FALSE(back->scenarios[0].spec.compromise.ar1_position_m.has_value());
+  nlohmann::json old_file = nlohmann::json::parse(ResultsToJson(FakeShard(2, {})));
+  for (auto& scenario : old_file.at("scenarios")) {
+    for (const char* field :
+         {"drift_m_per_step", "ar1_rho", "replay_delay", "spoof_velocity", "mimic_acceleration",
+          "mimic_max_velocity", "dt", "takeover_first", "takeover_last", "takeover_senders"}) {
+      ASSERT_EQ(scenario.erase(field), 1u) << field;
+    }
+  }
+  auto old = ResultsFromJson(old_file.dump(), "old.json");
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ(old->scenarios[0].spec.compromise.replay_delay, sim::CompromiseSpec{}.replay_delay);
+  EXPECT_EQ(ResultsToJson(*old), ResultsToJson(FakeShard(2, {})));
+}
+
 TEST(ResultsIoTest, MergeChecksThatShardsMakeOneWholeRun) {
   const EvaluationResults s0 = FakeShard(5, {0, 2}), s1 = FakeShard(5, {1, 2});
   auto merged = MergeShards({s1, s0});
@@ -163,6 +226,19 @@ TEST(ResultsIoTest, MergeChecksThatShardsMakeOneWholeRun) {
   short_shard.scenarios.pop_back();
   EXPECT_THAT(std::string(MergeShards({s0, short_shard}).status().message()),
               HasSubstr("is in no shard"));
+}
+
+// A takeover gets its own columns in the targets table; runs without one keep theirs.
+TEST(ReportTest, TakeoverGetsColumnsOnlyWhenARunHasIt) {
+  EvaluationResults run = FakeShard(2, {});
+  const std::string without = TargetsTable(run.scenarios);
+  EXPECT_THAT(without, HasSubstr("| method | mean F1 independent | mean F1 bursts | lowest"));
+  EXPECT_THAT(without, ::testing::Not(HasSubstr("takeover")));
+  run.scenarios[1].spec.compromise.process = sim::CompromiseProcess::kTakeover;
+  const std::string with = TargetsTable(run.scenarios);
+  EXPECT_THAT(with, HasSubstr("| mean F1 bursts | mean F1 takeover | lowest type F1 |"));
+  EXPECT_THAT(with, HasSubstr("| share of oracle, takeover | scenarios worse"));
+  EXPECT_THAT(CompareTable({run}), HasSubstr("| improvement takeover % |"));
 }
 
 TEST(PlotsTest, BarsHangFromZeroAndEveryBarIsDrawn) {

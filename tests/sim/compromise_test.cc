@@ -2,6 +2,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <functional>
+#include <optional>
+#include <set>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -10,6 +13,7 @@
 namespace tif::sim {
 namespace {
 
+using ::testing::HasSubstr;
 using ::tif::testing::StatusIs;
 
 // Broadcasts of n drones moving on lines, so every step's message differs from the last.
@@ -304,6 +308,358 @@ TEST(CompromiseTest, OldKindsAndProcessesKeepTheirDeliveries) {
                                << CompromiseProcessName(c.process)
                                << (c.faulty_agent ? " faulty" : "") << " " << c.dims << "D: 0x"
                                << std::hex << got;
+  }
+}
+
+// One episode through the channel: what each sender broadcast and what each receiver got.
+struct Flight {
+  std::vector<std::vector<Eigen::VectorXd>> sent;              // [step][sender]
+  std::vector<std::vector<std::vector<ReceivedMessage>>> got;  // [step][receiver][sender]
+};
+
+Flight Fly(CompromisedChannel& channel, int n, int dims, int steps, uint64_t seed) {
+  Flight f;
+  channel.Reset(n, seed);
+  for (int step = 0; step < steps; ++step) {
+    f.sent.push_back(Moving(n, step, dims));
+    f.got.emplace_back(n, std::vector<ReceivedMessage>(n));
+    for (int r = 0; r < n; ++r) {
+      for (int s = 0; s < n; ++s) {
+        if (s != r) f.got[step][r][s] = channel.Deliver(step, s, r, f.sent[step]);
+      }
+    }
+  }
+  return f;
+}
+
+// The k of every message of a link: its place in the current compromise run (0: clean).
+std::vector<int> RunSteps(const Flight& f, int receiver, int sender) {
+  std::vector<int> k(f.got.size(), 0);
+  for (size_t t = 1; t < f.got.size(); ++t) {
+    if (f.got[t][receiver][sender].compromised) k[t] = k[t - 1] + 1;
+  }
+  return k;
+}
+
+constexpr CompromiseType kNewTypes[] = {CompromiseType::kDrift,    CompromiseType::kAr1,
+                                        CompromiseType::kGaussAll, CompromiseType::kReplay,
+                                        CompromiseType::kSpoof,    CompromiseType::kMimic};
+constexpr CompromiseProcess kAllProcesses[] = {
+    CompromiseProcess::kIndependent, CompromiseProcess::kBursts, CompromiseProcess::kTakeover};
+
+TEST(CompromiseTest, NewKindsAreLabelledCompromisedExactlyWhenManipulated) {
+  for (CompromiseType type : kNewTypes) {
+    for (CompromiseProcess process : kAllProcesses) {
+      for (int dims : {2, 3}) {
+        CompromiseSpec spec;
+        spec.type = type;
+        spec.process = process;
+        spec.rate = 0.3;
+        CompromisedChannel channel(spec);
+        int64_t compromised = 0;
+        for (int e = 0; e < 3; ++e) {
+          const Flight f = Fly(channel, 5, dims, 200, 10 + e);
+          for (size_t t = 0; t < f.got.size(); ++t) {
+            for (int r = 0; r < 5; ++r) {
+              for (int s = 0; s < 5; ++s) {
+                if (s == r) continue;
+                const ReceivedMessage& m = f.got[t][r][s];
+                ASSERT_EQ(m.payload.size(), 2 * dims);
+                ASSERT_EQ(m.compromised, m.payload != f.sent[t][s])
+                    << CompromiseTypeName(type) << " " << CompromiseProcessName(process) << " "
+                    << dims << "D step " << t;
+                compromised += m.compromised;
+              }
+            }
+          }
+        }
+        EXPECT_GT(compromised, 100)
+            << CompromiseTypeName(type) << " " << CompromiseProcessName(process);
+      }
+    }
+  }
+}
+
+TEST(CompromiseTest, DriftGrowsLinearlyInAFixedDirectionPerLink) {
+  for (int dims : {2, 3}) {
+    CompromiseSpec spec;
+    spec.type = CompromiseType::kDrift;
+    spec.process = CompromiseProcess::kBursts;
+    spec.rate = 0.3;
+    spec.mean_burst_length = 15;
+    CompromisedChannel channel(spec);
+    const Flight f = Fly(channel, 3, dims, 300, 4);
+    int longest = 0;
+    for (int r = 0; r < 3; ++r) {
+      for (int s = 0; s < 3; ++s) {
+        if (s == r) continue;
+        const std::vector<int> k = RunSteps(f, r, s);
+        Eigen::VectorXd direction;
+        for (size_t t = 0; t < k.size(); ++t) {
+          if (k[t] == 0) continue;
+          const Eigen::VectorXd& m = f.got[t][r][s].payload;
+          const Eigen::VectorXd delta = m.head(dims) - f.sent[t][s].head(dims);
+          EXPECT_NEAR(delta.norm(), 0.03 * k[t], 1e-9) << dims << "D k " << k[t];
+          EXPECT_EQ(m.tail(dims), f.sent[t][s].tail(dims));  // velocity unchanged
+          if (direction.size() == 0) direction = delta.normalized();
+          EXPECT_TRUE(delta.normalized().isApprox(direction, 1e-9));
+          longest = std::max(longest, k[t]);
+        }
+      }
+    }
+    EXPECT_GT(longest, 20);
+  }
+}
+
+// Takeover from step 1 for long compromise runs: the noise keeps its stationary sd and its
+// lag-1 correlation is rho.
+TEST(CompromiseTest, Ar1NoiseHasItsStationarySdAndCorrelation) {
+  for (int dims : {2, 3}) {
+    for (std::optional<double> sd : {std::optional<double>(), std::optional<double>(0.5)}) {
+      CompromiseSpec spec;
+      spec.type = CompromiseType::kAr1;
+      spec.process = CompromiseProcess::kTakeover;
+      spec.takeover_first = 1;
+      spec.takeover_last = 2;
+      spec.ar1_position_m = sd;
+      CompromisedChannel channel(spec);
+      double sum_sq = 0, sum_lag = 0;
+      int64_t count = 0;
+      for (int e = 0; e < 40; ++e) {
+        const Flight f = Fly(channel, 3, dims, 200, 100 + e);
+        for (int r = 0; r < 3; ++r) {
+          for (int s = 0; s < 3; ++s) {
+            if (s == r || !f.got[1][r][s].compromised) continue;
+            for (size_t t = 2; t < f.got.size(); ++t) {
+              const Eigen::VectorXd e_now = f.got[t][r][s].payload - f.sent[t][s];
+              const Eigen::VectorXd e_before = f.got[t - 1][r][s].payload - f.sent[t - 1][s];
+              EXPECT_EQ(e_now.tail(dims).norm(), 0.0);  // velocity unchanged
+              sum_sq += e_now.head(dims).squaredNorm();
+              sum_lag += e_now.head(dims).dot(e_before.head(dims));
+              count += dims;
+            }
+          }
+        }
+      }
+      const double expected_sd = sd.value_or(spec.noise_position_m);
+      const double variance = sum_sq / count;
+      EXPECT_NEAR(std::sqrt(variance), expected_sd, 0.1 * expected_sd) << dims << "D";
+      EXPECT_NEAR(sum_lag / count / variance, 0.9, 0.03) << dims << "D";
+    }
+  }
+}
+
+TEST(CompromiseTest, ReplayRepeatsTheSendersGenuineMessageOfDelayStepsEarlier) {
+  for (int dims : {2, 3}) {
+    for (int delay : {20, 3}) {
+      CompromiseSpec spec;
+      spec.type = CompromiseType::kReplay;
+      spec.process = CompromiseProcess::kBursts;
+      spec.rate = 0.3;
+      spec.replay_delay = delay;
+      CompromisedChannel channel(spec);
+      const Flight f = Fly(channel, 4, dims, 200, 8);
+      int early = 0, late = 0;
+      for (size_t t = 0; t < f.got.size(); ++t) {
+        for (int r = 0; r < 4; ++r) {
+          for (int s = 0; s < 4; ++s) {
+            if (s == r || !f.got[t][r][s].compromised) continue;
+            // Before `delay` steps of history exist: the oldest genuine message, step 0's.
+            const int source = std::max(0, static_cast<int>(t) - delay);
+            ASSERT_EQ(f.got[t][r][s].payload, f.sent[source][s]) << "step " << t;
+            (static_cast<int>(t) < delay ? early : late) += 1;
+          }
+        }
+      }
+      EXPECT_GT(late, 100);
+      if (delay == 20) {
+        EXPECT_GT(early, 0);
+      }
+    }
+  }
+}
+
+// For every compromised message of a link: the velocity bias and whether the position
+// difference to the previous delivery matches the delivered velocity as well as the genuine
+// messages do (the genuine ones obey it up to rounding).
+void ExpectConsistentLie(const Flight& f, int dims, double dt,
+                         const std::function<double(int)>& speed_at_run_step) {
+  const int n = static_cast<int>(f.sent[0].size());
+  int checked = 0;
+  for (int r = 0; r < n; ++r) {
+    for (int s = 0; s < n; ++s) {
+      if (s == r) continue;
+      const std::vector<int> k = RunSteps(f, r, s);
+      for (size_t t = 1; t < k.size(); ++t) {
+        if (k[t] == 0) continue;
+        const Eigen::VectorXd& now = f.got[t][r][s].payload;
+        const Eigen::VectorXd& before = f.got[t - 1][r][s].payload;
+        const Eigen::VectorXd lie = now.tail(dims) - f.sent[t][s].tail(dims);
+        EXPECT_NEAR(lie.norm(), speed_at_run_step(k[t]), 1e-9) << "k " << k[t];
+        const Eigen::VectorXd genuine =
+            f.sent[t][s].head(dims) - f.sent[t - 1][s].head(dims) - f.sent[t][s].tail(dims) * dt;
+        const Eigen::VectorXd delivered = now.head(dims) - before.head(dims) - now.tail(dims) * dt;
+        EXPECT_LT((delivered - genuine).norm(), 1e-9) << "step " << t << " k " << k[t];
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 100);
+}
+
+TEST(CompromiseTest, SpoofKeepsPositionsConsistentWithTheLiedVelocity) {
+  for (int dims : {2, 3}) {
+    CompromiseSpec spec;
+    spec.type = CompromiseType::kSpoof;
+    spec.process = CompromiseProcess::kBursts;
+    spec.rate = 0.3;
+    CompromisedChannel channel(spec);
+    const Flight f = Fly(channel, 4, dims, 200, 21);
+    ExpectConsistentLie(f, dims, 0.1, [](int) { return 0.3; });
+  }
+}
+
+TEST(CompromiseTest, MimicRampsItsVelocityLieThenSaturates) {
+  for (int dims : {2, 3}) {
+    CompromiseSpec spec;
+    spec.type = CompromiseType::kMimic;
+    spec.process = CompromiseProcess::kTakeover;
+    spec.takeover_first = 10;
+    spec.takeover_last = 20;
+    CompromisedChannel channel(spec);
+    const Flight f = Fly(channel, 4, dims, 200, 33);
+    // 0.2 m/s^2 over 0.1 s steps reaches 0.6 m/s at the 30th step of the run.
+    const auto ramp = [](int k) { return std::min(0.2 * k * 0.1, 0.6); };
+    ExpectConsistentLie(f, dims, 0.1, ramp);
+    // One sender lies to its three receivers to the end, long enough to reach the ceiling.
+    int liars = 0, longest = 0;
+    for (int s = 0; s < 4; ++s) {
+      for (int r = 0; r < 4; ++r) {
+        if (r == s || !f.got[199][r][s].compromised) continue;
+        ++liars;
+        longest = std::max(longest, RunSteps(f, r, s).back());
+      }
+    }
+    EXPECT_EQ(liars, 3);
+    EXPECT_GT(longest, 150);
+  }
+}
+
+TEST(CompromiseTest, TakeoverStartsInRangeAndLastsToTheEnd) {
+  for (int senders : {1, 2, 3}) {
+    CompromiseSpec spec;
+    spec.type = CompromiseType::kSpoof;
+    spec.process = CompromiseProcess::kTakeover;
+    spec.takeover_senders = senders;
+    CompromisedChannel channel(spec);
+    std::set<int> starts, liars;
+    for (int e = 0; e < 60; ++e) {
+      const Flight f = Fly(channel, 7, 2, 200, 500 + e);
+      std::set<int> episode_liars;
+      std::set<int> episode_starts;
+      for (int s = 0; s < 7; ++s) {
+        for (int r = 0; r < 7; ++r) {
+          if (r == s) continue;
+          int first = -1;
+          for (int t = 0; t < 200; ++t) {
+            const bool bad = f.got[t][r][s].compromised;
+            if (bad && first < 0) first = t;
+            // From its start to the end of the episode.
+            if (first >= 0) {
+              ASSERT_TRUE(bad) << "sender " << s << " step " << t;
+            }
+          }
+          if (first < 0) continue;
+          episode_liars.insert(s);
+          episode_starts.insert(first);
+        }
+      }
+      ASSERT_EQ(static_cast<int>(episode_liars.size()), senders);
+      ASSERT_EQ(episode_starts.size(), 1u);  // the senders are taken over at once
+      const int start = *episode_starts.begin();
+      EXPECT_GE(start, 30);
+      EXPECT_LT(start, 120);
+      starts.insert(start);
+      liars.insert(episode_liars.begin(), episode_liars.end());
+    }
+    EXPECT_EQ(liars.size(), 7u);  // the taken-over senders are drawn per episode
+    EXPECT_GT(starts.size(), 30u);
+  }
+}
+
+TEST(CompromiseTest, TakeoverSendersMustBeAMinorityOfTheSwarm) {
+  CompromiseSpec spec;
+  spec.process = CompromiseProcess::kTakeover;
+  EXPECT_TRUE(ValidateCompromiseForSwarm(spec, 3).ok());
+  EXPECT_THAT(ValidateCompromiseForSwarm(spec, 2),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("fewer than half")));
+  spec.takeover_senders = 2;
+  EXPECT_TRUE(ValidateCompromiseForSwarm(spec, 5).ok());
+  EXPECT_THAT(ValidateCompromiseForSwarm(spec, 4),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("takeover_senders is 2 of a 4-drone swarm")));
+  spec.takeover_senders = 0;
+  EXPECT_THAT(ValidateCompromise(spec),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("takeover_senders")));
+  spec.takeover_senders = 1;
+  spec.takeover_first = 0;
+  EXPECT_THAT(ValidateCompromise(spec),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("takeover_first")));
+  spec.takeover_first = 50;
+  spec.takeover_last = 50;
+  EXPECT_THAT(ValidateCompromise(spec),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("takeover_last")));
+  // Other processes do not count senders.
+  CompromiseSpec independent;
+  EXPECT_TRUE(ValidateCompromiseForSwarm(independent, 2).ok());
+}
+
+TEST(CompromiseTest, NewParametersAreValidatedAndEveryNameRoundTrips) {
+  const std::vector<std::pair<std::function<void(CompromiseSpec&)>, std::string>> bad = {
+      {[](CompromiseSpec& s) { s.ar1_rho = 1.0; }, "ar1_rho"},
+      {[](CompromiseSpec& s) { s.ar1_position_m = -1; }, "ar1_position_m"},
+      {[](CompromiseSpec& s) { s.replay_delay = 0; }, "replay_delay"},
+      {[](CompromiseSpec& s) { s.dt = 0; }, "dt"},
+      {[](CompromiseSpec& s) { s.drift_m_per_step = -0.1; }, "drift_m_per_step"},
+      {[](CompromiseSpec& s) { s.spoof_velocity = -1; }, "spoof_velocity"},
+      {[](CompromiseSpec& s) { s.mimic_max_velocity = -1; }, "mimic_max_velocity"},
+  };
+  for (const auto& [mutate, field] : bad) {
+    CompromiseSpec spec;
+    mutate(spec);
+    EXPECT_THAT(ValidateCompromise(spec),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(field)));
+  }
+  for (CompromiseType t : kNewTypes) {
+    EXPECT_EQ(*CompromiseTypeByName(CompromiseTypeName(t)), t);
+  }
+  for (CompromiseProcess p : kAllProcesses) {
+    EXPECT_EQ(*CompromiseProcessByName(CompromiseProcessName(p)), p);
+  }
+  EXPECT_THAT(CompromiseTypeByName("jam"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("drift, ar1, gauss_all")));
+  EXPECT_THAT(CompromiseProcessByName("poisson"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("bursts or takeover")));
+}
+
+// Messages hold only position and velocity, so noise on every component is the noise kind.
+TEST(CompromiseTest, GaussAllIsTheNoiseKindDrawForDraw) {
+  for (int dims : {2, 3}) {
+    CompromiseSpec noise, all;
+    noise.type = CompromiseType::kNoise;
+    all.type = CompromiseType::kGaussAll;
+    EXPECT_EQ(DeliveryChecksum(noise, dims), DeliveryChecksum(all, dims));
+  }
+}
+
+TEST(CompromiseTest, NewKindsAndTakeoverGiveTheSameDeliveriesForTheSameSeed) {
+  for (CompromiseType type : kNewTypes) {
+    for (CompromiseProcess process : kAllProcesses) {
+      CompromiseSpec spec;
+      spec.type = type;
+      spec.process = process;
+      EXPECT_EQ(DeliveryChecksum(spec, 3), DeliveryChecksum(spec, 3));
+    }
   }
 }
 
