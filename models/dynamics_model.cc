@@ -165,6 +165,36 @@ bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen
   return out.allFinite();
 }
 
+bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& mean,
+                               Eigen::MatrixXd& cov) const {
+  const auto it = std::lower_bound(
+      contexts_.begin(), contexts_.end(), sender,
+      [](const SenderContext& c, int s) { return c.sender < s; });
+  if (it == contexts_.end() || it->sender != sender) return false;
+  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
+  const int p = schema_.spatial_dims;
+  const auto v = schema_.Velocity(own);
+  const double speed = v.head(2).norm();
+  if (!(speed > 0.3)) return false;
+  // The inverse of RelativePosition's rotation: relative (along, left) back to world axes.
+  Eigen::MatrixXd to_world = Eigen::MatrixXd::Identity(p, p);
+  const double c = v(0) / speed, s = v(1) / speed;
+  to_world(0, 0) = c;
+  to_world(0, 1) = -s;
+  to_world(1, 0) = s;
+  to_world(1, 1) = c;
+  const Eigen::VectorXd where = schema_.Position(own) + to_world * it->mean;
+  const Eigen::MatrixXd spread = to_world * it->covariance * to_world.transpose();
+  const int po = schema_.position_offset;
+  const Eigen::MatrixXd s_mat = cov.block(po, po, p, p) + spread;
+  const Eigen::MatrixXd gain = s_mat.ldlt().solve(cov.middleRows(po, p)).transpose();
+  if (!gain.allFinite()) return false;
+  mean += gain * (where - mean.segment(po, p));
+  cov -= gain * cov.middleRows(po, p);
+  cov = 0.5 * (cov + cov.transpose());
+  return true;
+}
+
 double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
                                       const Eigen::VectorXd& own) const {
   const auto it = std::lower_bound(
@@ -274,11 +304,18 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
       a.aided = true;
     }
   }
-  if (!a.trusted) a.estimate = a.prediction;
   if (!a.trusted && model.options().context_after > 0) {
     a.context_message = model.ContextDistance(sender, message, own);
     a.context_track = model.ContextDistance(sender, a.prediction, own);
   }
+  // Where the formation puts the sender is a second, independent estimate of where it is: the
+  // prediction of a sender untrusted for long grows wide and the formation's spread does not, so
+  // the recovery stays bounded (dead reckoning alone drifts away), and a track that was wrong
+  // is drawn to where a genuine sender flies, whose messages it then accepts again.
+  if (may_reject && model.options().context_prior) {
+    model.FuseContext(sender, own, a.prediction, a.covariance);
+  }
+  if (!a.trusted) a.estimate = a.prediction;
   return a;
 }
 
@@ -303,8 +340,12 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
                                   a.context_message >= 0 &&
                                   a.context_message <= model.context_threshold() &&
                                   a.context_track > model.context_threshold();
-  const bool reacquire =
-      (resync > 0 && consistent_untrusted_ >= resync) || (initialized_ && context_says_track);
+  // Self-consistency alone re-acquires only where there is no context to ask: a lie that keeps
+  // its own chain (an offset, a replay, a spoof) would otherwise earn trust back by persisting.
+  // Where the formation can be asked, only the formation decides (context_says_track).
+  const bool without_context = a.context_message < 0 || context_after == 0;
+  const bool reacquire = (resync > 0 && consistent_untrusted_ >= resync && without_context) ||
+                         (initialized_ && context_says_track);
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
   if (trusted || reacquire) {
@@ -812,6 +853,7 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.F64(baseline_level_);
   w.F64(condition_trigger_);
   w.F64(condition_margin_);
+  w.U32(options_.context_prior ? 1 : 0);
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
@@ -919,11 +961,15 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
       return r.Error("dynamics condition levels are out of range");
     }
     model->condition_margin_ = *margin;
+    auto prior = r.U32();
+    if (!prior.ok() || *prior > 1) return r.Error("dynamics context prior flag is malformed");
+    model->options_.context_prior = *prior == 1;
     model->options_.max_condition_scale = *bound;
     model->baseline_level_ = *level;
     model->condition_trigger_ = *trigger;
   } else {
     model->options_.max_condition_scale = 1;  // fitted before adaptation existed: none
+    model->options_.context_prior = false;
   }
   const int d = model->schema_.message_size;
   if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||

@@ -100,6 +100,9 @@ struct DynamicsOptions {
   // residuals of every sender may become (noisier sensors, faster flight) before the gate
   // stops following them. In units of d2, so 25 follows sensor noise up to 5x the baseline's.
   double max_condition_scale = 25;  // >= 1; 1: no adaptation
+  // Untrusted messages: fuse the track's prediction with where the formation puts the sender
+  // (FuseContext), so that a long-untrusted sender's recovery stays bounded.
+  bool context_prior = true;
 };
 
 // The recent size of one link's residuals: the upper quartile of the log distances of its
@@ -268,6 +271,12 @@ class DynamicsModel {
   double ContextDistance(int sender, const Eigen::VectorXd& message,
                          const Eigen::VectorXd& own) const;
   double context_threshold() const { return context_threshold_; }
+  // Fuses (mean, cov), a predicted state, with the sender's baseline position relative to the
+  // receiver (its place in the formation, rotated into the world by the receiver's heading) as
+  // a measurement of its position block with the baseline's spread. False (nothing changed)
+  // without a context for that sender, an own state or a receiver moving faster than 0.3 m/s.
+  bool FuseContext(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& mean,
+                   Eigen::MatrixXd& cov) const;
   // How much farther than one step's a prediction k steps ahead is off in normal flight (the
   // 99th percentile of its distance over the one-step one, learned from the baseline, at least
   // 1 and non-decreasing): a track that has only predicted since its last trusted message
