@@ -2,10 +2,18 @@
 // HTTP front end is built. One event-loop thread owns every connection, so an idle or slow
 // connection costs a socket and its buffers, never a thread: a thousand idle keep-alive
 // connections do not delay the next request. Requests on one connection are answered in order
-// (pipelining). The loop enforces a header size limit, a body size limit (413 before the body is
-// read, from Content-Length), a timeout on reading a request and on writing an answer, and
-// refuses a request with conflicting Content-Length headers, or with both Content-Length and
-// Transfer-Encoding (RFC 7230 section 3.3.3), with 400 and closes the connection.
+// (pipelining). The loop enforces a timeout on reading a request and on writing an answer.
+//
+// Every byte a client sends passes a strict RFC 7230 parser before evhttp reads it
+// (server/http_framing.h, which lists what it refuses): malformed request lines and headers
+// (400), unsupported methods, transfer codings and versions (501, 505), heads past
+// max_header_bytes or max_header_lines (431), bodies past the request's limit (413, from the
+// Content-Length or chunk size, before the body is read), ambiguous framing such as conflicting
+// Content-Length headers or Content-Length with Transfer-Encoding (400). Each refusal is
+// answered in the API's JSON error shape (server/http_error.h), in order after the
+// connection's earlier requests, and closes the connection; what the client still sends is
+// read and dropped for a moment so that it reads the answer rather than a reset. evhttp's own
+// error pages (HTML) are never sent.
 //
 // Handlers run on the loop thread and must not block: a handler with slow work (a fit) hands it
 // to another thread and answers through its responder from there, later.
@@ -53,6 +61,11 @@ using HttpHandler = std::function<void(const HttpRequest&, HttpResponder)>;
 struct HttpServerOptions {
   size_t max_body_bytes = 64u << 20;
   size_t max_header_bytes = 64u << 10;  // the request line and headers together
+  size_t max_header_lines = 100;        // the request line and headers
+  // The largest body a request may carry, from its method and request target (as sent: not
+  // percent-decoded, with its query), capped at max_body_bytes; unset: max_body_bytes for every
+  // request. Called on the loop thread with each request's head: must be quick.
+  std::function<size_t(absl::string_view method, absl::string_view target)> body_limit;
   // Reading a whole request (a slow or idle client, a body shorter than its Content-Length)
   // and writing an answer; an idle keep-alive connection is closed after it too.
   double timeout_seconds = 10;
@@ -78,6 +91,7 @@ class HttpServer {
 
  private:
   struct Loop;  // libevent state, owned by the loop thread once started
+  void ConfigureLimits(Loop& loop) const;
   HttpServerOptions options_;
   HttpHandler handler_;
   std::shared_ptr<Loop> loop_;

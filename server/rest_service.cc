@@ -1,15 +1,17 @@
 #include "server/rest_service.h"
 
+#include <algorithm>
 #include <chrono>
 #include <regex>
 #include <utility>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "proto/rpc_status.h"
-#include "server/status_convert.h"
+#include "server/http_error.h"
 
 namespace tif::server {
 namespace {
@@ -30,24 +32,8 @@ absl::Status ParseJson(const std::string& body, pb::Message* message) {
 }
 
 HttpResponse Reply(const absl::Status& status, const pb::Message* body) {
+  if (!status.ok()) return ErrorResponse(status);
   HttpResponse res;
-  if (!status.ok()) {
-    res.status = ToHttpStatus(status.code());
-    // {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]}: the google.rpc.Status in
-    // the protobuf JSON mapping (details with their "@type"), the code by name as in v1's first
-    // release.
-    std::string json;
-    (void)pb::util::MessageToJsonString(rpc::ToRpcStatus(status), &json);
-    pb::Struct error;
-    (void)pb::util::JsonStringToMessage(json, &error);
-    (*error.mutable_fields())["code"].set_string_value(absl::StatusCodeToString(status.code()));
-    (*error.mutable_fields())["message"].set_string_value(rpc::ValidUtf8(status.message()));
-    if (error.fields().count("details") == 0) {
-      (void)(*error.mutable_fields())["details"].mutable_list_value();
-    }
-    (void)pb::util::MessageToJsonString(error, &res.body);
-    return res;
-  }
   res.body = "{}";
   if (body != nullptr) {
     pb::util::JsonPrintOptions o;
@@ -56,6 +42,51 @@ HttpResponse Reply(const absl::Status& status, const pb::Message* body) {
     (void)pb::util::MessageToJsonString(*body, &res.body, o);
   }
   return res;
+}
+
+// Only JSON bodies are read. A body without a Content-Type is taken as JSON: scripts often send
+// none, and the body is parsed strictly anyway. Any other media type is a 415, before parsing.
+absl::Status CheckJsonBody(const HttpRequest& req) {
+  const std::string type = req.Header("Content-Type");
+  if (req.body.empty() || type.empty()) return absl::OkStatus();
+  const absl::string_view media =
+      absl::StripAsciiWhitespace(absl::string_view(type).substr(0, type.find(';')));
+  if (absl::EqualsIgnoreCase(media, "application/json")) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat("Content-Type '", rpc::ValidUtf8(type.substr(0, 64)),
+                   "' is not supported: the body must be JSON (application/json)"));
+}
+
+HttpResponse UnsupportedMediaType(const absl::Status& status) { return ErrorResponse(status, 415); }
+
+// The largest JSON body a request about one frame (score, filter, reset) needs under `limits`:
+// each value of the largest frame at the longest a double prints, with its comma, twice over
+// for whitespace, and room for ids and field names. A larger body is refused on its
+// Content-Length (413) before it is read, and so before it is parsed on the loop thread.
+size_t FrameBodyLimit(const Limits& limits) {
+  const size_t values = (static_cast<size_t>(std::max(limits.max_senders, 0)) + 1) *
+                        (static_cast<size_t>(std::max(limits.max_message_values, 0)) + 8);
+  return 2 * 25 * values + (64u << 10);
+}
+
+int HexValue(char c) {
+  return absl::ascii_isdigit(c) ? c - '0' : absl::ascii_tolower(c) - 'a' + 10;
+}
+
+// The request target's path with its %XX escapes decoded, as routes are matched.
+std::string DecodedPath(absl::string_view target) {
+  target = target.substr(0, target.find('?'));
+  std::string path;
+  for (size_t i = 0; i < target.size(); ++i) {
+    if (target[i] == '%' && i + 2 < target.size() && absl::ascii_isxdigit(target[i + 1]) &&
+        absl::ascii_isxdigit(target[i + 2])) {
+      path += static_cast<char>(HexValue(target[i + 1]) * 16 + HexValue(target[i + 2]));
+      i += 2;
+    } else {
+      path += target[i];
+    }
+  }
+  return path;
 }
 
 template <typename Result>
@@ -123,6 +154,14 @@ RestServer::RestServer(ServiceCore* service, RestOptions options)
     : service_(service), options_(std::move(options)) {
   HttpServerOptions http;
   http.max_body_bytes = options_.max_body_bytes;
+  // A fit's baseline and a stream step's frames may use the whole limit; the other bodies
+  // name one frame.
+  http.body_limit = [frame = FrameBodyLimit(service_->limits()), max = options_.max_body_bytes](
+                        absl::string_view, absl::string_view target) {
+    const std::string path = DecodedPath(target);
+    const bool large = absl::EndsWith(path, ":fit") || absl::EndsWith(path, ":streamStep");
+    return large ? max : std::min(max, frame);
+  };
   http.timeout_seconds = options_.timeout_seconds;
   http.tls_cert_file = options_.tls_cert_file;
   http.tls_key_file = options_.tls_key_file;
@@ -157,9 +196,7 @@ void RestServer::Dispatch(const HttpRequest& req, HttpResponder& answer) const {
   }
   // Longer than any valid route (ids are at most 128 characters).
   if (req.path.size() > 8192) {
-    HttpResponse res = Reply(absl::InvalidArgumentError("the request path is too long"), nullptr);
-    res.status = 414;
-    return respond(std::move(res));
+    return respond(ErrorResponse(absl::InvalidArgumentError("the request path is too long"), 414));
   }
   if (route != nullptr) return route->handle(req, match, respond);
   respond(Reply(absl::NotFoundError(absl::StrCat("no route for ", req.method, " ", req.path)),
@@ -173,6 +210,7 @@ void RestServer::AddAgentCall(const std::string& verb, Call call) {
        std::regex(R"(/v1/swarms/([^/:]+)/agents/([^/:]+))" + verb),
        [this, call](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
          if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+         if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
          Request r;
          absl::Status s = ParseJson(req.body, &r);
          if (s.ok()) s = BindTarget(r, m[1], m[2]);
@@ -196,6 +234,7 @@ void RestServer::AddRoutes() {
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         const std::string swarm = m[1], agent = m[2];
         if (auto s = Authorize(req, swarm); !s.ok()) return respond(Reply(s, nullptr));
+        if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
         // Parsing a large baseline and fitting it take seconds: both run on the fit pool, under
         // its queue limit and the client's quota, and the answer comes from there.
         auto body = std::make_shared<std::string>(req.body);
@@ -273,6 +312,7 @@ void RestServer::AddRoutes() {
   add("POST", R"(/v1/swarms/([^/:]+):streamStep)",
       [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+        if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
         tif::v1::StreamFilterRequest r;
         absl::Status s = ParseJson(req.body, &r);
         if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {

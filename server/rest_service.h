@@ -12,8 +12,14 @@
 //   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
 //   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
 // Authentication is the core's, with the "Authorization: Bearer" header.
-// The path names the swarm and agent; a body that names different ones is a 400. Errors are
-// {"code": "INVALID_ARGUMENT", "message": "..."} with the HTTP status mapped from the code.
+// The path names the swarm and agent; a body that names different ones is a 400. Bodies are
+// JSON: a request with a body and a Content-Type other than application/json (parameters such
+// as charset allowed) is a 415 before its body is parsed; a body without a Content-Type is
+// taken as JSON. A fit's or a stream step's body may use max_body_bytes; a score's, filter's or
+// reset's is bounded by the largest frame the core's limits allow, so that a larger one is a
+// 413 on its Content-Length, before it is read. Errors, the HTTP layer's included, are
+// {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]} (server/http_error.h) with
+// the HTTP status mapped from the code (or one the codes cannot express: 413, 414, 415, 431).
 #ifndef TIF_SERVER_REST_SERVICE_H_
 #define TIF_SERVER_REST_SERVICE_H_
 

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
@@ -22,10 +24,31 @@ std::string Name(const std::string& swarm, const std::string& agent) {
   return absl::StrCat("swarms/", swarm, "/agents/", agent);
 }
 
+// Every score and trust the API returns is finite: JSON has no infinities (protobuf's mapping
+// writes the string "-Infinity" where a client expects a number), and clients compare scores.
+// Scores are clamped here, where both transports' verdicts are made, rather than inputs refused
+// at validation: a message of huge finite values is what a compromised sender transmits, the
+// request must still get its verdicts (and, for Filter, the other senders' values), and whether
+// a value overflows depends on the detector (features square and difference values, the scaler
+// divides them), so no input bound would be both safe and not too strict. An overflowed score
+// (-inf, or NaN from inf - inf) means "far from normal": it becomes the lowest double, and the
+// engine has already judged such a message untrusted (a NaN or -inf score never passes a
+// threshold).
+double FiniteScore(double score) {
+  if (std::isnan(score)) return std::numeric_limits<double>::lowest();
+  return std::clamp(score, std::numeric_limits<double>::lowest(),
+                    std::numeric_limits<double>::max());
+}
+
+double FiniteTrust(double trust, bool trusted) {
+  if (std::isnan(trust)) return trusted ? 1.0 : 0.0;
+  return std::clamp(trust, 0.0, 1.0);
+}
+
 void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageVerdict* out) {
   out->set_sender(v.sender);
-  out->set_score(v.score);
-  out->set_trust(v.trust);
+  out->set_score(FiniteScore(v.score));
+  out->set_trust(FiniteTrust(v.trust, v.trusted));
   out->set_trusted(v.trusted);
   out->set_recovered(v.recovered);
   out->set_withheld(v.withheld);

@@ -32,7 +32,7 @@ RULES = [
     (CORE, TRANSPORTS, "the service core is transport-free"),
     (["server/grpc_service"], ("server/rest_service.h", "server/http_server.h", "httplib.h",
                                "event2/"), "the gRPC adapter knows nothing of REST"),
-    (["server/rest_service", "server/http_server"],
+    (["server/rest_service", "server/http_server", "server/http_framing", "server/http_error"],
      ("server/grpc_service.h", "grpcpp/", "grpc/", "server/tls.h"),
      "the REST adapter knows nothing of gRPC"),
     (["client/"], ("server/",), "the client library speaks the contract, not the server's internals"),

@@ -3,11 +3,16 @@
 // control request gives byte for byte the answer it gave before the first hostile one.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <limits>
 #include <string>
@@ -594,10 +599,13 @@ TEST_F(HostileInputTest, HttpFramingIsStrictAndPipelinedRequestsAreAllAnswered) 
                       large_body, false, std::chrono::seconds(3));
   EXPECT_EQ(large.answer.rfind("HTTP/1.1 413", 0), 0u) << large.answer.substr(0, 200);
   EXPECT_LT(large.first_byte_s, 1.0);
+  // (A fit's body may use the whole limit; a score request's is bounded by one frame.)
+  const std::string fit = "POST /v1/swarms/alpha/agents/drone_8:fit HTTP/1.1\r\nHost: t\r\n";
   const std::string absurd_body(kMaxReceiveBytes - 1024, '[');
   auto absurd = RawExchange(
-      rest_port_, post + "Content-Length: " + std::to_string(absurd_body.size()) + "\r\n\r\n" +
-                      absurd_body, false, std::chrono::seconds(3));
+      rest_port_,
+      fit + "Content-Length: " + std::to_string(absurd_body.size()) + "\r\n\r\n" + absurd_body,
+      false, std::chrono::seconds(3));
   EXPECT_EQ(absurd.answer.rfind("HTTP/1.1 400", 0), 0u) << absurd.answer.substr(0, 200);
   EXPECT_LT(absurd.first_byte_s, 1.0);
   // A body shorter than announced, from a client that closed its side: no request, no wait.
@@ -605,6 +613,300 @@ TEST_F(HostileInputTest, HttpFramingIsStrictAndPipelinedRequestsAreAllAnswered) 
                                            true, std::chrono::seconds(3));
   EXPECT_LT(short_body.closed_s, 1.0) << short_body.answer;
   EXPECT_EQ(Control(), *control_);
+}
+
+// One HTTP answer taken apart: the status, the Content-Type and the body (by Content-Length).
+struct HttpAnswer {
+  int status = 0;
+  std::string content_type;
+  std::string body;
+};
+HttpAnswer ParseAnswer(const std::string& raw) {
+  HttpAnswer a;
+  const size_t head_end = raw.find("\r\n\r\n");
+  if (raw.rfind("HTTP/1.", 0) != 0 || head_end == std::string::npos || raw.size() < 12) return a;
+  a.status = std::atoi(raw.substr(9, 3).c_str());
+  size_t length = 0;
+  for (size_t at = raw.find("\r\n") + 2; at < head_end;) {
+    const size_t eol = raw.find("\r\n", at);
+    const std::string line = raw.substr(at, eol - at);
+    const size_t colon = line.find(':');
+    if (colon != std::string::npos) {
+      std::string name = line.substr(0, colon);
+      std::string value = line.substr(colon + 1);
+      value.erase(0, value.find_first_not_of(' '));
+      for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      if (name == "content-type") a.content_type = value;
+      if (name == "content-length") length = std::strtoul(value.c_str(), nullptr, 10);
+    }
+    at = eol + 2;
+  }
+  a.body = raw.substr(head_end + 4, length);
+  return a;
+}
+
+// The REST adapter's error shape: {"code": "NAME", "message": "...", "details": [...]}.
+void ExpectApiError(const std::string& name, const std::string& raw,
+                    const std::vector<int>& statuses) {
+  const HttpAnswer a = ParseAnswer(raw);
+  EXPECT_THAT(statuses, ::testing::Contains(a.status)) << name << ": " << raw.substr(0, 300);
+  EXPECT_EQ(a.content_type.rfind("application/json", 0), 0u)
+      << name << ": Content-Type '" << a.content_type << "'";
+  google::protobuf::Struct error;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(a.body, &error).ok())
+      << name << ": the body is not a JSON object: " << a.body.substr(0, 300);
+  const auto& f = error.fields();
+  ASSERT_TRUE(f.count("code") && f.count("message") && f.count("details"))
+      << name << ": " << a.body;
+  EXPECT_THAT(f.at("code").string_value(), ::testing::MatchesRegex("[A-Z_]+")) << name;
+  EXPECT_FALSE(f.at("message").string_value().empty()) << name;
+  EXPECT_TRUE(f.at("details").has_list_value()) << name << ": " << a.body;
+  EXPECT_LT(a.body.size(), 2000u) << name << ": echoes the hostile input back";
+}
+
+struct RawCase {
+  std::string name;
+  std::string bytes;
+  std::vector<int> statuses;
+};
+
+// Framing errors evhttp used to answer with its own HTML pages (or not at all): each gets the
+// API's JSON error at once, and the server stays up.
+TEST_F(HostileInputTest, HttpFramingErrorsAreAnsweredInTheApiErrorShape) {
+  static constexpr char kNulInPath[] = "GET /v1/\0detectors HTTP/1.1\r\nHost: t\r\n\r\n";
+  const std::string post = "POST /v1/swarms/alpha/agents/drone_0:score HTTP/1.1\r\nHost: t\r\n";
+  const std::string chunked = post + "Transfer-Encoding: chunked\r\n\r\n";
+  std::string many_headers = "GET /healthz HTTP/1.1\r\nHost: t\r\n";
+  for (int i = 0; i < 20'000; ++i) many_headers += absl::StrCat("X-", i, ": a\r\n");
+  const std::vector<RawCase> cases = {
+      {"a NUL byte in the path", std::string(kNulInPath, sizeof(kNulInPath) - 1), {400}},
+      {"Content-Length -1", post + "Content-Length: -1\r\n\r\n", {400}},
+      {"Content-Length and chunked",
+       post + "Content-Length: 2\r\nTransfer-Encoding: chunked\r\n"
+              "\r\n2\r\n{}\r\n0\r\n\r\n",
+       {400}},
+      {"chunk size ZZZ", chunked + "ZZZ\r\n{}\r\n0\r\n\r\n", {400}},
+      {"a chunk past the body limit", chunked + "ffffffffffffffff\r\n{}\r\n0\r\n\r\n", {413}},
+      {"no CRLF after a chunk", chunked + "2\r\n{}XX0\r\n\r\n", {400}},
+      {"an HTTP/0.9 request line", "GET /healthz\r\n\r\n", {400, 505}},
+      {"HTTP/2.0 in the request line", "GET /healthz HTTP/2.0\r\nHost: t\r\n\r\n", {505}},
+      {"a 1 MiB header",
+       "GET /healthz HTTP/1.1\r\nHost: t\r\nX-Big: " + std::string(1 << 20, 'a') + "\r\n\r\n",
+       {431}},
+      {"20,000 header lines", many_headers + "\r\n", {431}},
+      {"a header line without a colon", "GET /healthz HTTP/1.1\r\nHost t\r\n\r\n", {400}},
+      {"an obsolete folded header", "GET /healthz HTTP/1.1\r\nHost: t\r\n folded\r\n\r\n", {400}},
+      {"TRACE", "TRACE / HTTP/1.1\r\nHost: t\r\n\r\n", {501}},
+      {"CONNECT", "CONNECT 127.0.0.1:22 HTTP/1.1\r\nHost: 127.0.0.1:22\r\n\r\n", {405, 501}},
+      {"an unknown method", "BREW /healthz HTTP/1.1\r\nHost: t\r\n\r\n", {501}},
+      {"a transfer coding other than chunked", post + "Transfer-Encoding: gzip\r\n\r\n", {501}},
+      {"an unknown expectation", post + "Expect: 200-ok\r\nContent-Length: 2\r\n\r\n{}", {417}},
+      // Refused from the header, before the body is read (none is sent): the server's limit.
+      {"Content-Length past the body limit", post + "Content-Length: 60000000\r\n\r\n", {413}},
+      // A score request is one frame: far less than the server's limit is already too much.
+      {"Content-Length past the route's limit",
+       post + "Content-Length: " + std::to_string(kMaxReceiveBytes / 2) + "\r\n\r\n",
+       {413}},
+  };
+  for (const auto& c : cases) {
+    const Exchange e = RawExchange(rest_port_, c.bytes, false, std::chrono::seconds(3));
+    ExpectApiError(c.name, e.answer, c.statuses);
+    EXPECT_LT(e.first_byte_s, 1.0) << c.name << ": not answered at once";
+    auto health = http_->Get("/healthz");
+    ASSERT_TRUE(health) << "after " << c.name;
+    EXPECT_EQ(health->status, 200) << "after " << c.name;
+  }
+  EXPECT_EQ(Control(), *control_);
+}
+
+// Framing the RFC allows and evhttp did not parse is served like any other request.
+TEST_F(HostileInputTest, ValidUnusualFramingIsServed) {
+  tif::v1::ScoreRequest r;
+  *r.mutable_frame() = GoodFrame();
+  const std::string json = Json(r);
+  const std::string head =
+      "POST /v1/swarms/alpha/agents/drone_0:score HTTP/1.1\r\nHost: t\r\n"
+      "Content-Type: application/json\r\nConnection: close\r\n";
+  const std::vector<RawCase> cases = {
+      {"a chunk extension and a trailer",
+       head + "Transfer-Encoding: chunked\r\n\r\n" + absl::StrCat(absl::Hex(json.size())) +
+           ";name=value\r\n" + json + "\r\n0\r\nX-Trailer: 1\r\n\r\n",
+       {200}},
+      {"an empty line before the request line",
+       "\r\n" + head + "Content-Length: " + std::to_string(json.size()) + "\r\n\r\n" + json,
+       {200}},
+  };
+  for (const auto& c : cases) {
+    const Exchange e = RawExchange(rest_port_, c.bytes, false, std::chrono::seconds(3));
+    const HttpAnswer a = ParseAnswer(e.answer);
+    EXPECT_EQ(a.status, 200) << c.name << ": " << e.answer.substr(0, 300);
+    EXPECT_NE(a.body.find("verdicts"), std::string::npos) << c.name << ": " << a.body;
+  }
+  // A POST without a length has an empty body (evhttp refused it when a Connection header
+  // came with it): the adapter judges the empty request.
+  const Exchange no_length = RawExchange(
+      rest_port_,
+      "POST /v1/swarms/alpha/agents/drone_0:score HTTP/1.1\r\nHost: t\r\n"
+      "Connection: keep-alive\r\n\r\n",
+      false, std::chrono::seconds(1));
+  ExpectApiError("a POST without a length", no_length.answer, {400});
+  EXPECT_NE(no_length.answer.find("frame"), std::string::npos) << no_length.answer;
+}
+
+// Sends `bytes` a few at a time (so that they arrive in many reads), then reads the answers
+// until the server closes or `wait` passes.
+std::string DrippedExchange(int port, const std::string& bytes, std::chrono::milliseconds wait) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string answer;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0) {
+    const int on = 1;
+    ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &on, sizeof(on));
+    for (size_t at = 0; at < bytes.size(); at += 3) {
+      ::send(fd, bytes.data() + at, std::min<size_t>(3, bytes.size() - at), MSG_NOSIGNAL);
+      if (at % 96 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    const auto until = std::chrono::steady_clock::now() + wait;
+    char buffer[4096];
+    while (std::chrono::steady_clock::now() < until) {
+      pollfd p{fd, POLLIN, 0};
+      if (::poll(&p, 1, 100) <= 0) continue;
+      const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
+      if (n <= 0) break;
+      answer.append(buffer, static_cast<size_t>(n));
+    }
+  }
+  ::close(fd);
+  return answer;
+}
+
+// A request split anywhere is the same request, and a refusal is answered after the answers
+// to the requests before it on the connection, in their order.
+TEST_F(HostileInputTest, SplitRequestsAndPipelinedRefusalsKeepTheirOrder) {
+  tif::v1::ScoreRequest r;
+  *r.mutable_frame() = GoodFrame();
+  const std::string json = Json(r);
+  const std::string head = "POST /v1/swarms/alpha/agents/drone_0:score HTTP/1.1\r\nHost: t\r\n";
+  std::string chunks;
+  for (size_t at = 0; at < json.size(); at += 50) {
+    const std::string piece = json.substr(at, 50);
+    chunks += absl::StrCat(absl::Hex(piece.size()), "\r\n", piece, "\r\n");
+  }
+  const std::string chunked = head + "Transfer-Encoding: chunked\r\n\r\n" + chunks + "0\r\n\r\n";
+  const std::string sized =
+      head + "Content-Length: " + std::to_string(json.size()) + "\r\n\r\n" + json;
+  const std::string answers = DrippedExchange(
+      rest_port_, chunked + sized + "TRACE / HTTP/1.1\r\n\r\n" + sized, std::chrono::seconds(5));
+  // Two scores, then the refusal; the request after it is not served.
+  std::vector<HttpAnswer> parsed;
+  for (size_t at = 0; at < answers.size();) {
+    const size_t next = answers.find("HTTP/1.1 ", at + 1);
+    parsed.push_back(ParseAnswer(answers.substr(at, next == std::string::npos ? next : next - at)));
+    at = next == std::string::npos ? answers.size() : next;
+  }
+  ASSERT_EQ(parsed.size(), 3u) << answers;
+  EXPECT_EQ(parsed[0].status, 200) << answers;
+  EXPECT_EQ(parsed[1].status, 200) << answers;
+  EXPECT_EQ(parsed[0].body, parsed[1].body);
+  EXPECT_EQ(parsed[2].status, 501) << answers;
+  EXPECT_NE(parsed[2].body.find("TRACE"), std::string::npos) << parsed[2].body;
+}
+
+// Only JSON bodies are parsed; a request without a Content-Type is taken as JSON.
+TEST_F(HostileInputTest, NonJsonBodiesAreRefusedWith415) {
+  tif::v1::ScoreRequest r;
+  *r.mutable_frame() = GoodFrame();
+  const std::string json = Json(r);
+  const std::string score = "/v1/swarms/alpha/agents/drone_0:score";
+  for (const std::string type : {"multipart/form-data; boundary=x", "text/plain",
+                                 "application/x-www-form-urlencoded", "application/jsonx"}) {
+    auto res = http_->Post(score, json, type);
+    ASSERT_TRUE(res) << type;
+    ExpectApiError(type,
+                   absl::StrCat("HTTP/1.1 ", res->status,
+                                " X\r\nContent-Type: ", res->get_header_value("Content-Type"),
+                                "\r\nContent-Length: ", res->body.size(), "\r\n\r\n", res->body),
+                   {415});
+  }
+  for (const std::string type :
+       {"application/json", "application/json; charset=utf-8", "Application/JSON;charset=UTF-8"}) {
+    auto res = http_->Post(score, json, type);
+    ASSERT_TRUE(res) << type;
+    EXPECT_EQ(res->status, 200) << type << ": " << res->body;
+  }
+  const std::string bare =
+      absl::StrCat("POST ", score, " HTTP/1.1\r\nHost: t\r\nConnection: close\r\n",
+                   "Content-Length: ", json.size(), "\r\n\r\n", json);
+  EXPECT_EQ(
+      ParseAnswer(RawExchange(rest_port_, bare, false, std::chrono::seconds(3)).answer).status,
+      200);
+  // A 415 for a fit, too, refused before the body reaches the fit pool.
+  auto fit = http_->Post("/v1/swarms/alpha/agents/drone_8:fit", "{}", "text/csv");
+  ASSERT_TRUE(fit);
+  EXPECT_EQ(fit->status, 415) << fit->body;
+}
+
+// Overflowing messages (finite, but past what the features can square or difference) still get
+// finite scores over both transports, for each of the paper's feature detectors.
+TEST(FiniteScoreTest, HugeValuesGiveFiniteScoresOverGrpcAndRest) {
+  TrustCore core;
+  WorkPool pool(1, 4);
+  ServiceCore service(&core, &pool);
+  TrustGrpcService grpc_service(&service);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&grpc_service);
+  auto server = builder.BuildAndStart();
+  auto stub = tif::v1::TrustService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  RestServer rest(&service);
+  auto rest_port = rest.Start("127.0.0.1", 0);
+  ASSERT_TRUE(rest_port.ok());
+  httplib::Client http("127.0.0.1", *rest_port);
+  for (const std::string kind : {"lof", "iforest", "autoencoder"}) {
+    tif::v1::DetectorSpec spec = client::SwarmDetectorSpec();
+    spec.set_kind(kind);
+    spec.set_feature_configuration("comprehensive");
+    {
+      grpc::ClientContext ctx;
+      tif::v1::Detector out;
+      auto writer = stub->Fit(&ctx, &out);
+      for (const auto& r : ValidFit(Header("alpha", kind, spec))) writer->Write(r);
+      writer->WritesDone();
+      ASSERT_TRUE(writer->Finish().ok()) << kind;
+    }
+    tif::v1::ScoreRequest r;
+    r.set_swarm("alpha");
+    r.set_agent(kind);
+    *r.mutable_frame() = GoodFrame(0, 1, 5);
+    for (auto& v : *r.mutable_frame()->mutable_messages(1)->mutable_values()) v = 1e308;
+    grpc::ClientContext ctx;
+    tif::v1::ScoreResponse out;
+    const grpc::Status s = stub->Score(&ctx, r, &out);
+    ASSERT_TRUE(s.ok()) << kind << ": " << s.error_message();
+    for (const auto& v : out.verdicts()) {
+      EXPECT_TRUE(std::isfinite(v.score()))
+          << kind << " sender " << v.sender() << ": " << v.score();
+      EXPECT_TRUE(v.trust() >= 0 && v.trust() <= 1) << kind << ": " << v.trust();
+    }
+    EXPECT_FALSE(out.verdicts(1).trusted()) << kind;
+    auto res = http.Post("/v1/swarms/alpha/agents/" + kind + ":score", Json(r), "application/json");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << res->body;
+    google::protobuf::Struct body;
+    ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(res->body, &body).ok()) << res->body;
+    for (const auto& v : body.fields().at("verdicts").list_value().values()) {
+      const auto& fields = v.struct_value().fields();
+      ASSERT_TRUE(fields.count("score")) << res->body;
+      EXPECT_TRUE(fields.at("score").has_number_value()) << kind << ": " << res->body;
+    }
+  }
+  rest.Stop();
+  server->Shutdown();
 }
 
 // A server whose stream quota is 2 per client, with an optional auth policy.
