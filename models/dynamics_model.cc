@@ -148,7 +148,7 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
 }
 
 bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                                     Eigen::VectorXd& out) const {
+                                     bool world, Eigen::VectorXd& out) const {
   if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
   const int p = schema_.spatial_dims;
   const auto v = schema_.Velocity(own);
@@ -156,6 +156,10 @@ bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen
   if (!(speed > 0.3)) return false;
   const auto from = schema_.Position(own);
   const auto to = schema_.Position(message);
+  if (world) {
+    out = to - from;
+    return out.allFinite();
+  }
   const double c = v(0) / speed, s = v(1) / speed;
   const double rx = to(0) - from(0), ry = to(1) - from(1);
   out.resize(p);
@@ -178,21 +182,52 @@ bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::V
   if (!(speed > 0.3)) return false;
   // The inverse of RelativePosition's rotation: relative (along, left) back to world axes.
   Eigen::MatrixXd to_world = Eigen::MatrixXd::Identity(p, p);
-  const double c = v(0) / speed, s = v(1) / speed;
-  to_world(0, 0) = c;
-  to_world(0, 1) = -s;
-  to_world(1, 0) = s;
-  to_world(1, 1) = c;
-  const Eigen::VectorXd where = schema_.Position(own) + to_world * it->mean;
-  const Eigen::MatrixXd spread = to_world * it->covariance * to_world.transpose();
-  const int po = schema_.position_offset;
-  const Eigen::MatrixXd s_mat = cov.block(po, po, p, p) + spread;
-  const Eigen::MatrixXd gain = s_mat.ldlt().solve(cov.middleRows(po, p)).transpose();
-  if (!gain.allFinite()) return false;
-  mean += gain * (where - mean.segment(po, p));
-  cov -= gain * cov.middleRows(po, p);
-  cov = 0.5 * (cov + cov.transpose());
+  if (!it->world_frame) {
+    const double c = v(0) / speed, s = v(1) / speed;
+    to_world(0, 0) = c;
+    to_world(0, 1) = -s;
+    to_world(1, 0) = s;
+    to_world(1, 1) = c;
+  }
+  // Two measurements, one after the other: the position (where the formation puts the sender)
+  // and, when known, the velocity (formation flight moves together; a stale velocity would
+  // otherwise carry a long recovery off along an old heading).
+  auto fuse = [&](int offset, const Eigen::VectorXd& where, const Eigen::MatrixXd& spread) {
+    const Eigen::MatrixXd s_mat = cov.block(offset, offset, p, p) + spread;
+    const Eigen::MatrixXd gain = s_mat.ldlt().solve(cov.middleRows(offset, p)).transpose();
+    if (!gain.allFinite()) return false;
+    mean += gain * (where - mean.segment(offset, p));
+    cov -= gain * cov.middleRows(offset, p);
+    cov = 0.5 * (cov + cov.transpose());
+    return true;
+  };
+  if (!fuse(schema_.position_offset, schema_.Position(own) + to_world * it->mean,
+            to_world * it->covariance * to_world.transpose())) {
+    return false;
+  }
+  if (it->velocity_mean.size() == p) {
+    fuse(schema_.velocity_offset, v + to_world * it->velocity_mean,
+         to_world * it->velocity_covariance * to_world.transpose());
+  }
   return true;
+}
+
+bool DynamicsModel::RelativeVelocity(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                     bool world, Eigen::VectorXd& out) const {
+  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
+  const auto v = schema_.Velocity(own);
+  const double speed = v.head(2).norm();
+  if (!(speed > 0.3)) return false;
+  const Eigen::VectorXd dv = schema_.Velocity(message) - v;
+  if (world) {
+    out = dv;
+    return out.allFinite();
+  }
+  const double c = v(0) / speed, s = v(1) / speed;
+  out = dv;
+  out(0) = c * dv(0) + s * dv(1);
+  out(1) = -s * dv(0) + c * dv(1);
+  return out.allFinite();
 }
 
 double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
@@ -202,7 +237,7 @@ double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message
       [](const SenderContext& c, int s) { return c.sender < s; });
   if (it == contexts_.end() || it->sender != sender) return -1;
   Eigen::VectorXd r;
-  if (!RelativePosition(message, own, r)) return -1;
+  if (!RelativePosition(message, own, it->world_frame, r)) return -1;
   return Mahalanobis(it->ldlt, r - it->mean);
 }
 
@@ -593,31 +628,55 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
 }
 
 void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
-  std::map<int, std::vector<Eigen::VectorXd>> samples;
-  Eigen::VectorXd r;
+  // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
+  // receiver's heading frame, one that keeps its axes (a grid over a field) in the world's.
+  // Each sender keeps the frame in which its baseline positions spread least.
+  std::map<int, std::vector<Eigen::VectorXd>> samples[2], velocities[2];  // [world]
+  Eigen::VectorXd r, rv;
   for (const LinkSequence& s : fit) {
     if (s.sender < 0) continue;
-    std::vector<Eigen::VectorXd>& of_sender = samples[s.sender];
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
-      if (s.own[i] != nullptr && RelativePosition(s.messages[i], *s.own[i], r)) {
-        of_sender.push_back(r);
+      if (s.own[i] == nullptr) continue;
+      for (int world = 0; world < 2; ++world) {
+        if (!RelativePosition(s.messages[i], *s.own[i], world == 1, r)) continue;
+        samples[world][s.sender].push_back(r);
+        if (RelativeVelocity(s.messages[i], *s.own[i], world == 1, rv)) {
+          velocities[world][s.sender].push_back(rv);
+        }
       }
     }
   }
+  auto moments = [p = schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
+                                            Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
+    mean = Eigen::VectorXd::Zero(p);
+    for (const auto& x : xs) mean += x;
+    mean /= static_cast<double>(xs.size());
+    cov = Eigen::MatrixXd::Zero(p, p);
+    for (const auto& x : xs) cov += (x - mean) * (x - mean).transpose();
+    cov /= static_cast<double>(xs.size());
+    cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
+  };
   std::vector<double> distances;
   const int p = schema_.spatial_dims;
-  for (const auto& [sender, rs] : samples) {
-    if (static_cast<int>(rs.size()) < 10 * p) continue;
+  for (const auto& [sender, heading_samples] : samples[0]) {
+    if (static_cast<int>(heading_samples.size()) < 10 * p) continue;
     SenderContext context;
     context.sender = sender;
-    context.mean = Eigen::VectorXd::Zero(p);
-    for (const auto& x : rs) context.mean += x;
-    context.mean /= static_cast<double>(rs.size());
-    context.covariance = Eigen::MatrixXd::Zero(p, p);
-    for (const auto& x : rs) context.covariance += (x - context.mean) * (x - context.mean).transpose();
-    context.covariance /= static_cast<double>(rs.size());
-    context.covariance.diagonal().array() += 1e-6 + 1e-9 * context.covariance.trace();
+    moments(heading_samples, context.mean, context.covariance);
+    Eigen::VectorXd world_mean;
+    Eigen::MatrixXd world_cov;
+    moments(samples[1][sender], world_mean, world_cov);
+    context.world_frame = world_cov.determinant() < context.covariance.determinant();
+    if (context.world_frame) {
+      context.mean = world_mean;
+      context.covariance = world_cov;
+    }
+    const auto& rs = samples[context.world_frame ? 1 : 0][sender];
     context.ldlt = context.covariance.ldlt();
+    if (const auto& vs = velocities[context.world_frame ? 1 : 0][sender];
+        static_cast<int>(vs.size()) >= 10 * p) {
+      moments(vs, context.velocity_mean, context.velocity_covariance);
+    }
     for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
     contexts_.push_back(std::move(context));
   }
@@ -809,7 +868,8 @@ size_t DynamicsModel::MemoryBytes() const {
   Eigen::Index doubles = transition_.size() + noise_.size() + process_.size() +
                          measurement_.size() + ldlt(noise_ldlt_) + ldlt(velocity_noise_ldlt_);
   for (const SenderContext& c : contexts_) {
-    doubles += c.mean.size() + c.covariance.size() + ldlt(c.ldlt);
+    doubles += c.mean.size() + c.covariance.size() + ldlt(c.ldlt) + c.velocity_mean.size() +
+               c.velocity_covariance.size();
   }
   const size_t scales = horizon_scale_.size() + aided_scale_.size() + start_scale_.size();
   return sizeof(*this) + contexts_.size() * sizeof(SenderContext) +
@@ -854,6 +914,11 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
   w.F64(condition_trigger_);
   w.F64(condition_margin_);
   w.U32(options_.context_prior ? 1 : 0);
+  for (const SenderContext& c : contexts_) {
+    w.U32(c.world_frame ? 1 : 0);
+    w.Vector(c.velocity_mean);
+    w.Matrix(c.velocity_covariance);
+  }
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
@@ -964,6 +1029,24 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
     auto prior = r.U32();
     if (!prior.ok() || *prior > 1) return r.Error("dynamics context prior flag is malformed");
     model->options_.context_prior = *prior == 1;
+    for (SenderContext& c : model->contexts_) {
+      auto frame = r.U32();
+      if (!frame.ok() || *frame > 1) return r.Error("dynamics sender context frame is malformed");
+      c.world_frame = *frame == 1;
+      auto mean = r.Vector();
+      if (!mean.ok()) return mean.status();
+      auto cov = r.Matrix();
+      if (!cov.ok()) return cov.status();
+      const int p = model->schema_.spatial_dims;
+      const bool known = mean->size() == p && cov->rows() == p && cov->cols() == p;
+      const bool empty = mean->size() == 0 && cov->size() == 0;
+      if ((!known && !empty) || !mean->allFinite() || !cov->allFinite() ||
+          (known && cov->llt().info() != Eigen::Success)) {
+        return r.Error("dynamics sender velocity context is malformed");
+      }
+      c.velocity_mean = *std::move(mean);
+      c.velocity_covariance = *std::move(cov);
+    }
     model->options_.max_condition_scale = *bound;
     model->baseline_level_ = *level;
     model->condition_trigger_ = *trigger;

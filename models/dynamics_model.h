@@ -46,15 +46,29 @@
 // context_bound of the receiver (1.25 x the largest distance between two drones in the baseline),
 // else untrusted with nothing to recover from (the caller must not feed it to the policy).
 //
+// Context. The baseline also gives, per sender, where it flies relative to the receiver and how
+// fast relative to it (the formation): in the receiver's heading frame (a formation that turns
+// with its heading) or along world axes (one that keeps its axes), whichever frame its baseline
+// positions spread least in.
+//
 // Re-acquisition. A track that was wrong from the start (a compromised first message, a sender
-// that jumped) would reject its sender for ever; after `resync_after` consecutive untrusted
-// messages that are consistent with each other under the one-step model, the track restarts
-// from the current message. Context decides sooner: the baseline also gives, per sender, where
-// it flies relative to the receiver (its position in the frame of the receiver's velocity: the
-// formation); when `context_after` consecutive untrusted messages follow from each other, fit the
-// formation (context distance within context_threshold) and the track's estimate does not, the
-// track is what is wrong and restarts at once. (A position compromise that keeps the chain, such
-// as an offset, is what such a run otherwise looks like; the formation tells them apart.)
+// that jumped) would reject its sender for ever. When `context_after` consecutive untrusted
+// messages follow from each other, fit the formation (context distance within
+// context_threshold) and the track's estimate does not, the track is what is wrong and restarts.
+// Self-consistency alone (`resync_after` consecutive untrusted messages that follow from each
+// other) restarts a track only where there is no context to ask (no own state, a hovering
+// receiver, a sender the baseline did not have): a lie that keeps its own chain (an offset, a
+// replay, a spoof) would otherwise earn trust back just by persisting.
+//
+// Bounded recovery. An untrusted message's prediction is fused with where the formation puts
+// the sender (FuseContext, `context_prior`): over a few steps the prediction is much tighter
+// than the formation's spread and barely moves; over a long compromise it widens and the
+// formation holds it, so the recovery stays near the sender's place instead of drifting off by
+// dead reckoning, and a track that was wrong is drawn back to where a genuine sender flies.
+//
+// Changed conditions. When the residuals of most of a receiver's links and of its own state grow
+// together (noisier sensors, faster flight), every gate widens by the condition scale
+// (ConditionScale), bounded by `max_condition_scale`; a minority of links cannot move it.
 //
 // Calibration. A false alarm changes what the next message is judged against, so the threshold
 // is chosen with the tracks' own decisions in the loop: the smallest distance of the n held-out
@@ -346,6 +360,11 @@ class DynamicsModel {
     Eigen::VectorXd mean;
     Eigen::MatrixXd covariance;
     Eigen::LDLT<Eigen::MatrixXd> ldlt;
+    // The sender's velocity relative to the receiver's, in the same frame (empty: unknown).
+    Eigen::VectorXd velocity_mean;
+    Eigen::MatrixXd velocity_covariance;
+    // Relative to the receiver along world axes (else in its heading frame).
+    bool world_frame = false;
   };
   std::vector<SenderContext> contexts_;  // sorted by sender
   double context_threshold_ = 0;
@@ -353,8 +372,12 @@ class DynamicsModel {
   std::vector<double> aided_scale_;    // [k - 1] for k aided steps
   std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
-  // The relative position of `message` in the frame of own's velocity; false without one.
-  bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+  // The relative position of `message` in the frame of own's velocity, or along world axes;
+  // false without an own state moving faster than 0.3 m/s.
+  bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own, bool world,
+                        Eigen::VectorXd& out) const;
+  // The same for the velocity (message's minus own's).
+  bool RelativeVelocity(const Eigen::VectorXd& message, const Eigen::VectorXd& own, bool world,
                         Eigen::VectorXd& out) const;
   // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
   void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
