@@ -1005,7 +1005,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
         (!model->contexts_.empty() && static_cast<int>(*sender) <= model->contexts_.back().sender)) {
       return r.Error("dynamics sender context is malformed");
     }
-    SenderContext c{static_cast<int>(*sender), *std::move(mean), *std::move(cov), {}};
+    SenderContext c;
+    c.sender = static_cast<int>(*sender);
+    c.mean = *std::move(mean);
+    c.covariance = *std::move(cov);
     c.ldlt = c.covariance.ldlt();
     if (c.ldlt.info() != Eigen::Success || !(c.ldlt.vectorD().array() > 0).all()) {
       return r.Error("dynamics sender context covariance is not positive definite");

@@ -110,3 +110,15 @@ add_test(NAME client_swarm_3d
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/client_swarm_size_test.sh ${CMAKE_BINARY_DIR}/bin
           3 3 --share_parameters)
 set_tests_properties(client_swarm_size client_swarm_3d PROPERTIES TIMEOUT 300)
+
+# The foreign simulator family (foreign/): a smoke run through the public API only, which fails
+# if the harness computes nonsense (oracle F1 not 1, the unfiltered arm flagging, random values
+# not hurting an unfiltered formation), and its offline unit tests.
+add_test(NAME foreign_family_smoke
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/foreign/run_family.py --quick
+          --server ${CMAKE_BINARY_DIR}/bin/tif-server --python ${CMAKE_BINARY_DIR}/python
+          --out ${CMAKE_CURRENT_BINARY_DIR}/foreign_family_smoke)
+set_tests_properties(foreign_family_smoke PROPERTIES TIMEOUT 300)
+add_test(NAME foreign_family_unit
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/foreign/test_family.py)
+set_tests_properties(foreign_family_unit PROPERTIES TIMEOUT 300)

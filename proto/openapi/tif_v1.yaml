@@ -70,6 +70,18 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        absent:
+          type: array
+          items:
+            $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        conditionScale:
+          oneOf:
+          - type: number
+          - type: string
+            enum:
+            - NaN
+            - Infinity
+            - -Infinity
       additionalProperties: false
     tif.v1.BaselineFrame:
       type: object
@@ -196,6 +208,14 @@ components:
             - NaN
             - Infinity
             - -Infinity
+        maxConditionScale:
+          oneOf:
+          - type: number
+          - type: string
+            enum:
+            - NaN
+            - Infinity
+            - -Infinity
       additionalProperties: false
     tif.v1.FilterRequest:
       type: object
@@ -219,6 +239,18 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        absent:
+          type: array
+          items:
+            $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        conditionScale:
+          oneOf:
+          - type: number
+          - type: string
+            enum:
+            - NaN
+            - Infinity
+            - -Infinity
       additionalProperties: false
     tif.v1.FitBatch:
       type: object
@@ -342,6 +374,8 @@ components:
               - -Infinity
         withheld:
           type: boolean
+        missing:
+          type: boolean
       additionalProperties: false
     tif.v1.ResetAgentRequest:
       type: object
@@ -379,6 +413,18 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        absent:
+          type: array
+          items:
+            $ref: '#/components/schemas/tif.v1.MessageVerdict'
+        conditionScale:
+          oneOf:
+          - type: number
+          - type: string
+            enum:
+            - NaN
+            - Infinity
+            - -Infinity
       additionalProperties: false
     tif.v1.StreamFilterRequest:
       type: object
