@@ -658,7 +658,10 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
     last_heard_[v.sender] = frame.step;
     if (dynamics) {  // the track keeps its own re-acquisition rule
       SenderTrack& track = tracks_[v.sender];
-      if (track.initialized()) windows_[v.sender].Add(assessments[k].distance);
+      if (track.initialized()) {
+        windows_[v.sender].Add(assessments[k].distance,
+                               model_->dynamics()->WindowCap(verdict->condition_scale));
+      }
       track.Commit(*model_->dynamics(), frame.step, frame.messages[k], assessments[k],
                    v.trusted);
       continue;
@@ -677,7 +680,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
     const bool first = !own_track_.initialized();
     const TrackAssessment a = own_track_.Assess(model, -1, frame.step, frame.own,
                                                 Eigen::VectorXd(), nullptr, CommitPlan::kEither);
-    if (!first) own_window_.Add(a.distance);
+    if (!first) own_window_.Add(a.distance, model.WindowCap(verdict->condition_scale));
     own_track_.Commit(model, frame.step, frame.own, a, true);
   }
   last_step_ = frame.step;

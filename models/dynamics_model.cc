@@ -82,7 +82,8 @@ std::vector<size_t> SampleIndices(size_t total, size_t count) {
 
 double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
 
-void ResidualWindow::Add(double distance) {
+void ResidualWindow::Add(double distance, double cap) {
+  if (!(distance <= cap)) return;
   // A log, so that one enormous distance (a random value) counts as one large value, not as
   // an overflow; distances of zero (a noiseless exact relation) are floored.
   const double level = std::log(std::clamp(distance, 1e-300, 1e300));
@@ -840,7 +841,7 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
       const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], own,
                                              nullptr, CommitPlan::kAsAssessed);
       if (!first) {
-        window.Add(a.distance);
+        window.Add(a.distance, WindowCap(1));
         logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
         if (window.ready()) levels.push_back(window.Level());
       }

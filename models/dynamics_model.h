@@ -130,7 +130,9 @@ class ResidualWindow {
   static constexpr int kWindow = 48;
   static constexpr double kLevelQuantile = 0.9;
   static constexpr int kReady = 6;  // messages before the window has a level
-  void Add(double distance);
+  // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
+  // condition (a compromise that hits every link at some rate would otherwise look like one).
+  void Add(double distance, double cap);
   bool ready() const { return count_ >= kReady; }
   // REQUIRES: ready().
   double Level() const;
@@ -275,6 +277,10 @@ class DynamicsModel {
   // Fewer than half of the links (a compromised minority) cannot raise it above what an
   // honest link shows; with two links, the smaller. Empty: 1.
   double ConditionScale(std::vector<double> levels) const;
+  // The largest distance a link's window takes in while `condition_scale` applies: a few times
+  // the widened threshold, so that the windows follow a change of conditions as the scale grows
+  // and gross outliers never enter them.
+  double WindowCap(double condition_scale) const { return 2 * threshold_ * condition_scale; }
   double baseline_level() const { return baseline_level_; }
   double condition_trigger() const { return condition_trigger_; }
   double velocity_threshold() const { return velocity_threshold_; }

@@ -501,7 +501,9 @@ TEST(DynamicsFilterTest, AMissingMessageIsPredictedNotRefused) {
       EXPECT_EQ(a.sender, 2);
       EXPECT_TRUE(a.missing && a.recovered && !a.trusted);
       ASSERT_EQ(a.output.size(), 4);
-      if (t < 55) EXPECT_LT((a.output.head(2) - e[t].messages[1].head(2)).norm(), 0.5);
+      if (t < 55) {
+        EXPECT_LT((a.output.head(2) - e[t].messages[1].head(2)).norm(), 0.5);
+      }
     } else {
       EXPECT_TRUE(v->absent.empty()) << "step " << t << ": a sender silent this long has left";
     }
