@@ -52,7 +52,8 @@ Service& GetService() {
 bool Documented(int status) {
   switch (status) {
     case 200: case 400: case 401: case 403: case 404: case 405: case 409: case 413: case 414:
-    case 429: case 431: case 499: case 500: case 501: case 503: case 504:
+    case 415: case 417: case 429: case 431: case 499: case 500: case 501: case 503: case 504:
+    case 505:
       return true;
     default:
       return false;
