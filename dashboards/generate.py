@@ -132,6 +132,13 @@ def trust():
         panel(4, "Messages per second by swarm", "short",
               [(f"sum by (swarm) (rate(tif_messages_scored_total{{{s}}}[{rate}]))", "{{swarm}}")],
               12, 8),
+        panel(5, "Condition scale: gate widening for changed conditions", "short",
+              [(f"sum by (swarm) (rate(tif_condition_scale_sum{{{s}}}[{rate}]))"
+                f" / sum by (swarm) (rate(tif_condition_scale_count{{{s}}}[{rate}]))",
+                "{{swarm}}")], 0, 16,
+              description="Mean over scored frames; 1 in the baseline's conditions. Above 1 the "
+                          "detectors saw most links' residuals grow together (noisier sensors, "
+                          "faster flight) and widened their gates, up to the spec's bound."),
     ]
     return dashboard("tif-trust", "TIF trust service: trust decisions",
                      "What the filter decides: trusted and untrusted messages and recoveries, "
