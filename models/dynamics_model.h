@@ -129,7 +129,7 @@ class ResidualWindow {
  public:
   static constexpr int kWindow = 48;
   static constexpr double kLevelQuantile = 0.9;
-  static constexpr int kReady = 6;  // messages before the window has a level
+  static constexpr int kReady = 4;  // messages before the window has a level
   // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
   // condition (a compromise that hits every link at some rate would otherwise look like one).
   void Add(double distance, double cap);
