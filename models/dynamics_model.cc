@@ -170,12 +170,17 @@ bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen
   return out.allFinite();
 }
 
-bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& mean,
-                               Eigen::MatrixXd& cov) const {
+const DynamicsModel::SenderContext* DynamicsModel::FindContext(int sender) const {
   const auto it = std::lower_bound(
       contexts_.begin(), contexts_.end(), sender,
       [](const SenderContext& c, int s) { return c.sender < s; });
-  if (it == contexts_.end() || it->sender != sender) return false;
+  return it == contexts_.end() || it->sender != sender ? nullptr : &*it;
+}
+
+bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& mean,
+                               Eigen::MatrixXd& cov) const {
+  const SenderContext* it = FindContext(sender);
+  if (it == nullptr) return false;
   if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
   const int p = schema_.spatial_dims;
   const auto v = schema_.Velocity(own);
@@ -233,10 +238,8 @@ bool DynamicsModel::RelativeVelocity(const Eigen::VectorXd& message, const Eigen
 
 double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
                                       const Eigen::VectorXd& own) const {
-  const auto it = std::lower_bound(
-      contexts_.begin(), contexts_.end(), sender,
-      [](const SenderContext& c, int s) { return c.sender < s; });
-  if (it == contexts_.end() || it->sender != sender) return -1;
+  const SenderContext* it = FindContext(sender);
+  if (it == nullptr) return -1;
   Eigen::VectorXd r;
   if (!RelativePosition(message, own, it->world_frame, r)) return -1;
   return Mahalanobis(it->ldlt, r - it->mean);

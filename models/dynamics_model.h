@@ -373,6 +373,8 @@ class DynamicsModel {
     bool world_frame = false;
   };
   std::vector<SenderContext> contexts_;  // sorted by sender
+  // The context of `sender`, or null when the baseline had none.
+  const SenderContext* FindContext(int sender) const;
   double context_threshold_ = 0;
   std::vector<double> horizon_scale_;  // [k - 1] for k steps ahead
   std::vector<double> aided_scale_;    // [k - 1] for k aided steps
