@@ -6,11 +6,14 @@ add_library(tif_models
   detector.cc
   dynamics_model.cc
   features.cc
+  formation_frame.cc
   isolation_forest.cc
   knn_index.cc
   lof.cc
   message_schema.cc
   mlp.cc
+  order_statistics.cc
+  placement.cc
   recovery.cc
   standard_scaler.cc
   trust_model.cc

@@ -615,7 +615,7 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
     const SenderTrack& track = it == tracks_.end() ? none : it->second;
     TrackAssessment a = track.Assess(dynamics, v.sender, frame.step, frame.messages[k],
                                      frame.own, nullptr, CommitPlan::kEither, scale);
-    v.score = DynamicsModel::ScoreOf(a.distance / scale);
+    v.score = DynamicsModel::ScoreOf(dynamics.EvidenceDistance(a, scale));
     // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
     const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
     v.trust = std::isfinite(z) ? 1 / (1 + std::exp(-z)) : (z > 0 ? 1.0 : 0.0);

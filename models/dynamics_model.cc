@@ -9,6 +9,8 @@
 #include "Eigen/Dense"
 #include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
+#include "models/formation_frame.h"
+#include "models/order_statistics.h"
 
 namespace tif {
 namespace {
@@ -16,33 +18,9 @@ namespace {
 // 3: the condition scale's bound, reference and trigger at the end (earlier versions: no
 // adaptation). 2: aided and start scales after the horizon scales. 1 is still read (no aided
 // scales: 1 throughout).
-constexpr uint32_t kDynamicsVersion = 3;
+// 4: the placement share and evidence at the end (earlier: none).
+constexpr uint32_t kDynamicsVersion = 4;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
-
-// Huge finite inputs overflow; an overflowed distance is as far as a distance can be.
-double Saturated(double d2) {
-  return std::isfinite(d2) && d2 >= 0 ? d2 : std::numeric_limits<double>::max();
-}
-
-double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
-  return Saturated(r.dot(cov.solve(r)));
-}
-
-// The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
-double ConformalQuantile(std::vector<double> values, double alpha) {
-  const size_t n = values.size();
-  const double rank = std::ceil((static_cast<double>(n) + 1) * (1 - alpha));
-  if (n == 0 || rank > static_cast<double>(n)) return std::numeric_limits<double>::infinity();
-  const size_t k = static_cast<size_t>(std::max(1.0, rank)) - 1;
-  std::nth_element(values.begin(), values.begin() + k, values.end());
-  return values[k];
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 // How much of a big baseline the fit's track runs use. Each run is a sample of a distribution
 // (a 99th percentile, a false-alarm count), and these bounds keep its sampling error small while
@@ -148,26 +126,10 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
   }
 }
 
-bool DynamicsModel::RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                                     bool world, Eigen::VectorXd& out) const {
-  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
-  const int p = schema_.spatial_dims;
-  const auto v = schema_.Velocity(own);
-  const double speed = v.head(2).norm();
-  if (!(speed > 0.3)) return false;
-  const auto from = schema_.Position(own);
-  const auto to = schema_.Position(message);
-  if (world) {
-    out = to - from;
-    return out.allFinite();
-  }
-  const double c = v(0) / speed, s = v(1) / speed;
-  const double rx = to(0) - from(0), ry = to(1) - from(1);
-  out.resize(p);
-  out(0) = c * rx + s * ry;   // along the receiver's heading
-  out(1) = -s * rx + c * ry;  // to its left
-  if (p == 3) out(2) = to(2) - from(2);
-  return out.allFinite();
+double DynamicsModel::EvidenceDistance(const TrackAssessment& a, double condition_scale) const {
+  const double one_step = a.distance / condition_scale;
+  if (!a.displaced) return one_step;
+  return std::max(one_step, placement_.Equivalent(a.placement, threshold_));
 }
 
 const DynamicsModel::SenderContext* DynamicsModel::FindContext(int sender) const {
@@ -181,20 +143,10 @@ bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::V
                                Eigen::MatrixXd& cov) const {
   const SenderContext* it = FindContext(sender);
   if (it == nullptr) return false;
-  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
+  Eigen::MatrixXd to_world;
+  if (!FrameToWorld(schema_, own, it->world_frame, to_world)) return false;
   const int p = schema_.spatial_dims;
   const auto v = schema_.Velocity(own);
-  const double speed = v.head(2).norm();
-  if (!(speed > 0.3)) return false;
-  // The inverse of RelativePosition's rotation: relative (along, left) back to world axes.
-  Eigen::MatrixXd to_world = Eigen::MatrixXd::Identity(p, p);
-  if (!it->world_frame) {
-    const double c = v(0) / speed, s = v(1) / speed;
-    to_world(0, 0) = c;
-    to_world(0, 1) = -s;
-    to_world(1, 0) = s;
-    to_world(1, 1) = c;
-  }
   // Two measurements, one after the other: the position (where the formation puts the sender)
   // and, when known, the velocity (formation flight moves together; a stale velocity would
   // otherwise carry a long recovery off along an old heading).
@@ -218,30 +170,12 @@ bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::V
   return true;
 }
 
-bool DynamicsModel::RelativeVelocity(const Eigen::VectorXd& message, const Eigen::VectorXd& own,
-                                     bool world, Eigen::VectorXd& out) const {
-  if (!schema_.has_kinematics() || own.size() != schema_.message_size) return false;
-  const auto v = schema_.Velocity(own);
-  const double speed = v.head(2).norm();
-  if (!(speed > 0.3)) return false;
-  const Eigen::VectorXd dv = schema_.Velocity(message) - v;
-  if (world) {
-    out = dv;
-    return out.allFinite();
-  }
-  const double c = v(0) / speed, s = v(1) / speed;
-  out = dv;
-  out(0) = c * dv(0) + s * dv(1);
-  out(1) = -s * dv(0) + c * dv(1);
-  return out.allFinite();
-}
-
 double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
                                       const Eigen::VectorXd& own) const {
   const SenderContext* it = FindContext(sender);
   if (it == nullptr) return -1;
   Eigen::VectorXd r;
-  if (!RelativePosition(message, own, it->world_frame, r)) return -1;
+  if (!RelativePosition(schema_, message, own, it->world_frame, r)) return -1;
   return Mahalanobis(it->ldlt, r - it->mean);
 }
 
@@ -301,6 +235,15 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
   a.trusted = a.distance <= threshold;
+  const PlacementEvidence& placement = model.placement();
+  if (placement.enabled() && sender >= 0) {
+    // Changed conditions widen the slot as they widen the one-step gate: noisier sensors make
+    // a genuine sender look farther from its place, by at most the same factor in d2.
+    const double distance = placement.Distance(schema, sender, step - first_step_, message, own);
+    a.placement = placement.Next(placement_, distance < 0 ? distance : distance / condition_scale);
+    a.displaced = placement.Displaced(a.placement);
+    a.trusted = a.trusted && !a.displaced;
+  }
   // What the commit will need: with kAsAssessed, only the state of the decision taken.
   const bool may_trust = plan == CommitPlan::kEither || a.trusted;
   const bool may_reject = plan == CommitPlan::kEither || !a.trusted;
@@ -317,7 +260,9 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   if (!may_reject) return a;
   a.prediction = mean;
   a.covariance = cov;
-  if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay) {
+  // A displaced sender's velocity is part of the lie (a spoof's bias): it must not carry the track.
+  if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay &&
+      !a.displaced) {
     // The velocity block of an untrusted message that follows from the previous one (a
     // position-only compromise such as an offset keeps the chain; noise, replays and random
     // values break it) measures the state, so the track stays on the sender's true path. Only
@@ -370,6 +315,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   const int d = static_cast<int>(message.size());
   // Consecutive untrusted messages that follow from each other: the track may be what is wrong.
   consistent_untrusted_ = !trusted && a.chained ? consistent_untrusted_ + 1 : 0;
+  placement_ = a.placement;
 
   last_received_ = message;
   last_received_step_ = step;
@@ -383,8 +329,10 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   // its own chain (an offset, a replay, a spoof) would otherwise earn trust back by persisting.
   // Where the formation can be asked, only the formation decides (context_says_track).
   const bool without_context = a.context_message < 0 || context_after == 0;
-  const bool reacquire = (resync > 0 && consistent_untrusted_ >= resync && without_context) ||
-                         (initialized_ && context_says_track);
+  // Never onto a sender the placement evidence calls displaced: that is the lie's own chain.
+  const bool reacquire = !a.displaced &&
+                         ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
+                          (initialized_ && context_says_track));
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
   if (trusted || reacquire) {
@@ -438,6 +386,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
       !(options.context_quantile > 0 && options.context_quantile < 1)) {
     return absl::InvalidArgumentError(
         "resync_after and context_after must be >= 0 and context_quantile in (0, 1)");
+  }
+  if (!(options.placement_share >= 0 && options.placement_share < 1)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "placement_share is ", options.placement_share, ", expected [0, 1)"));
   }
   if (!(options.max_condition_scale >= 1 && options.max_condition_scale <= 1e6)) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -514,6 +466,10 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   }
   model->FitContexts(fit);
   model->FitHorizonScales(fit);
+  std::vector<std::pair<int, bool>> frames;
+  for (const SenderContext& c : model->contexts_) frames.emplace_back(c.sender, c.world_frame);
+  model->placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
+                                             options.placement_share * options.false_alarm_budget);
   if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
@@ -642,9 +598,9 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
       if (s.own[i] == nullptr) continue;
       for (int world = 0; world < 2; ++world) {
-        if (!RelativePosition(s.messages[i], *s.own[i], world == 1, r)) continue;
+        if (!RelativePosition(schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
         samples[world][s.sender].push_back(r);
-        if (RelativeVelocity(s.messages[i], *s.own[i], world == 1, rv)) {
+        if (RelativeVelocity(schema_, s.messages[i], *s.own[i], world == 1, rv)) {
           velocities[world][s.sender].push_back(rv);
         }
       }
@@ -876,7 +832,7 @@ size_t DynamicsModel::MemoryBytes() const {
                c.velocity_covariance.size();
   }
   const size_t scales = horizon_scale_.size() + aided_scale_.size() + start_scale_.size();
-  return sizeof(*this) + contexts_.size() * sizeof(SenderContext) +
+  return sizeof(*this) + placement_.MemoryBytes() + contexts_.size() * sizeof(SenderContext) +
          sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
 
@@ -923,12 +879,14 @@ void DynamicsModel::Serialize(ByteWriter& w) const {
     w.Vector(c.velocity_mean);
     w.Matrix(c.velocity_covariance);
   }
+  w.F64(options_.placement_share);
+  placement_.Serialize(w);
 }
 
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
   auto version = r.U32();
   if (!version.ok()) return version.status();
-  if (*version != kDynamicsVersion && *version != 1) {
+  if (*version < 1 || *version > kDynamicsVersion) {
     return absl::FailedPreconditionError(absl::StrCat(
         "dynamics model has format version ", *version, ", this build reads 1 to ", kDynamicsVersion));
   }
@@ -1060,6 +1018,17 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   } else {
     model->options_.max_condition_scale = 1;  // fitted before adaptation existed: none
     model->options_.context_prior = false;
+  }
+  model->options_.placement_share = 0;  // fitted before the placement evidence existed: none
+  if (*version >= 4) {
+    auto share = r.F64();
+    if (!share.ok() || !(*share >= 0 && *share < 1)) {
+      return r.Error("dynamics placement share is malformed or out of range");
+    }
+    model->options_.placement_share = *share;
+    auto placement = PlacementEvidence::Deserialize(r, model->schema_);
+    if (!placement.ok()) return placement.status();
+    model->placement_ = *std::move(placement);
   }
   const int d = model->schema_.message_size;
   if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||

@@ -99,7 +99,9 @@
 #include "Eigen/Cholesky"
 #include "absl/status/statusor.h"
 #include "models/byte_io.h"
+#include "models/link_sequence.h"
 #include "models/message_schema.h"
+#include "models/placement.h"
 
 namespace tif {
 
@@ -117,6 +119,10 @@ struct DynamicsOptions {
   // Untrusted messages: fuse the track's prediction with where the formation puts the sender
   // (FuseContext), so that a long-untrusted sender's recovery stays bounded.
   bool context_prior = true;
+  // The share of the false-alarm budget the placement evidence (placement.h) may spend on clean
+  // flights; the one-step threshold is calibrated with it in the loop, so the total stays within
+  // the budget. 0: no placement evidence.
+  double placement_share = 0.25;  // [0, 1)
 };
 
 // The recent size of one link's residuals: the upper quartile of the log distances of its
@@ -144,17 +150,6 @@ class ResidualWindow {
   int next_ = 0;
 };
 
-// The messages one receiver got from one sender in one episode, in step order, with the
-// receiver's own state at the same steps. `own` points into the caller's frames (every sender's
-// sequence shares the receiver's states: a 64-drone baseline would otherwise copy each of them
-// 63 times); they must outlive the Fit call. Empty, or null entries, when there is none.
-struct LinkSequence {
-  int sender = -1;  // -1: the receiver's own states (no context)
-  std::vector<int64_t> steps;
-  std::vector<Eigen::VectorXd> messages;
-  std::vector<const Eigen::VectorXd*> own;
-};
-
 class DynamicsModel;
 
 // What judging one message against a track gives (Assess), and what committing it does (Commit).
@@ -166,6 +161,10 @@ struct TrackAssessment {
   // estimate; -1 when there is no context (no own state, hovering receiver, unknown sender).
   double context_message = -1;
   double context_track = -1;
+  // The placement evidence's sum after this message, and whether it says the sender is
+  // displaced (then the message is not trusted, whatever its one-step distance).
+  double placement = 0;
+  bool displaced = false;
   bool trusted = true;
   bool recoverable = true;  // an estimate of the sender's state exists
   Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
@@ -236,6 +235,7 @@ class SenderTrack {
   Eigen::VectorXd last_received_;
   int64_t last_received_step_ = -1;
   int consistent_untrusted_ = 0;
+  double placement_ = 0;  // the placement evidence's sum
 
   bool locked_ = false;    // the state is a received message (not a prediction)
   int64_t trusted_step_ = -1;   // step of the last update from a trusted message
@@ -285,6 +285,11 @@ class DynamicsModel {
   double condition_trigger() const { return condition_trigger_; }
   double velocity_threshold() const { return velocity_threshold_; }
   double context_bound() const { return context_bound_; }  // 0: no first-message check
+  const PlacementEvidence& placement() const { return placement_; }
+  // The distance an assessment's score and trust come from: the one-step distance over the
+  // condition scale, or, for a displaced sender, the placement evidence in the threshold's
+  // units when that is larger.
+  double EvidenceDistance(const TrackAssessment& a, double condition_scale) const;
   // Squared Mahalanobis distance of the sender's position relative to the receiver, in the frame
   // of the receiver's velocity, from its baseline distribution; -1 without context (no own
   // state, the receiver slower than 0.3 m/s, a sender the baseline did not have).
@@ -376,17 +381,11 @@ class DynamicsModel {
   // The context of `sender`, or null when the baseline had none.
   const SenderContext* FindContext(int sender) const;
   double context_threshold_ = 0;
+  PlacementEvidence placement_;
   std::vector<double> horizon_scale_;  // [k - 1] for k steps ahead
   std::vector<double> aided_scale_;    // [k - 1] for k aided steps
   std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
-  // The relative position of `message` in the frame of own's velocity, or along world axes;
-  // false without an own state moving faster than 0.3 m/s.
-  bool RelativePosition(const Eigen::VectorXd& message, const Eigen::VectorXd& own, bool world,
-                        Eigen::VectorXd& out) const;
-  // The same for the velocity (message's minus own's).
-  bool RelativeVelocity(const Eigen::VectorXd& message, const Eigen::VectorXd& own, bool world,
-                        Eigen::VectorXd& out) const;
   // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
   void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
   double score_spread_ = 1;

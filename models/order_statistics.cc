@@ -1,0 +1,32 @@
+#include "models/order_statistics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace tif {
+
+double Saturated(double d2) {
+  return std::isfinite(d2) && d2 >= 0 ? d2 : std::numeric_limits<double>::max();
+}
+
+double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
+  return Saturated(r.dot(cov.solve(r)));
+}
+
+double ConformalQuantile(std::vector<double> values, double alpha) {
+  const size_t n = values.size();
+  const double rank = std::ceil((static_cast<double>(n) + 1) * (1 - alpha));
+  if (n == 0 || rank > static_cast<double>(n)) return std::numeric_limits<double>::infinity();
+  const size_t k = static_cast<size_t>(std::max(1.0, rank)) - 1;
+  std::nth_element(values.begin(), values.begin() + k, values.end());
+  return values[k];
+}
+
+double Median(std::vector<double> values) {
+  if (values.empty()) return 0;
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return values[values.size() / 2];
+}
+
+}  // namespace tif

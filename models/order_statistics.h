@@ -1,0 +1,24 @@
+// Small statistics shared by the default detector's parts.
+#ifndef TIF_MODELS_ORDER_STATISTICS_H_
+#define TIF_MODELS_ORDER_STATISTICS_H_
+
+#include <vector>
+
+#include "Eigen/Cholesky"
+#include "Eigen/Core"
+
+namespace tif {
+
+// d2 itself, or the largest double for a non-finite or negative one: huge finite inputs
+// overflow, and an overflowed distance is as far as a distance can be.
+double Saturated(double d2);
+// r' cov^-1 r, saturated.
+double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r);
+// The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
+double ConformalQuantile(std::vector<double> values, double alpha);
+// The upper median (0 for none).
+double Median(std::vector<double> values);
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_ORDER_STATISTICS_H_

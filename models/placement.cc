@@ -1,0 +1,241 @@
+#include "models/placement.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "models/formation_frame.h"
+#include "models/order_statistics.h"
+
+namespace tif {
+namespace {
+
+struct Moments {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd covariance;
+};
+
+// Mean and covariance of the samples `keep` selects, floored so that a sender that never moved
+// relative to the receiver still has an invertible spread.
+Moments MomentsOf(const std::vector<Eigen::VectorXd>& xs, const std::vector<bool>& keep, int p) {
+  Moments m{Eigen::VectorXd::Zero(p), Eigen::MatrixXd::Zero(p, p)};
+  double count = 0;
+  for (size_t i = 0; i < xs.size(); ++i) {
+    if (keep[i]) m.mean += xs[i], ++count;
+  }
+  m.mean /= std::max(count, 1.0);
+  for (size_t i = 0; i < xs.size(); ++i) {
+    if (keep[i]) m.covariance += (xs[i] - m.mean) * (xs[i] - m.mean).transpose();
+  }
+  m.covariance /= std::max(count, 1.0);
+  m.covariance.diagonal().array() += 1e-6 + 1e-9 * m.covariance.trace();
+  return m;
+}
+
+// The moments of the samples, twice dropping the farthest 5% under the previous estimate.
+Moments TrimmedMoments(const std::vector<Eigen::VectorXd>& xs, int p) {
+  std::vector<bool> keep(xs.size(), true);
+  Moments m = MomentsOf(xs, keep, p);
+  std::vector<double> d2(xs.size());
+  for (int pass = 0; pass < 2; ++pass) {
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt = m.covariance.ldlt();
+    for (size_t i = 0; i < xs.size(); ++i) d2[i] = Mahalanobis(ldlt, xs[i] - m.mean);
+    const double cut = ConformalQuantile(d2, 0.05);
+    for (size_t i = 0; i < xs.size(); ++i) keep[i] = d2[i] <= cut;
+    m = MomentsOf(xs, keep, p);
+  }
+  return m;
+}
+
+// The 99th percentile (the largest of fewer than 100 values).
+double Upper(std::vector<double> values) {
+  const double q = ConformalQuantile(values, 0.01);
+  if (std::isfinite(q) || values.empty()) return q;
+  return *std::max_element(values.begin(), values.end());
+}
+
+}  // namespace
+
+PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
+                                         const std::vector<LinkSequence>& fit,
+                                         const std::vector<LinkSequence>& calibration,
+                                         const std::vector<std::pair<int, bool>>& frames,
+                                         double alarm_share) {
+  PlacementEvidence out;
+  if (!(alarm_share > 0) || !schema.has_kinematics()) return out;
+  const int p = schema.spatial_dims;
+  std::map<int, bool> world_of(frames.begin(), frames.end());
+  std::map<int, std::vector<Eigen::VectorXd>> relative;
+  std::map<int, std::vector<int64_t>> ages;
+  Eigen::VectorXd r;
+  for (const LinkSequence& s : fit) {
+    const auto frame = world_of.find(s.sender);
+    if (frame == world_of.end()) continue;
+    for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
+      if (s.own[i] == nullptr ||
+          !RelativePosition(schema, s.messages[i], *s.own[i], frame->second, r)) {
+        continue;
+      }
+      relative[s.sender].push_back(r);
+      ages[s.sender].push_back(s.steps[i] - s.steps[0]);
+    }
+  }
+  std::vector<std::pair<int64_t, double>> samples;
+  for (const auto& [sender, xs] : relative) {
+    if (static_cast<int>(xs.size()) < 20 * p) continue;
+    Moments m = TrimmedMoments(xs, p);
+    Slot slot{sender, world_of[sender], std::move(m.mean), std::move(m.covariance), {}};
+    slot.ldlt = slot.covariance.ldlt();
+    for (size_t i = 0; i < xs.size(); ++i) {
+      samples.emplace_back(ages[sender][i], Mahalanobis(slot.ldlt, xs[i] - slot.mean));
+    }
+    out.slots_.push_back(std::move(slot));
+  }
+  if (samples.size() < 1000) return PlacementEvidence();
+  out.FitAgeScales(std::move(samples));
+  if (!(out.reference_ > 0) || !std::isfinite(out.reference_)) return PlacementEvidence();
+  out.alarm_ = ConformalQuantile(out.CalibrationSums(schema, calibration.empty() ? fit : calibration),
+                                 alarm_share);
+  if (!std::isfinite(out.alarm_)) return PlacementEvidence();
+  return out;
+}
+
+void PlacementEvidence::FitAgeScales(std::vector<std::pair<int64_t, double>> samples) {
+  // Settled: past kAges, or, for shorter flights, their second half.
+  int64_t last = 0;
+  for (const auto& s : samples) last = std::max(last, s.first);
+  const int64_t settled_from = std::min<int64_t>(kAges + 1, last / 2 + 1);
+  std::vector<std::vector<double>> by_age(kAges);
+  std::vector<double> settled;
+  for (const auto& [age, d2] : samples) {
+    if (age >= settled_from) {
+      settled.push_back(d2);
+    } else if (age >= 1) {
+      by_age[age - 1].push_back(d2);
+    }
+  }
+  reference_ = Upper(settled);
+  age_scale_.assign(kAges, 1.0);
+  for (int a = 0; a < kAges; ++a) {
+    if (!by_age[a].empty()) age_scale_[a] = std::max(1.0, Upper(by_age[a]) / reference_);
+  }
+  // Non-increasing: a later age is never judged more loosely than an earlier one.
+  for (int a = kAges - 2; a >= 0; --a) age_scale_[a] = std::max(age_scale_[a], age_scale_[a + 1]);
+  if (!std::all_of(age_scale_.begin(), age_scale_.end(),
+                   [](double s) { return std::isfinite(s); })) {
+    age_scale_.assign(kAges, 1.0);
+  }
+}
+
+std::vector<double> PlacementEvidence::CalibrationSums(
+    const MessageSchema& schema, const std::vector<LinkSequence>& calibration) const {
+  std::vector<double> sums;
+  const double infinite_alarm = std::numeric_limits<double>::infinity();
+  PlacementEvidence probe = *this;
+  probe.alarm_ = infinite_alarm;  // the ceiling must not bind while the alarm is unknown
+  const Eigen::VectorXd no_own;
+  for (const LinkSequence& s : calibration) {
+    if (FindSlot(s.sender) == nullptr) continue;
+    double sum = 0;
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+      sum = probe.Next(sum, Distance(schema, s.sender, s.steps[i] - s.steps[0], s.messages[i], own));
+      if (i > 0) sums.push_back(sum);
+    }
+  }
+  return sums;
+}
+
+const PlacementEvidence::Slot* PlacementEvidence::FindSlot(int sender) const {
+  const auto it = std::lower_bound(slots_.begin(), slots_.end(), sender,
+                                   [](const Slot& s, int id) { return s.sender < id; });
+  return it == slots_.end() || it->sender != sender ? nullptr : &*it;
+}
+
+double PlacementEvidence::AgeScale(int64_t age) const {
+  if (age < 1 || age_scale_.empty()) return 1;
+  return age <= static_cast<int64_t>(age_scale_.size()) ? age_scale_[age - 1] : 1;
+}
+
+double PlacementEvidence::Distance(const MessageSchema& schema, int sender, int64_t age,
+                                   const Eigen::VectorXd& message,
+                                   const Eigen::VectorXd& own) const {
+  const Slot* slot = FindSlot(sender);
+  if (slot == nullptr) return -1;
+  Eigen::VectorXd r;
+  if (!RelativePosition(schema, message, own, slot->world_frame, r)) return -1;
+  return Mahalanobis(slot->ldlt, r - slot->mean) / AgeScale(age);
+}
+
+double PlacementEvidence::Next(double sum, double distance) const {
+  if (!(distance >= 0) || !(reference_ > 0)) return sum;
+  const double k = reference_;
+  const double next = std::max(0.0, sum + std::min(distance, kCap * k) - k);
+  return std::min(next, alarm_ + kCeiling * k);
+}
+
+size_t PlacementEvidence::MemoryBytes() const {
+  size_t doubles = age_scale_.size();
+  for (const Slot& s : slots_) doubles += s.mean.size() + 2 * s.covariance.size() + s.mean.size();
+  return sizeof(*this) + slots_.size() * sizeof(Slot) + sizeof(double) * doubles;
+}
+
+void PlacementEvidence::Serialize(ByteWriter& w) const {
+  w.F64(reference_);
+  w.F64(alarm_);
+  w.Vector(Eigen::Map<const Eigen::VectorXd>(age_scale_.data(),
+                                             static_cast<Eigen::Index>(age_scale_.size())));
+  w.U32(static_cast<uint32_t>(slots_.size()));
+  for (const Slot& s : slots_) {
+    w.U32(static_cast<uint32_t>(s.sender));
+    w.U32(s.world_frame ? 1 : 0);
+    w.Vector(s.mean);
+    w.Matrix(s.covariance);
+  }
+}
+
+absl::StatusOr<PlacementEvidence> PlacementEvidence::Deserialize(ByteReader& r,
+                                                                 const MessageSchema& schema) {
+  PlacementEvidence out;
+  auto reference = r.F64();
+  auto alarm = r.F64();
+  auto scales = r.Vector();
+  auto count = r.U32();
+  if (!reference.ok() || !alarm.ok() || !scales.ok() || !count.ok()) {
+    return r.Error("truncated placement evidence");
+  }
+  if (!(*reference >= 0) || !std::isfinite(*reference) || !(*alarm >= 0) ||
+      scales->size() > 100000 || !scales->allFinite() || (scales->array() < 1).any() ||
+      *count > 1000000) {
+    return r.Error("placement evidence fields are out of range");
+  }
+  out.reference_ = *reference;
+  out.alarm_ = *alarm;
+  out.age_scale_.assign(scales->data(), scales->data() + scales->size());
+  const int p = schema.spatial_dims;
+  for (uint32_t k = 0; k < *count; ++k) {
+    auto sender = r.U32();
+    auto frame = r.U32();
+    auto mean = r.Vector();
+    auto cov = r.Matrix();
+    if (!sender.ok() || !frame.ok() || !mean.ok() || !cov.ok()) {
+      return r.Error("truncated placement slot");
+    }
+    Slot s;
+    s.sender = static_cast<int>(*sender);
+    s.world_frame = *frame == 1;
+    s.mean = *std::move(mean);
+    s.covariance = *std::move(cov);
+    s.ldlt = s.covariance.ldlt();
+    if (*sender > 0x7fffffffu || *frame > 1 || s.mean.size() != p || s.covariance.rows() != p ||
+        s.covariance.cols() != p || !s.mean.allFinite() || !s.covariance.allFinite() ||
+        s.ldlt.info() != Eigen::Success || !(s.ldlt.vectorD().array() > 0).all() ||
+        (!out.slots_.empty() && s.sender <= out.slots_.back().sender)) {
+      return r.Error("placement slot is malformed");
+    }
+    out.slots_.push_back(std::move(s));
+  }
+  return out;
+}
+
+}  // namespace tif
