@@ -273,6 +273,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
   DynamicsOptions options;
   options.false_alarm_budget = spec.detector.false_alarm_budget;
   options.max_condition_scale = spec.detector.max_condition_scale;
+  options.placement_share = spec.detector.placement_share;
   options.resync_after = spec.resync_after;
   auto dynamics = DynamicsModel::Fit(fit, held, spec.schema, options);
   if (!dynamics.ok()) return dynamics.status();
@@ -404,6 +405,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
     spec.detector.kind = DetectorKind::kDynamics;
     spec.detector.false_alarm_budget = dynamics->options().false_alarm_budget;
     spec.detector.max_condition_scale = dynamics->options().max_condition_scale;
+    spec.detector.placement_share = dynamics->options().placement_share;
     return std::shared_ptr<const FilterModel>(
         new FilterModel(spec, std::nullopt, static_cast<int>(*senders), *has_own != 0, nullptr,
                         std::move(dynamics)));

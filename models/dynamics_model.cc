@@ -237,9 +237,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   a.trusted = a.distance <= threshold;
   const PlacementEvidence& placement = model.placement();
   if (placement.enabled() && sender >= 0) {
-    // Changed conditions widen the slot as they widen the one-step gate: noisier sensors make
-    // a genuine sender look farther from its place, by at most the same factor in d2.
-    const double distance = placement.Distance(schema, sender, step - first_step_, message, own);
+    // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
+    // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
+    // over the alarm for the genuine messages after it. Changed conditions widen the slot as
+    // they widen the one-step gate: noisier sensors make a genuine sender look farther from its
+    // place, by at most the same factor in d2.
+    const double distance =
+        a.trusted ? placement.Distance(schema, sender, step - first_step_, message, own) : -1;
     a.placement = placement.Next(placement_, distance < 0 ? distance : distance / condition_scale);
     a.displaced = placement.Displaced(a.placement);
     a.trusted = a.trusted && !a.displaced;

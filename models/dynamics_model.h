@@ -99,6 +99,7 @@
 #include "Eigen/Cholesky"
 #include "absl/status/statusor.h"
 #include "models/byte_io.h"
+#include "models/detector_defaults.h"
 #include "models/link_sequence.h"
 #include "models/message_schema.h"
 #include "models/placement.h"
@@ -106,7 +107,7 @@
 namespace tif {
 
 struct DynamicsOptions {
-  double false_alarm_budget = 0.01;     // (0, 0.5]
+  double false_alarm_budget = defaults::kFalseAlarmBudget;  // (0, 0.5]
   double velocity_gate_quantile = 0.999;  // of one-step velocity distances, for velocity_aided
   bool velocity_aided = true;
   int resync_after = 50;  // 0: never re-acquire
@@ -115,14 +116,14 @@ struct DynamicsOptions {
   // Bound of the condition scale (ConditionScale): how much wider than the baseline's the
   // residuals of every sender may become (noisier sensors, faster flight) before the gate
   // stops following them. In units of d2, so 25 follows sensor noise up to 5x the baseline's.
-  double max_condition_scale = 25;  // >= 1; 1: no adaptation
+  double max_condition_scale = defaults::kMaxConditionScale;  // >= 1; 1: no adaptation
   // Untrusted messages: fuse the track's prediction with where the formation puts the sender
   // (FuseContext), so that a long-untrusted sender's recovery stays bounded.
   bool context_prior = true;
   // The share of the false-alarm budget the placement evidence (placement.h) may spend on clean
   // flights; the one-step threshold is calibrated with it in the loop, so the total stays within
   // the budget. 0: no placement evidence.
-  double placement_share = 0.25;  // [0, 1)
+  double placement_share = defaults::kPlacementShare;  // [0, 1)
 };
 
 // The recent size of one link's residuals: the upper quartile of the log distances of its

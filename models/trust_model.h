@@ -31,6 +31,7 @@
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
 #include "models/detector.h"
+#include "models/detector_defaults.h"
 #include "models/standard_scaler.h"
 
 namespace tif {
@@ -39,9 +40,12 @@ struct DetectorSpec {
   DetectorKind kind = DetectorKind::kLof;
   double contamination = 0.05;  // the paper's detectors: share of normal data flagged
   // dynamics: the share of clean messages flagged in clean flight (dynamics_model.h)
-  double false_alarm_budget = 0.01;
+  double false_alarm_budget = defaults::kFalseAlarmBudget;
   // Dynamics: the bound of the condition scale (DynamicsOptions::max_condition_scale).
-  double max_condition_scale = 25;
+  double max_condition_scale = defaults::kMaxConditionScale;
+  // Dynamics: the share of the budget the placement evidence may spend
+  // (DynamicsOptions::placement_share); 0 disables it.
+  double placement_share = defaults::kPlacementShare;
   int n_neighbors = 20;         // LOF
   bool sklearn_exact = false;   // LOF: no distance floor (scikit-learn parity)
   // LOF distance floor (not sklearn_exact), see the file comment.

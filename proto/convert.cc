@@ -39,7 +39,8 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
     }
   }
   spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
-  spec.detector.false_alarm_budget = p.has_false_alarm_budget() ? p.false_alarm_budget() : 0.01;
+  spec.detector.false_alarm_budget =
+      p.has_false_alarm_budget() ? p.false_alarm_budget() : DetectorSpec().false_alarm_budget;
   if (!(spec.detector.false_alarm_budget > 0 && spec.detector.false_alarm_budget <= 0.5)) {
     return rpc::InvalidField("spec.false_alarm_budget", absl::StrCat("spec.false_alarm_budget is ",
                                                    spec.detector.false_alarm_budget,
@@ -52,6 +53,14 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
                              absl::StrCat("spec.max_condition_scale is ",
                                           spec.detector.max_condition_scale,
                                           ", expected 1 (no adaptation) to 1e6"));
+  }
+  spec.detector.placement_share =
+      p.has_placement_share() ? p.placement_share() : DetectorSpec().placement_share;
+  if (!(spec.detector.placement_share >= 0 && spec.detector.placement_share < 1)) {
+    return rpc::InvalidField("spec.placement_share",
+                             absl::StrCat("spec.placement_share is ",
+                                          spec.detector.placement_share,
+                                          ", expected 0 (no placement evidence) to below 1"));
   }
   spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
   spec.detector.seed = p.seed();
@@ -97,6 +106,7 @@ tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {
   p.set_false_alarm_budget(spec.detector.false_alarm_budget);
   if (spec.detector.kind == DetectorKind::kDynamics) {
     p.set_max_condition_scale(spec.detector.max_condition_scale);
+    p.set_placement_share(spec.detector.placement_share);
   }
   p.set_n_neighbors(spec.detector.n_neighbors);
   p.set_seed(spec.detector.seed);

@@ -216,6 +216,14 @@ components:
             - NaN
             - Infinity
             - -Infinity
+        placementShare:
+          oneOf:
+          - type: number
+          - type: string
+            enum:
+            - NaN
+            - Infinity
+            - -Infinity
       additionalProperties: false
     tif.v1.FilterRequest:
       type: object
