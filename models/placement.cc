@@ -94,8 +94,13 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
   if (samples.size() < 1000) return PlacementEvidence();
   out.FitAgeScales(std::move(samples));
   if (!(out.reference_ > 0) || !std::isfinite(out.reference_)) return PlacementEvidence();
-  out.alarm_ = ConformalQuantile(out.CalibrationSums(schema, calibration.empty() ? fit : calibration),
-                                 alarm_share);
+  // The alarm is a far tail of the sums: without kMinExceedances clean messages beyond it the
+  // quantile is a guess (a few calibration flights, each with its own formation), and a guess
+  // too low costs more false alarms than the one-step test's whole budget.
+  const std::vector<double> sums =
+      out.CalibrationSums(schema, calibration.empty() ? fit : calibration);
+  if (static_cast<double>(sums.size()) * alarm_share < kMinExceedances) return PlacementEvidence();
+  out.alarm_ = ConformalQuantile(sums, alarm_share);
   if (!std::isfinite(out.alarm_)) return PlacementEvidence();
   return out;
 }

@@ -102,7 +102,7 @@ FilterSpec Spec(double placement_share = defaults::kPlacementShare) {
 
 std::shared_ptr<const FilterModel> FitFormation(double placement_share = defaults::kPlacementShare) {
   std::vector<Episode> baseline;
-  for (uint64_t i = 0; i < 40; ++i) baseline.push_back(AsEpisode(FlyFormation(100 + i), 7 + i));
+  for (uint64_t i = 0; i < 60; ++i) baseline.push_back(AsEpisode(FlyFormation(100 + i), 7 + i));
   auto model = FilterModel::Fit(baseline, Spec(placement_share));
   EXPECT_TRUE(model.ok()) << model.status();
   return model.ok() ? *model : nullptr;
@@ -185,6 +185,16 @@ TEST(PlacementTest, AConsistentLieIsNotReacquiredAndItsRecoveryStaysNearTheSlot)
   EXPECT_EQ(o.late_lies_flagged, o.late_lies);
   // What the policy is shown instead stays near the sender's true place all along.
   EXPECT_LT(o.worst_recovery_error, 0.75);
+}
+
+TEST(PlacementTest, TooFewCalibrationFlightsToPlaceTheAlarmLeaveItOff) {
+  // 20 episodes hold out 4 for calibration: about 3,200 messages with a slot, short of the
+  // 8,000 that put 20 clean ones beyond an alarm at a quarter of a 1% budget.
+  std::vector<Episode> baseline;
+  for (uint64_t i = 0; i < 20; ++i) baseline.push_back(AsEpisode(FlyFormation(100 + i), 7 + i));
+  auto model = FilterModel::Fit(baseline, Spec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_FALSE((*model)->dynamics()->placement().enabled());
 }
 
 TEST(PlacementTest, SerialisedEvidenceDecidesTheSame) {
