@@ -25,8 +25,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
-#include "client/channel_security.h"
 #include "client/trust_client.h"
+#include "common/channel_security.h"
 #include "common/child_process.h"
 #include "grpcpp/grpcpp.h"
 #include "proto/convert.h"
@@ -293,8 +293,8 @@ int Main() {
   }
   Workload w;
   w.agents = absl::GetFlag(FLAGS_agents_per_client);
-  auto token = client::ResolveToken(absl::GetFlag(FLAGS_token_file), "");
-  auto credentials = client::ChannelCredentialsFor(
+  auto token = ResolveToken(absl::GetFlag(FLAGS_token_file), "");
+  auto credentials = ChannelCredentialsFor(
       {absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert), absl::GetFlag(FLAGS_tls_key)});
   if (!token.ok() || !credentials.ok()) {
     std::fprintf(stderr, "load_tool: %s\n",

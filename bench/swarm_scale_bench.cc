@@ -206,7 +206,8 @@ absl::StatusOr<Row> Measure(int n, const std::string& kind) {
           s = session.Add(r);
         }
       }
-      if (s.ok()) s = service.FitAndCommit(session).status();
+      server::CallContext in_process{server::Caller{}};
+      if (s.ok()) s = service.FitAndCommit(in_process, session).status();
       done[i].set_value(s);
     });
     if (!submitted.ok()) return submitted;

@@ -1,9 +1,3 @@
-# Channel credentials and token resolution for every shipped gRPC client (tif-health too).
-add_library(tif_channel_security channel_security.cc)
-target_include_directories(tif_channel_security PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(tif_channel_security PUBLIC gRPC::grpc++ absl::statusor PRIVATE tif_common
-  absl::strings)
-
 add_library(tif_client
   baseline_filters.cc
   detection_metrics.cc

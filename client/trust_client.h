@@ -45,7 +45,7 @@ struct RetryPolicy {
 class TrustClient {
  public:
   // `token` is sent as a bearer token when non-empty; `credentials` null means plaintext
-  // (client/channel_security.h makes TLS and mutual-TLS ones).
+  // (common/channel_security.h makes TLS and mutual-TLS ones).
   TrustClient(const std::string& address, std::string token = "", RetryPolicy retry = {},
               std::shared_ptr<grpc::ChannelCredentials> credentials = nullptr);
 

@@ -24,7 +24,7 @@ namespace {
 
 // The caller as gRPC saw it: its authorization metadata, a client certificate the TLS layer
 // verified, its address.
-Caller CallerOf(const grpc::CallbackServerContext* context) {
+CallContext CallOf(const grpc::CallbackServerContext* context) {
   Caller caller;
   const auto& md = context->client_metadata();
   if (auto it = md.find("authorization"); it != md.end()) {
@@ -36,7 +36,7 @@ Caller CallerOf(const grpc::CallbackServerContext* context) {
     if (!names.empty()) caller.certificate_identity.assign(names[0].data(), names[0].size());
   }
   caller.address = PeerAddress(context->peer());
-  return caller;
+  return CallContext(std::move(caller));
 }
 
 // A stream refused before it starts (the client's quota): a reactor that finishes at once.
@@ -59,15 +59,6 @@ grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
   return reactor;
 }
 
-// A copy of a request that names one agent, with both forms of the name filled in (the swarm is
-// needed to authorize it).
-template <typename Request>
-absl::StatusOr<Request> Resolved(const Request& request) {
-  Request r = request;
-  if (auto s = ResolveTarget(r); !s.ok()) return s;
-  return r;
-}
-
 grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
                                        const absl::Status& status) {
   auto* reactor = context->DefaultReactor();
@@ -80,11 +71,11 @@ grpc::ServerUnaryReactor* FinishStatus(grpc::CallbackServerContext* context,
 // served; a cancellation that arrives while the fit runs stops it before it is committed.
 class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
  public:
-  FitReactor(grpc::CallbackServerContext* context, ServiceCore* service, Caller caller,
+  FitReactor(grpc::CallbackServerContext* context, ServiceCore* service, CallContext call,
              StreamLease lease, tif::v1::Detector* response)
       : context_(context),
         service_(service),
-        caller_(std::move(caller)),
+        call_(std::move(call)),
         lease_(std::move(lease)),
         session_(service->limits()),
         response_(response) {
@@ -100,20 +91,14 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
     if (!ok) {  // the client half-closed: fit what came
       const absl::Status queued = service_->SubmitFit([this] {
         auto detector =
-            service_->FitAndCommit(session_, [this] { return Abandoned(); });
+            service_->FitAndCommit(call_, session_, [this] { return Abandoned(); });
         if (detector.ok()) *response_ = *std::move(detector);
         Done(ToGrpcStatus(detector.status()));  // last use of `this`
       });
       if (!queued.ok()) Done(ToGrpcStatus(queued));
       return;
     }
-    if (request_.has_header()) {
-      if (auto s = service_->Authorize(caller_, request_.header().swarm()); !s.ok()) {
-        Done(ToGrpcStatus(s));
-        return;
-      }
-    }
-    if (auto s = session_.Add(request_); !s.ok()) {
+    if (auto s = service_->AddToFit(call_, session_, request_); !s.ok()) {
       Done(ToGrpcStatus(s));
       return;
     }
@@ -140,7 +125,7 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
 
   grpc::CallbackServerContext* context_;
   ServiceCore* service_;
-  Caller caller_;
+  CallContext call_;
   StreamLease lease_;
   FitSession session_;
   tif::v1::Detector* response_;
@@ -150,8 +135,8 @@ class FitReactor final : public grpc::ServerReadReactor<tif::v1::FitRequest> {
 class StreamReactor final
     : public grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse> {
  public:
-  StreamReactor(ServiceCore* service, Caller caller, StreamLease lease)
-      : service_(service), caller_(std::move(caller)), lease_(std::move(lease)) {
+  StreamReactor(ServiceCore* service, CallContext call, StreamLease lease)
+      : service_(service), call_(std::move(call)), lease_(std::move(lease)) {
     StartRead(&request_);
   }
 
@@ -160,11 +145,7 @@ class StreamReactor final
       Done(grpc::Status::OK);
       return;
     }
-    if (auto s = service_->Authorize(caller_, request_.swarm()); !s.ok()) {
-      Done(ToGrpcStatus(s));
-      return;
-    }
-    auto result = service_->core().StreamStep(request_);
+    auto result = service_->StreamStep(call_, request_);
     if (!result.ok()) {
       Done(ToGrpcStatus(result.status()));
       return;
@@ -191,7 +172,7 @@ class StreamReactor final
   }
 
   ServiceCore* service_;
-  Caller caller_;
+  CallContext call_;
   StreamLease lease_;
   tif::v1::StreamFilterRequest request_;
   tif::v1::StreamFilterResponse response_;
@@ -201,83 +182,63 @@ class StreamReactor final
 
 grpc::ServerReadReactor<tif::v1::FitRequest>* TrustGrpcService::Fit(
     grpc::CallbackServerContext* context, tif::v1::Detector* response) {
-  Caller caller = CallerOf(context);
-  auto lease = service_->OpenStream(caller);
+  CallContext call = CallOf(context);
+  auto lease = service_->OpenStream(call);
   if (!lease.ok()) return Refused<grpc::ServerReadReactor<tif::v1::FitRequest>>(lease.status());
-  return new FitReactor(context, service_, std::move(caller), *std::move(lease), response);
+  return new FitReactor(context, service_, std::move(call), *std::move(lease), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Score(grpc::CallbackServerContext* context,
                                                   const tif::v1::ScoreRequest* request,
                                                   tif::v1::ScoreResponse* response) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishUnary(context, service_->core().Score(*request), response);
+  CallContext call = CallOf(context);
+  return FinishUnary(context, service_->Score(call, *request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::Filter(grpc::CallbackServerContext* context,
                                                    const tif::v1::FilterRequest* request,
                                                    tif::v1::FilterResponse* response) {
-  if (auto s = service_->Authorize(CallerOf(context), request->swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishUnary(context, service_->core().Filter(*request), response);
+  CallContext call = CallOf(context);
+  return FinishUnary(context, service_->Filter(call, *request), response);
 }
 
 grpc::ServerBidiReactor<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse>*
 TrustGrpcService::StreamFilter(grpc::CallbackServerContext* context) {
-  Caller caller = CallerOf(context);
-  auto lease = service_->OpenStream(caller);
+  CallContext call = CallOf(context);
+  auto lease = service_->OpenStream(call);
   if (!lease.ok()) {
     return Refused<grpc::ServerBidiReactor<tif::v1::StreamFilterRequest,
                                            tif::v1::StreamFilterResponse>>(lease.status());
   }
-  return new StreamReactor(service_, std::move(caller), *std::move(lease));
+  return new StreamReactor(service_, std::move(call), *std::move(lease));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::GetDetector(
     grpc::CallbackServerContext* context, const tif::v1::GetDetectorRequest* request,
     tif::v1::Detector* response) {
-  auto r = Resolved(*request);
-  if (!r.ok()) return FinishStatus(context, r.status());
-  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishUnary(context, service_->core().GetDetector(*r), response);
+  CallContext call = CallOf(context);
+  return FinishUnary(context, service_->GetDetector(call, *request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ListDetectors(
     grpc::CallbackServerContext* context, const tif::v1::ListDetectorsRequest* request,
     tif::v1::ListDetectorsResponse* response) {
-  tif::v1::ListDetectorsRequest r = *request;
-  if (auto s = ResolveParent(r); !s.ok()) return FinishStatus(context, s);
-  if (auto s = service_->Authorize(CallerOf(context), r.swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishUnary(context, service_->core().ListDetectors(r), response);
+  CallContext call = CallOf(context);
+  return FinishUnary(context, service_->ListDetectors(call, *request), response);
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::DeleteDetector(
     grpc::CallbackServerContext* context, const tif::v1::DeleteDetectorRequest* request,
     tif::v1::DeleteDetectorResponse*) {
-  auto r = Resolved(*request);
-  if (!r.ok()) return FinishStatus(context, r.status());
-  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishStatus(context, service_->DeleteAndCommit(*r));
+  CallContext call = CallOf(context);
+  return FinishStatus(context, service_->DeleteAndCommit(call, *request));
 }
 
 grpc::ServerUnaryReactor* TrustGrpcService::ResetAgent(grpc::CallbackServerContext* context,
                                                        const tif::v1::ResetAgentRequest* request,
                                                        tif::v1::ResetAgentResponse*) {
-  auto r = Resolved(*request);
-  if (!r.ok()) return FinishStatus(context, r.status());
-  if (auto s = service_->Authorize(CallerOf(context), r->swarm()); !s.ok()) {
-    return FinishStatus(context, s);
-  }
-  return FinishStatus(context, service_->core().ResetAgent(*r));
+  CallContext call = CallOf(context);
+  return FinishStatus(context, service_->ResetAgent(call, *request));
 }
 
 }  // namespace tif::server

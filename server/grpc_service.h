@@ -1,7 +1,8 @@
 // The gRPC adapter (callback API) over the service core (server/service_core.h): it turns calls
-// into core calls and statuses back. Unary calls and stream steps run inline on the callback
-// threads: they take microseconds and hold only the agents' locks. Fits run on the core's
-// bounded fit pool, never in a reactor.
+// into core calls and statuses back, and nothing else (names, authorization, quotas and fits are
+// the core's). Unary calls and stream steps run inline on the callback threads: they wait on no
+// other call and hold only the agents' locks. Fits run on the core's bounded fit pool, never in a
+// reactor.
 #ifndef TIF_SERVER_GRPC_SERVICE_H_
 #define TIF_SERVER_GRPC_SERVICE_H_
 

@@ -8,7 +8,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
-#include "client/channel_security.h"
+#include "common/channel_security.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 
@@ -21,7 +21,7 @@ ABSL_FLAG(std::string, tls_key, "", "PEM key of --tls_cert");
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
-  auto credentials = tif::client::ChannelCredentialsFor(
+  auto credentials = tif::ChannelCredentialsFor(
       {absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert), absl::GetFlag(FLAGS_tls_key)});
   if (!credentials.ok()) {
     std::fprintf(stderr, "tif-health: %s\n", credentials.status().ToString().c_str());

@@ -132,23 +132,41 @@ struct RestServer::RouteEntry {
   std::string name;  // "POST /v1/swarms/{swarm}/agents/{agent}:score": the metrics label
   std::string method;
   std::regex pattern;
-  std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)> handle;
+  RouteHandler handle;
 };
 
 namespace {
 
-Caller CallerOf(const HttpRequest& req) {
+CallContext CallOf(const HttpRequest& req) {
   Caller caller;
   caller.authorization = req.Header("Authorization");
   caller.address = req.remote_address;
-  return caller;
+  return CallContext(std::move(caller));
+}
+
+// A fit that arrived whole (REST's FitBatch) as the core's Fit stream would have had it: a
+// header naming the path's agent, then the frames, then the fit and its commit. Runs on the fit
+// pool: parsing a large baseline and fitting it take seconds.
+HttpResponse FitBatchAnswer(ServiceCore& service, CallContext& call, const std::string& body,
+                            const std::string& swarm, const std::string& agent) {
+  tif::v1::FitBatch batch;
+  if (auto s = ParseJson(body, &batch); !s.ok()) return Reply(s, nullptr);
+  FitSession session(service.limits());
+  tif::v1::FitRequest header;
+  header.mutable_header()->set_swarm(swarm);
+  header.mutable_header()->set_agent(agent);
+  *header.mutable_header()->mutable_spec() = batch.spec();
+  absl::Status s = service.AddToFit(call, session, header);
+  for (int i = 0; s.ok() && i < batch.frames_size(); ++i) {
+    tif::v1::FitRequest r;
+    *r.mutable_frame() = batch.frames(i);
+    s = service.AddToFit(call, session, r);
+  }
+  if (!s.ok()) return Reply(s, nullptr);
+  return Reply(service.FitAndCommit(call, session));
 }
 
 }  // namespace
-
-absl::Status RestServer::Authorize(const HttpRequest& req, const std::string& swarm) const {
-  return service_->Authorize(CallerOf(req), swarm);
-}
 
 RestServer::RestServer(ServiceCore* service, RestOptions options)
     : service_(service), options_(std::move(options)) {
@@ -209,126 +227,120 @@ void RestServer::AddAgentCall(const std::string& verb, Call call) {
       {"POST /v1/swarms/{swarm}/agents/{agent}" + verb, "POST",
        std::regex(R"(/v1/swarms/([^/:]+)/agents/([^/:]+))" + verb),
        [this, call](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-         if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+         CallContext context = CallOf(req);
+         if (auto s = service_->Admit(context, m[1]); !s.ok()) return respond(Reply(s, nullptr));
          if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
          Request r;
          absl::Status s = ParseJson(req.body, &r);
          if (s.ok()) s = BindTarget(r, m[1], m[2]);
-         if constexpr (requires { r.name(); }) {
-           if (s.ok()) s = ResolveTarget(r);
-         }
          if (!s.ok()) return respond(Reply(s, nullptr));
-         respond(call(*service_, r));
+         respond(call(*service_, context, r));
        }});
 }
 
+void RestServer::AddRoute(std::string method, const std::string& pattern,
+                          const std::string& name, RouteHandler handle) {
+  routes_.push_back(
+      {method + " " + name, std::move(method), std::regex(pattern), std::move(handle)});
+}
+
 void RestServer::AddRoutes() {
+  AddAgentRoutes();
+  AddListRoutes();
+  AddRoute("POST", R"(/v1/swarms/([^/:]+):streamStep)", "/v1/swarms/{swarm}:streamStep",
+           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+             CallContext call = CallOf(req);
+             if (auto s = service_->Admit(call, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+             if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
+             tif::v1::StreamFilterRequest r;
+             absl::Status s = ParseJson(req.body, &r);
+             if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {
+               s = rpc::InvalidField("swarm", "the body names another swarm than the path");
+             }
+             if (!s.ok()) return respond(Reply(s, nullptr));
+             r.set_swarm(m[1]);
+             respond(Reply(service_->StreamStep(call, r)));
+           });
+  AddRoute("GET", "/healthz", "/healthz",
+           [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
+             const bool serving = serving_.load();
+             HttpResponse res;
+             res.status = serving ? 200 : 503;
+             res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
+             respond(std::move(res));
+           });
+}
+
+// The routes on one agent: fit, score, filter, reset, get and delete.
+void RestServer::AddAgentRoutes() {
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
   const std::string agent_name = "/v1/swarms/{swarm}/agents/{agent}";
-  auto add = [this](std::string method, const std::string& pattern, auto handle,
-                    const std::string& name) {
-    routes_.push_back(
-        {method + " " + name, std::move(method), std::regex(pattern), std::move(handle)});
-  };
-  add("POST", agent_path + ":fit",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        const std::string swarm = m[1], agent = m[2];
-        if (auto s = Authorize(req, swarm); !s.ok()) return respond(Reply(s, nullptr));
-        if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
-        // Parsing a large baseline and fitting it take seconds: both run on the fit pool, under
-        // its queue limit and the client's quota, and the answer comes from there.
-        auto body = std::make_shared<std::string>(req.body);
-        const absl::Status queued = service_->RunFit(
-            CallerOf(req), [this, body, swarm, agent, respond]() -> std::function<void()> {
-              auto answer = [respond](HttpResponse res) {
-                return [respond, res = std::move(res)] { respond(res); };
-              };
-              tif::v1::FitBatch batch;
-              if (auto s = ParseJson(*body, &batch); !s.ok()) return answer(Reply(s, nullptr));
-              FitSession session(service_->limits());
-              tif::v1::FitRequest header;
-              header.mutable_header()->set_swarm(swarm);
-              header.mutable_header()->set_agent(agent);
-              *header.mutable_header()->mutable_spec() = batch.spec();
-              absl::Status s = session.Add(header);
-              for (int i = 0; s.ok() && i < batch.frames_size(); ++i) {
-                tif::v1::FitRequest r;
-                *r.mutable_frame() = batch.frames(i);
-                s = session.Add(r);
-              }
-              if (!s.ok()) return answer(Reply(s, nullptr));
-              return answer(Reply(service_->FitAndCommit(session)));
-            });
-        if (!queued.ok()) respond(Reply(queued, nullptr));
-      }, agent_name + ":fit");
+  AddRoute("POST", agent_path + ":fit", agent_name + ":fit",
+           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+             const std::string swarm = m[1], agent = m[2];
+             CallContext call = CallOf(req);
+             if (auto s = service_->Admit(call, swarm); !s.ok()) return respond(Reply(s, nullptr));
+             if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
+             // Under the fit pool's queue limit and the client's quota; the answer comes from
+             // the pool.
+             auto body = std::make_shared<std::string>(req.body);
+             const absl::Status queued = service_->RunFit(
+                 call, [this, body, swarm, agent, respond](CallContext& call) {
+                   HttpResponse res = FitBatchAnswer(*service_, call, *body, swarm, agent);
+                   return std::function<void()>([respond, res] { respond(res); });
+                 });
+             if (!queued.ok()) respond(Reply(queued, nullptr));
+           });
   AddAgentCall<tif::v1::ScoreRequest>(
-      ":score", [](ServiceCore& service, const tif::v1::ScoreRequest& r) {
-        return Reply(service.core().Score(r));
+      ":score", [](ServiceCore& service, CallContext& call, const tif::v1::ScoreRequest& r) {
+        return Reply(service.Score(call, r));
       });
   AddAgentCall<tif::v1::FilterRequest>(
-      ":filter", [](ServiceCore& service, const tif::v1::FilterRequest& r) {
-        return Reply(service.core().Filter(r));
+      ":filter", [](ServiceCore& service, CallContext& call, const tif::v1::FilterRequest& r) {
+        return Reply(service.Filter(call, r));
       });
   AddAgentCall<tif::v1::ResetAgentRequest>(
-      ":reset", [](ServiceCore& service, const tif::v1::ResetAgentRequest& r) {
-        return Reply(service.core().ResetAgent(r), nullptr);
+      ":reset", [](ServiceCore& service, CallContext& call, const tif::v1::ResetAgentRequest& r) {
+        return Reply(service.ResetAgent(call, r), nullptr);
       });
-  add("GET", agent_path,
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        tif::v1::GetDetectorRequest r;
-        r.set_swarm(m[1]);
-        r.set_agent(m[2]);
-        respond(Reply(service_->core().GetDetector(r)));
-      }, agent_name);
-  add("DELETE", agent_path,
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        tif::v1::DeleteDetectorRequest r;
-        r.set_swarm(m[1]);
-        r.set_agent(m[2]);
-        respond(Reply(service_->DeleteAndCommit(r), nullptr));
-      }, agent_name);
-  add("GET", R"(/v1/swarms/([^/:]+)/agents)",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        tif::v1::ListDetectorsRequest r;
-        r.set_swarm(m[1]);
-        if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
-        if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
-        respond(Reply(service_->core().ListDetectors(r)));
-      }, "/v1/swarms/{swarm}/agents");
-  add("GET", "/v1/detectors",
-      [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
-        tif::v1::ListDetectorsRequest r;
-        std::string value;
-        if (req.QueryParam("swarm", value)) r.set_swarm(value);
-        if (req.QueryParam("parent", value)) r.set_parent(value);
-        absl::Status s = PageQuery(req, r);
-        if (s.ok()) s = ResolveParent(r);
-        if (!s.ok()) return respond(Reply(s, nullptr));
-        if (auto s = Authorize(req, r.swarm()); !s.ok()) return respond(Reply(s, nullptr));
-        respond(Reply(service_->core().ListDetectors(r)));
-      }, "/v1/detectors");
-  add("POST", R"(/v1/swarms/([^/:]+):streamStep)",
-      [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-        if (auto s = Authorize(req, m[1]); !s.ok()) return respond(Reply(s, nullptr));
-        if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
-        tif::v1::StreamFilterRequest r;
-        absl::Status s = ParseJson(req.body, &r);
-        if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {
-          s = rpc::InvalidField("swarm", "the body names another swarm than the path");
-        }
-        if (!s.ok()) return respond(Reply(s, nullptr));
-        r.set_swarm(m[1]);
-        respond(Reply(service_->core().StreamStep(r)));
-      }, "/v1/swarms/{swarm}:streamStep");
-  add("GET", "/healthz", [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
-    const bool serving = serving_.load();
-    HttpResponse res;
-    res.status = serving ? 200 : 503;
-    res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
-    respond(std::move(res));
-  }, "/healthz");
+  AddRoute("GET", agent_path, agent_name,
+           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+             CallContext call = CallOf(req);
+             tif::v1::GetDetectorRequest r;
+             r.set_swarm(m[1]);
+             r.set_agent(m[2]);
+             respond(Reply(service_->GetDetector(call, r)));
+           });
+  AddRoute("DELETE", agent_path, agent_name,
+           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+             CallContext call = CallOf(req);
+             tif::v1::DeleteDetectorRequest r;
+             r.set_swarm(m[1]);
+             r.set_agent(m[2]);
+             respond(Reply(service_->DeleteAndCommit(call, r), nullptr));
+           });
+}
+
+// The listings: one swarm's agents, and every swarm's (the operator's).
+void RestServer::AddListRoutes() {
+  AddRoute("GET", R"(/v1/swarms/([^/:]+)/agents)", "/v1/swarms/{swarm}/agents",
+           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+             tif::v1::ListDetectorsRequest r;
+             r.set_swarm(m[1]);
+             if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
+             CallContext call = CallOf(req);
+             respond(Reply(service_->ListDetectors(call, r)));
+           });
+  AddRoute("GET", "/v1/detectors", "/v1/detectors",
+           [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
+             tif::v1::ListDetectorsRequest r;
+             std::string value;
+             if (req.QueryParam("swarm", value)) r.set_swarm(value);
+             if (req.QueryParam("parent", value)) r.set_parent(value);
+             if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
+             CallContext call = CallOf(req);
+             respond(Reply(service_->ListDetectors(call, r)));
+           });
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {

@@ -11,7 +11,8 @@
 //   GET    /v1/detectors                                              -> ListDetectorsResponse
 //   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
 //   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
-// Authentication is the core's, with the "Authorization: Bearer" header.
+// Authentication is the core's, with the "Authorization: Bearer" header; a route that names a
+// swarm in its path has the core authorize it before the body is parsed.
 // The path names the swarm and agent; a body that names different ones is a 400. Bodies are
 // JSON: a request with a body and a Content-Type other than application/json (parameters such
 // as charset allowed) is a 415 before its body is parsed; a body without a Content-Type is
@@ -26,6 +27,7 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <regex>
 #include <string>
 #include <vector>
 
@@ -61,9 +63,13 @@ class RestServer {
 
  private:
   struct RouteEntry;
+  using RouteHandler = std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)>;
   void AddRoutes();
+  void AddAgentRoutes();
+  void AddListRoutes();
+  void AddRoute(std::string method, const std::string& pattern, const std::string& name,
+                RouteHandler handle);
   void Dispatch(const HttpRequest& req, HttpResponder& respond) const;
-  absl::Status Authorize(const HttpRequest& req, const std::string& swarm) const;
   // A route whose body is `Request` naming one agent, answered by `call` on the core.
   template <typename Request, typename Call>
   void AddAgentCall(const std::string& verb, Call call);

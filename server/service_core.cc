@@ -40,8 +40,61 @@ void StreamLease::Release() {
   quota_ = nullptr;
 }
 
-absl::Status ServiceCore::Authorize(const Caller& caller, const std::string& swarm) const {
-  return auth_.Check(swarm, caller.authorization);
+const Limits& ServiceCore::limits() const { return core_->limits(); }
+
+absl::Status ServiceCore::Authorize(CallContext& call, const std::string& swarm) const {
+  if (call.authorized_ && call.authorized_swarm_ == swarm) return absl::OkStatus();
+  absl::Status s = auth_.Check(swarm, call.caller_.authorization);
+  if (s.ok()) {
+    call.authorized_ = true;
+    call.authorized_swarm_ = swarm;
+  }
+  return s;
+}
+
+absl::Status ServiceCore::Admit(CallContext& call, const std::string& swarm) const {
+  return Authorize(call, swarm);
+}
+
+absl::StatusOr<tif::v1::ScoreResponse> ServiceCore::Score(
+    CallContext& call, const tif::v1::ScoreRequest& request) const {
+  if (auto s = Authorize(call, request.swarm()); !s.ok()) return s;
+  return core_->Score(request);
+}
+
+absl::StatusOr<tif::v1::FilterResponse> ServiceCore::Filter(
+    CallContext& call, const tif::v1::FilterRequest& request) {
+  if (auto s = Authorize(call, request.swarm()); !s.ok()) return s;
+  return core_->Filter(request);
+}
+
+absl::StatusOr<tif::v1::StreamFilterResponse> ServiceCore::StreamStep(
+    CallContext& call, const tif::v1::StreamFilterRequest& request) {
+  if (auto s = Authorize(call, request.swarm()); !s.ok()) return s;
+  return core_->StreamStep(request);
+}
+
+absl::StatusOr<tif::v1::Detector> ServiceCore::GetDetector(
+    CallContext& call, const tif::v1::GetDetectorRequest& request) const {
+  tif::v1::GetDetectorRequest r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
+  if (auto s = Authorize(call, r.swarm()); !s.ok()) return s;
+  return core_->GetDetector(r);
+}
+
+absl::StatusOr<tif::v1::ListDetectorsResponse> ServiceCore::ListDetectors(
+    CallContext& call, const tif::v1::ListDetectorsRequest& request) const {
+  tif::v1::ListDetectorsRequest r = request;
+  if (auto s = ResolveParent(r); !s.ok()) return s;
+  if (auto s = Authorize(call, r.swarm()); !s.ok()) return s;
+  return core_->ListDetectors(r);
+}
+
+absl::Status ServiceCore::ResetAgent(CallContext& call, const tif::v1::ResetAgentRequest& request) {
+  tif::v1::ResetAgentRequest r = request;
+  if (auto s = ResolveTarget(r); !s.ok()) return s;
+  if (auto s = Authorize(call, r.swarm()); !s.ok()) return s;
+  return core_->ResetAgent(r);
 }
 
 std::string ServiceCore::QuotaKey(const Caller& caller) const {
@@ -51,8 +104,8 @@ std::string ServiceCore::QuotaKey(const Caller& caller) const {
   return "ip:" + caller.address;
 }
 
-absl::StatusOr<StreamLease> ServiceCore::OpenStream(const Caller& caller) {
-  std::string client = QuotaKey(caller);
+absl::StatusOr<StreamLease> ServiceCore::OpenStream(const CallContext& call) {
+  std::string client = QuotaKey(call.caller());
   if (!streams_.Acquire(client)) {
     return rpc::WithRetryInfo(
         absl::ResourceExhaustedError(
@@ -61,6 +114,14 @@ absl::StatusOr<StreamLease> ServiceCore::OpenStream(const Caller& caller) {
         absl::Seconds(1));
   }
   return StreamLease(&streams_, std::move(client));
+}
+
+absl::Status ServiceCore::AddToFit(CallContext& call, FitSession& session,
+                                   const tif::v1::FitRequest& request) {
+  if (request.has_header()) {
+    if (auto s = Authorize(call, request.header().swarm()); !s.ok()) return s;
+  }
+  return session.Add(request);
 }
 
 absl::Status ServiceCore::SubmitFit(std::function<void()> task) {
@@ -73,7 +134,12 @@ absl::Status ServiceCore::SubmitFit(std::function<void()> task) {
 }
 
 absl::StatusOr<tif::v1::Detector> ServiceCore::FitAndCommit(
-    FitSession& session, const std::function<bool()>& abandoned) {
+    CallContext& call, FitSession& session, const std::function<bool()>& abandoned) {
+  // A session without a (valid) header names no swarm and cannot be fitted: the core's fit
+  // refuses it with its own code.
+  if (!session.header().swarm().empty()) {
+    if (auto s = Authorize(call, session.header().swarm()); !s.ok()) return s;
+  }
   auto fitted = core_->FitModel(session);  // outside every lock: seconds of CPU
   if (!fitted.ok()) return fitted.status();
   std::lock_guard<std::mutex> lock(commit_mu_);
@@ -97,14 +163,14 @@ absl::StatusOr<tif::v1::Detector> ServiceCore::FitAndCommit(
                         fitted->fit_seconds, generation, fitted->episodes);
 }
 
-absl::Status ServiceCore::RunFit(const Caller& caller,
-                                 std::function<std::function<void()>()> work) {
-  auto lease = OpenStream(caller);
+absl::Status ServiceCore::RunFit(const CallContext& call,
+                                 std::function<std::function<void()>(CallContext&)> work) {
+  auto lease = OpenStream(call);
   if (!lease.ok()) return lease.status();
   // std::function needs a copyable callable; the lease lives in a shared slot.
   auto held = std::make_shared<StreamLease>(*std::move(lease));
-  return SubmitFit([held, work = std::move(work)] {
-    const std::function<void()> answer = work();
+  return SubmitFit([held, call, work = std::move(work)]() mutable {
+    const std::function<void()> answer = work(call);
     // The quota is released before the caller hears the answer: once it has, the service may
     // be gone (a test that stops the server, a shutdown).
     held->Release();
@@ -112,9 +178,11 @@ absl::Status ServiceCore::RunFit(const Caller& caller,
   });
 }
 
-absl::Status ServiceCore::DeleteAndCommit(const tif::v1::DeleteDetectorRequest& resolved) {
+absl::Status ServiceCore::DeleteAndCommit(CallContext& call,
+                                          const tif::v1::DeleteDetectorRequest& resolved) {
   tif::v1::DeleteDetectorRequest request = resolved;
   if (auto s = ResolveTarget(request); !s.ok()) return s;
+  if (auto s = Authorize(call, request.swarm()); !s.ok()) return s;
   std::lock_guard<std::mutex> lock(commit_mu_);
   // Only a detector that exists is deleted; the NOT_FOUND / FAILED_PRECONDITION answers are the
   // core's.

@@ -2,11 +2,14 @@
 """Checks the layering of DESIGN.md on the sources' #include lines: dependencies point one way,
 the service core knows no transport, the transport adapters know nothing of each other, and the
 client library speaks the contract without the server's internals (only tif-client's main, which
-embeds a server, includes one).
+embeds a server, includes one); the server reaches nothing of the client (what both need, such as
+channel security, lives in common/). And on the code itself: the service core is the one door,
+so an adapter neither includes nor names TrustCore nor reaches it through an accessor, and the
+service core's header hands none out.
 
     layering_check.py <source dir>
 
-Exits 1 listing every include that breaks a rule.
+Exits 1 listing every include or use that breaks a rule.
 """
 import pathlib
 import re
@@ -18,11 +21,14 @@ INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
 TRANSPORTS = ("grpcpp/", "grpc/", "server/grpc_service.h", "server/rest_service.h",
               "server/http_server.h", "server/tls.h", "server/metrics.h", "httplib.h",
               "event2/")
+# The transport adapters: they translate to and from the service core and nothing else.
+ADAPTERS = ["server/grpc_service", "server/rest_service", "server/http_"]
 CORE = ["server/trust_core", "server/service_core", "server/detector_store", "server/auth",
         "server/work_pool"]
 RULES = [
     (["models/"], ("sim/", "proto/", "server/", "client/", "common/file_io", "common/csv",
-                   "common/child_process", "tif/", "grpc", "google/", "prometheus/"),
+                   "common/child_process", "common/channel_security", "tif/", "grpc", "google/",
+                   "prometheus/"),
      "models/ is the numeric core: Eigen and Abseil (and common/'s thread helper), no I/O"),
     (["sim/"], ("proto/", "server/", "client/", "tif/", "grpc", "google/", "prometheus/"),
      "sim/ depends on models/ only"),
@@ -36,6 +42,17 @@ RULES = [
      ("server/grpc_service.h", "grpcpp/", "grpc/", "server/tls.h"),
      "the REST adapter knows nothing of gRPC"),
     (["client/"], ("server/",), "the client library speaks the contract, not the server's internals"),
+    (["server/"], ("client/",), "the server does not depend on the client; what both use is in common/"),
+    (ADAPTERS, ("server/trust_core.h",), "adapters reach the service only through the service core"),
+]
+# (files, a pattern none of their code may match, why); comments do not count.
+CODE_RULES = [
+    (ADAPTERS, re.compile(r"\bTrustCore\b"), "names TrustCore",
+     "adapters reach the service only through the service core"),
+    (ADAPTERS, re.compile(r"(?:\.|->)\s*core\s*\(\s*\)"), "calls core()",
+     "adapters reach the service only through the service core"),
+    (["server/service_core.h"], re.compile(r"\bTrustCore\s*[&*]\s*\w+\s*\("),
+     "hands out the TrustCore", "the service core is the one door: no accessor to what it guards"),
 ]
 # Binaries may reach down further than their folder's library: (file or folder, include).
 EXCEPTIONS = {("client/tif_client_main.cc", "server/embedded_server.h"),
@@ -43,22 +60,47 @@ EXCEPTIONS = {("client/tif_client_main.cc", "server/embedded_server.h"),
               ("models/cli/", "common/csv.h"), ("models/cli/", "common/file_io.h")}
 
 
+def code_of(text: str) -> str:
+    """The text without its comments (string literals kept: a rule's name does not hide in one)."""
+    return COMMENT.sub(
+        lambda m: "\n" * m.group(0).count("\n") if m.group(0).startswith("/") else m.group(0), text)
+
+
+COMMENT = re.compile(r'//[^\n]*|/\*.*?\*/|"(?:\\.|[^"\\\n])*"', re.S)
+
+
+def sources(root: pathlib.Path):
+    for top in sorted(p for p in root.iterdir() if p.is_dir()):
+        if top.name.startswith(("build", ".")):  # build trees: generated code, not ours
+            continue
+        for path in sorted(top.glob("**/*")):
+            if path.suffix in (".h", ".cc"):
+                yield path
+
+
 def main() -> int:
     root = pathlib.Path(sys.argv[1])
     broken = []
     checked = 0
-    for path in sorted(root.glob("*/**/*")):
-        if path.suffix not in (".h", ".cc") or "build" in path.parts[len(root.parts):][:1]:
-            continue
+    for path in sources(root):
         rel = path.relative_to(root).as_posix()
+        text = path.read_text(errors="replace")
         for prefixes, forbidden, why in RULES:
             if not any(rel.startswith(p) for p in prefixes):
                 continue
             checked += 1
-            for include in INCLUDE.findall(path.read_text(errors="replace")):
+            for include in INCLUDE.findall(text):
                 excused = any(rel.startswith(f) and include == i for f, i in EXCEPTIONS)
                 if include.startswith(forbidden) and not excused:
                     broken.append(f"{rel}: includes {include} ({why})")
+        for prefixes, pattern, what, why in CODE_RULES:
+            if not any(rel.startswith(p) for p in prefixes):
+                continue
+            checked += 1
+            code = code_of(text)
+            for m in pattern.finditer(code):
+                line = code.count("\n", 0, m.start()) + 1
+                broken.append(f"{rel}:{line}: {what} ({why})")
     # The client library's link line: the server only through the embedded server's target,
     # which only the tif-client binary links.
     cmake = (root / "client" / "CMakeLists.txt").read_text()
@@ -71,7 +113,7 @@ def main() -> int:
         return 1
     for line in broken:
         print(line)
-    print(f"{checked} file checks, {len(broken)} includes against the layering")
+    print(f"{checked} file checks, {len(broken)} includes or uses against the layering")
     return 1 if broken else 0
 
 

@@ -194,7 +194,8 @@ TEST(ServerProcessTest, HealthIsServingOnlyOnceTheRestoreIsComplete) {
         ASSERT_TRUE(session.Add(r).ok());
       }
     }
-    ASSERT_TRUE(service.FitAndCommit(session).ok());
+    server::CallContext in_process{server::Caller{}};
+    ASSERT_TRUE(service.FitAndCommit(in_process, session).ok());
     auto model = core.Model("s", "drone_0");
     ASSERT_TRUE(model.ok());
     server::DetectorStore store(dir);

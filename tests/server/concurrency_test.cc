@@ -53,9 +53,10 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
   WorkPool pool(2, 16);
   DetectorStore store(dir);
   ServiceCore service(&core, &pool, &store);
+  CallContext in_process{Caller{}};  // no auth policy: an anonymous caller may act
   for (int a = 0; a < 4; ++a) {
     FitSession s = SessionFor(core.limits(), absl::StrCat("d", a), a % 3);
-    ASSERT_TRUE(service.FitAndCommit(s).ok());
+    ASSERT_TRUE(service.FitAndCommit(in_process, s).ok());
   }
   std::atomic<bool> stop{false};
   std::atomic<int> unexpected{0};
@@ -127,20 +128,22 @@ TEST(CoreConcurrencyTest, EveryOperationAtOnceOnSharedAgents) {
   }
   for (int t = 0; t < 2; ++t) {
     threads.emplace_back([&, t] {
+      CallContext call{Caller{}};
       for (int i = 0; i < 3; ++i) {
         FitSession s = SessionFor(core.limits(), absl::StrCat("d", (t + i) % 4), i % 3);
-        expect(service.FitAndCommit(s).status(), 4);
+        expect(service.FitAndCommit(call, s).status(), 4);
       }
     });
   }
   threads.emplace_back([&] {
+    CallContext call{Caller{}};
     for (int i = 0; i < 3; ++i) {
       tif::v1::DeleteDetectorRequest del;
       del.set_swarm("c");
       del.set_agent("d3");
-      expect(service.DeleteAndCommit(del), 5);
+      expect(service.DeleteAndCommit(call, del), 5);
       FitSession s = SessionFor(core.limits(), "d3", 0);
-      expect(service.FitAndCommit(s).status(), 4);
+      expect(service.FitAndCommit(call, s).status(), 4);
     }
   });
   std::this_thread::sleep_for(std::chrono::seconds(3));

@@ -9,8 +9,8 @@
 #include <cstdlib>
 #include <filesystem>
 
-#include "client/channel_security.h"
 #include "client/trust_client.h"
+#include "common/channel_security.h"
 #include "common/file_io.h"
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
@@ -122,17 +122,17 @@ TEST_F(TlsTest, GrpcNeedsTheClientCertificate) {
 TEST_F(TlsTest, ShippedClientsSpeakMutualTls) {
   const std::string d = *dir_;
   const std::string address = "127.0.0.1:" + std::to_string(port_);
-  auto credentials = client::ChannelCredentialsFor({d + "/ca.pem", d + "/client.pem", d + "/client.key"});
+  auto credentials = ChannelCredentialsFor({d + "/ca.pem", d + "/client.pem", d + "/client.key"});
   ASSERT_TRUE(credentials.ok()) << credentials.status();
   client::TrustClient secure(address, "", client::RetryPolicy{1}, *credentials);
   const auto& flights = tif::testing::PolicyFlights(4, 8100);
   auto fitted = secure.Fit("s", "a", client::SwarmDetectorSpec(), flights[0]);
   EXPECT_TRUE(fitted.ok()) << fitted.status();
-  auto server_only = client::ChannelCredentialsFor({d + "/ca.pem", "", ""});
+  auto server_only = ChannelCredentialsFor({d + "/ca.pem", "", ""});
   ASSERT_TRUE(server_only.ok());
   client::TrustClient no_cert(address, "", client::RetryPolicy{1}, *server_only);
   EXPECT_FALSE(no_cert.Fit("s", "b", client::SwarmDetectorSpec(), flights[0]).ok());
-  EXPECT_EQ(client::ChannelCredentialsFor({d + "/ca.pem", d + "/client.pem", ""}).status().code(),
+  EXPECT_EQ(ChannelCredentialsFor({d + "/ca.pem", d + "/client.pem", ""}).status().code(),
             absl::StatusCode::kInvalidArgument);
 
   const std::string health = std::string(TIF_HEALTH_BIN) + " --address " + address + " --timeout_s 3";
@@ -146,13 +146,13 @@ TEST(TokenTest, TheTokenComesFromAFileOrTheEnvironmentBeforeTheFlag) {
   const std::string file = ::testing::TempDir() + "/tif_token_" + std::to_string(getpid());
   ASSERT_TRUE(WriteFileAtomically(file, "  from-the-file-0001  \nsecond line\n").ok());
   ::unsetenv("TIF_TOKEN");
-  EXPECT_EQ(*client::ResolveToken(file, "from-the-flag"), "from-the-file-0001");
-  EXPECT_EQ(*client::ResolveToken("", "from-the-flag"), "from-the-flag");
+  EXPECT_EQ(*ResolveToken(file, "from-the-flag"), "from-the-file-0001");
+  EXPECT_EQ(*ResolveToken("", "from-the-flag"), "from-the-flag");
   ::setenv("TIF_TOKEN", "from-the-environment", 1);
-  EXPECT_EQ(*client::ResolveToken("", "from-the-flag"), "from-the-environment");
-  EXPECT_EQ(*client::ResolveToken(file, "from-the-flag"), "from-the-file-0001");
+  EXPECT_EQ(*ResolveToken("", "from-the-flag"), "from-the-environment");
+  EXPECT_EQ(*ResolveToken(file, "from-the-flag"), "from-the-file-0001");
   ::unsetenv("TIF_TOKEN");
-  EXPECT_FALSE(client::ResolveToken(file + ".missing", "").ok());
+  EXPECT_FALSE(ResolveToken(file + ".missing", "").ok());
   std::filesystem::remove(file);
 }
 

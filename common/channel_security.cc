@@ -1,4 +1,4 @@
-#include "client/channel_security.h"
+#include "common/channel_security.h"
 
 #include <cstdlib>
 
@@ -7,7 +7,7 @@
 #include "common/file_io.h"
 #include "grpcpp/grpcpp.h"
 
-namespace tif::client {
+namespace tif {
 
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
     const ChannelSecurity& security) {
@@ -49,4 +49,4 @@ absl::StatusOr<std::string> ResolveToken(const std::string& token_file, const st
   return token;
 }
 
-}  // namespace tif::client
+}  // namespace tif

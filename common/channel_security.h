@@ -2,8 +2,8 @@
 // server started with --tls_cert (and --tls_client_ca) and --auth_token_file: channel credentials
 // from PEM files, and a bearer token read from a file or the environment rather than given on a
 // command line (where `ps` and job specs show it).
-#ifndef TIF_CLIENT_CHANNEL_SECURITY_H_
-#define TIF_CLIENT_CHANNEL_SECURITY_H_
+#ifndef TIF_COMMON_CHANNEL_SECURITY_H_
+#define TIF_COMMON_CHANNEL_SECURITY_H_
 
 #include <memory>
 #include <string>
@@ -11,7 +11,7 @@
 #include "absl/status/statusor.h"
 #include "grpcpp/security/credentials.h"
 
-namespace tif::client {
+namespace tif {
 
 struct ChannelSecurity {
   std::string ca_file;    // PEM roots that verify the server; TLS when set
@@ -30,6 +30,6 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
 // TIF_TOKEN when set, else `token` (a flag, discouraged). Errors name the file.
 absl::StatusOr<std::string> ResolveToken(const std::string& token_file, const std::string& token);
 
-}  // namespace tif::client
+}  // namespace tif
 
-#endif  // TIF_CLIENT_CHANNEL_SECURITY_H_
+#endif  // TIF_COMMON_CHANNEL_SECURITY_H_
