@@ -24,6 +24,7 @@ add_test(NAME tif_detect_parity
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
+    server/service_core_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
 target_compile_definitions(server_test PRIVATE TIF_HEALTH_BIN="$<TARGET_FILE:tif-health>")
 add_dependencies(server_test tif-health)
@@ -81,11 +82,14 @@ tif_test(concurrency_test
   SOURCES server/concurrency_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common)
 
-# DESIGN.md's layering, on the sources' includes (the core transport-free, the adapters apart,
-# the client library without the server).
+# DESIGN.md's layering, on the sources' includes (the core transport-free, the adapters apart
+# and reaching the service only through the service core, the client library without the
+# server, the server without the client), and its rules against trees that break them.
 add_test(NAME layering
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/layering_check.py
           ${PROJECT_SOURCE_DIR})
+add_test(NAME layering_rules
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/layering_check.py --self-test)
 
 # The REST API's OpenAPI document: generated from the proto, every declared route and status
 # exercised against a real server, every answer validated against its schema.

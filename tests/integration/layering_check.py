@@ -8,12 +8,14 @@ so an adapter neither includes nor names TrustCore nor reaches it through an acc
 service core's header hands none out.
 
     layering_check.py <source dir>
+    layering_check.py --self-test   # each rule against a small tree that breaks it
 
 Exits 1 listing every include or use that breaks a rule.
 """
 import pathlib
 import re
 import sys
+import tempfile
 
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
 
@@ -78,8 +80,7 @@ def sources(root: pathlib.Path):
                 yield path
 
 
-def main() -> int:
-    root = pathlib.Path(sys.argv[1])
+def check(root: pathlib.Path) -> tuple[int, list[str]]:
     broken = []
     checked = 0
     for path in sources(root):
@@ -108,6 +109,50 @@ def main() -> int:
         for lib in re.findall(r"tif_(?:server|grpc_adapter|rest_adapter|embedded_server)\w*", libs):
             broken.append(f"client/CMakeLists.txt: tif_client links {lib} (the client library "
                           "speaks the contract, not the server's internals)")
+    return checked, broken
+
+
+# (file, text, what check() must then report about it): the rules that keep the service core the
+# one door and the server apart from the client, each broken once; the clean files must pass.
+SELF_TEST = [
+    ("server/grpc_service.cc", '#include "server/trust_core.h"\n', "includes server/trust_core.h"),
+    ("server/rest_service.cc", "void F(TrustCore& c);\n", "names TrustCore"),
+    ("server/http_server.cc", "auto r = service_->core().Score(x);\n", "calls core()"),
+    ("server/service_core.h", "  TrustCore& core() const { return *core_; }\n", "hands out the TrustCore"),
+    ("server/health_main.cc", '#include "client/channel_security.h"\n', "includes client/"),
+    ("server/grpc_service.h", "// TrustCore in a comment, and core() too\n", None),
+    ("server/main.cc", '#include "server/trust_core.h"\nTrustCore core;\n', None),
+    ("server/embedded_server.h", '#include "server/service_host.h"\n', None),
+]
+
+
+def self_test() -> int:
+    failures = []
+    with tempfile.TemporaryDirectory() as tmp:
+        root = pathlib.Path(tmp)
+        (root / "client").mkdir()
+        (root / "client" / "CMakeLists.txt").write_text("")
+        for rel, text, _ in SELF_TEST:
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            (root / rel).write_text(text)
+        _, broken = check(root)
+        for rel, _, what in SELF_TEST:
+            found = [b for b in broken if b.startswith(rel + ":")]
+            if what is None and found:
+                failures.append(f"{rel} is allowed but was reported: {found}")
+            if what is not None and not any(what in b for b in found):
+                failures.append(f"{rel} breaks a rule ({what}) that was not reported")
+    for line in failures:
+        print(line)
+    print(f"self-test: {len(SELF_TEST)} cases, {len(failures)} wrong")
+    return 1 if failures else 0
+
+
+def main() -> int:
+    if sys.argv[1] == "--self-test":
+        return self_test()
+    root = pathlib.Path(sys.argv[1])
+    checked, broken = check(root)
     if checked == 0:
         print(f"no sources found under {root}", file=sys.stderr)
         return 1
