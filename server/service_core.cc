@@ -169,7 +169,7 @@ absl::Status ServiceCore::RunFit(const CallContext& call,
   if (!lease.ok()) return lease.status();
   // std::function needs a copyable callable; the lease lives in a shared slot.
   auto held = std::make_shared<StreamLease>(*std::move(lease));
-  return SubmitFit([held, call, work = std::move(work)]() mutable {
+  return SubmitFit([held, call = CallContext(call), work = std::move(work)]() mutable {
     const std::function<void()> answer = work(call);
     // The quota is released before the caller hears the answer: once it has, the service may
     // be gone (a test that stops the server, a shutdown).

@@ -1,6 +1,7 @@
 // The trust service's core, independent of the transport: the registry of per-agent filters and
-// every operation of tif.v1.TrustService on protobuf messages. The gRPC and REST adapters are thin
-// layers over it, so both give the same answers.
+// every operation of tif.v1.TrustService on protobuf messages. It knows nothing of callers: the
+// service core (server/service_core.h) authorizes every call before it reaches this one, and the
+// adapters reach it only through the service core.
 //
 // Concurrency (std::mutex and std::shared_mutex, which ThreadSanitizer can follow; Debian's
 // Abseil is not instrumented): the registry map is guarded by one mutex held only to look up, insert or remove
@@ -51,7 +52,7 @@ class FitSession {
   // INVALID_ARGUMENT for a header that is missing, repeated or invalid, frames out of order,
   // malformed messages; RESOURCE_EXHAUSTED past max_baseline_vectors.
   absl::Status Add(const tif::v1::FitRequest& request);
-  // The validated header and spec; FAILED_PRECONDITION... INVALID_ARGUMENT when no header came.
+  // OK once a header and at least one baseline frame came; INVALID_ARGUMENT otherwise.
   absl::Status Finish();
 
   const tif::v1::FitHeader& header() const { return header_; }
