@@ -173,7 +173,8 @@ TEST_F(ServiceCoreAuthTest, AnAdmissionCoversOnlyItsOwnSwarm) {
 // The composition both binaries use: a port that cannot be had is a clear error, not a server
 // that serves nothing.
 TEST(ServiceHostTest, StartFailsWithAClearStatusWhenThePortIsTaken) {
-  auto first = ServiceHost::Start({});
+  ServiceHostOptions any_port;  // 127.0.0.1:0
+  auto first = ServiceHost::Start(std::move(any_port));
   ASSERT_TRUE(first.ok()) << first.status();
   ASSERT_GT((*first)->port(), 0);
   ServiceHostOptions options;
