@@ -35,6 +35,11 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
 }
 
 absl::StatusOr<std::string> ResolveToken(const std::string& token_file, const std::string& token) {
+  if (!token_file.empty() && !token.empty()) {
+    return absl::InvalidArgumentError(
+        "give the token or a token file (--token or --token_file), not both");
+  }
+  if (!token.empty()) return token;
   if (!token_file.empty()) {
     auto text = ReadFile(token_file);
     if (!text.ok()) return text.status();
@@ -46,7 +51,7 @@ absl::StatusOr<std::string> ResolveToken(const std::string& token_file, const st
     return line;
   }
   if (const char* env = std::getenv("TIF_TOKEN"); env != nullptr && *env != '\0') return env;
-  return token;
+  return std::string();
 }
 
 }  // namespace tif::client

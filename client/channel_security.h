@@ -26,8 +26,13 @@ struct ChannelSecurity {
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
     const ChannelSecurity& security);
 
-// The bearer token: the first line of `token_file` when given, else the environment variable
-// TIF_TOKEN when set, else `token` (a flag, discouraged). Errors name the file.
+// The bearer token, by the rule the Python package follows too (client/python, resolve_token):
+// what the caller gave explicitly, `token` (the --token flag, discouraged: process lists show
+// it) or the first line of `token_file` (not both: INVALID_ARGUMENT), else the environment
+// variable TIF_TOKEN when set, else none (""). An explicit flag wins because it is meant for
+// this run, while TIF_TOKEN is inherited (a shell profile, a container's environment) and may
+// be stale or another swarm's: letting it override a flag would turn the flag into a silent
+// no-op that fails later as UNAUTHENTICATED. Errors name the file.
 absl::StatusOr<std::string> ResolveToken(const std::string& token_file, const std::string& token);
 
 }  // namespace tif::client

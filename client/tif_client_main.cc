@@ -35,9 +35,12 @@
 #include "server/embedded_server.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
+// The token: --token or --token_file (not both), else TIF_TOKEN (client/channel_security.h).
 ABSL_FLAG(std::string, token, "",
-          "bearer token for the service (visible in process lists: prefer --token_file or TIF_TOKEN)");
-ABSL_FLAG(std::string, token_file, "", "file whose first line is the bearer token");
+          "bearer token for the service (visible in process lists: prefer --token_file or "
+          "TIF_TOKEN); wins over TIF_TOKEN");
+ABSL_FLAG(std::string, token_file, "",
+          "file whose first line is the bearer token; wins over TIF_TOKEN");
 ABSL_FLAG(std::string, tls_ca, "", "PEM CA that verifies the server: TLS to --server");
 ABSL_FLAG(std::string, tls_cert, "", "PEM client certificate for mutual TLS (with --tls_key)");
 ABSL_FLAG(std::string, tls_key, "", "PEM key of --tls_cert");

@@ -142,17 +142,25 @@ TEST_F(TlsTest, ShippedClientsSpeakMutualTls) {
   EXPECT_NE(RunQuietly(health), 0);  // plaintext to a TLS server
 }
 
-TEST(TokenTest, TheTokenComesFromAFileOrTheEnvironmentBeforeTheFlag) {
+// The rule the Python package follows too (client/python/tests/test_token.py): what the caller
+// gave explicitly, else TIF_TOKEN.
+TEST(TokenTest, AnExplicitTokenOrFileWinsOverTheEnvironment) {
   const std::string file = ::testing::TempDir() + "/tif_token_" + std::to_string(getpid());
   ASSERT_TRUE(WriteFileAtomically(file, "  from-the-file-0001  \nsecond line\n").ok());
   ::unsetenv("TIF_TOKEN");
-  EXPECT_EQ(*client::ResolveToken(file, "from-the-flag"), "from-the-file-0001");
+  EXPECT_EQ(*client::ResolveToken(file, ""), "from-the-file-0001");
   EXPECT_EQ(*client::ResolveToken("", "from-the-flag"), "from-the-flag");
+  EXPECT_EQ(*client::ResolveToken("", ""), "");
   ::setenv("TIF_TOKEN", "from-the-environment", 1);
-  EXPECT_EQ(*client::ResolveToken("", "from-the-flag"), "from-the-environment");
-  EXPECT_EQ(*client::ResolveToken(file, "from-the-flag"), "from-the-file-0001");
+  EXPECT_EQ(*client::ResolveToken("", "from-the-flag"), "from-the-flag");
+  EXPECT_EQ(*client::ResolveToken(file, ""), "from-the-file-0001");
+  EXPECT_EQ(*client::ResolveToken("", ""), "from-the-environment");
   ::unsetenv("TIF_TOKEN");
+  EXPECT_EQ(client::ResolveToken(file, "from-the-flag").status().code(),
+            absl::StatusCode::kInvalidArgument);
   EXPECT_FALSE(client::ResolveToken(file + ".missing", "").ok());
+  ASSERT_TRUE(WriteFileAtomically(file, "\n").ok());
+  EXPECT_EQ(client::ResolveToken(file, "").status().code(), absl::StatusCode::kInvalidArgument);
   std::filesystem::remove(file);
 }
 
