@@ -10,12 +10,13 @@
 See client/python/README.md.
 """
 from tif_trust.adapter import TrustFilteredEnv
-from tif_trust.client import (RetryPolicy, StepResult, SwarmStream, TlsConfig, TrustClient,
-                              detector_spec, receiver_frame)
+from tif_trust.client import (FROM_DIMS, RetryPolicy, StepResult, SwarmStream, TlsConfig,
+                              TrustClient, detector_spec, receiver_frame, receivers_present,
+                              resolve_token)
 from tif_trust.errors import FieldViolation, TrustError
 from tif_trust._proto.tif.v1 import trust_service_pb2 as pb
 
 __all__ = ["TrustClient", "SwarmStream", "StepResult", "TlsConfig", "RetryPolicy",
            "TrustError", "FieldViolation", "TrustFilteredEnv", "detector_spec",
-           "receiver_frame", "pb"]
+           "receiver_frame", "receivers_present", "resolve_token", "FROM_DIMS", "pb"]
 __version__ = "1.0.0"

@@ -1,6 +1,7 @@
 """The trust service from Python: a client for tif-server's gRPC API (tif.v1.TrustService)."""
 from __future__ import annotations
 
+import enum
 import os
 import queue
 import time
@@ -69,12 +70,33 @@ class RetryPolicy:
     max_backoff_s: float = 3.0
 
 
-def detector_spec(message_size: int = 4, position_offset: Optional[int] = 0,
-                  velocity_offset: Optional[int] = 2, spatial_dims: int = 2, dt: float = 0.1,
-                  **fields: object) -> pb.DetectorSpec:
+class _Layout(enum.Enum):
+    FROM_DIMS = "derived from spatial_dims"
+
+
+# detector_spec's default for the message layout: [position (d values), velocity (d values)]
+# for d = spatial_dims, as the C++ client's SwarmDetectorSpec (client/trust_client.h) makes it.
+FROM_DIMS = _Layout.FROM_DIMS
+
+
+def detector_spec(message_size: Union[int, _Layout] = FROM_DIMS,
+                  position_offset: Optional[int] = 0,
+                  velocity_offset: Union[int, None, _Layout] = FROM_DIMS, spatial_dims: int = 2,
+                  dt: float = 0.1, **fields: object) -> pb.DetectorSpec:
     """A DetectorSpec for messages laid out as [position..., velocity...]; every other field
     (kind, false_alarm_budget, recovery, ...) as keyword arguments, the service's defaults
-    otherwise (the dynamics detector, a 1% false-alarm budget, recovery from its track)."""
+    otherwise (the dynamics detector, a 1% false-alarm budget, recovery from its track).
+
+    By default the layout follows `spatial_dims` (d): `message_size` 2d and `velocity_offset` d,
+    so [x, y, vx, vy] in 2D and [x, y, z, vx, vy, vz] in 3D. An offset of None leaves that block
+    out of the schema (a message without velocity)."""
+    if spatial_dims not in (2, 3):
+        raise ValueError(f"spatial_dims is {spatial_dims}, expected 2 or 3")
+    if message_size is FROM_DIMS:
+        message_size = 2 * spatial_dims
+    if velocity_offset is FROM_DIMS:
+        velocity_offset = spatial_dims
+    assert not isinstance(message_size, _Layout) and not isinstance(velocity_offset, _Layout)
     schema = pb.MessageSchema(message_size=message_size, spatial_dims=spatial_dims, dt=dt)
     if position_offset is not None:
         schema.position_offset = position_offset
@@ -83,14 +105,24 @@ def detector_spec(message_size: int = 4, position_offset: Optional[int] = 0,
     return pb.DetectorSpec(schema=schema, **fields)  # type: ignore[arg-type]
 
 
-def _read_token(token: Optional[str], token_file: Optional[str]) -> str:
-    if token is not None and token_file is not None:
+def resolve_token(token: Optional[str] = None, token_file: Optional[str] = None) -> str:
+    """The bearer token, by the rule the C++ clients follow too (client/channel_security.h):
+    what the caller gave explicitly, `token` or the first line of `token_file` (not both),
+    else the TIF_TOKEN environment variable, else none (""). The explicit argument wins because
+    it is meant for this client, while TIF_TOKEN is inherited (a shell profile, a container's
+    environment) and may be stale or another swarm's; letting it override an argument would
+    turn the argument into a silent no-op that fails later as UNAUTHENTICATED. An empty string
+    counts as not given, as an empty flag does in C++."""
+    if token and token_file:
         raise ValueError("give token or token_file, not both")
-    if token_file is not None:
-        with open(token_file, encoding="utf-8") as f:
-            return f.read().strip()
-    if token is not None:
+    if token:
         return token
+    if token_file:
+        with open(token_file, encoding="utf-8") as f:
+            line = f.readline().strip()
+        if not line:
+            raise ValueError(f"token file '{token_file}' is empty")
+        return line
     return os.environ.get("TIF_TOKEN", "")
 
 
@@ -99,15 +131,26 @@ def receiver_frame(step: int, inbox: Array, receiver: int,
     """What agent `receiver` holds at `step`, from a swarm step's inbox array of shape
     (n_agents, n_agents, message_size): inbox[i, j] is what agent i received from agent j, and
     the diagonal is each agent's own state (or `own`, one row per agent, when given). A row of
-    NaN is a message that did not arrive (a lost packet): the frame lacks it and the service
-    predicts that sender."""
+    NaN is a message that did not arrive (a lost packet, a sender that left): the frame lacks
+    it, senders keep their indices, and the service reports that sender in `absent` (predicted
+    while it was heard within the last 30 steps). A NaN own row is sent as no own state."""
     n = inbox.shape[0]
     own_row = inbox[receiver, receiver] if own is None else own[receiver]
-    frame = pb.Frame(step=step, own=own_row.tolist())
+    frame = pb.Frame(step=step, own=[] if np.isnan(own_row).all() else own_row.tolist())
     for j in range(n):
         if j != receiver and not np.isnan(inbox[receiver, j]).all():
             frame.messages.add(sender=j, values=inbox[receiver, j].tolist())
     return frame
+
+
+def receivers_present(inbox: Array, own: Optional[Array] = None) -> npt.NDArray[np.bool_]:
+    """Which agents of a swarm step have anything to send: agent i does unless its whole row
+    inbox[i] (and own[i]) is NaN, an agent that has left the episode (a PettingZoo agent after
+    its termination)."""
+    present = ~np.isnan(inbox).all(axis=(1, 2))
+    if own is not None:
+        present |= ~np.isnan(np.asarray(own, dtype=np.float64)).all(axis=1)
+    return cast(npt.NDArray[np.bool_], present)
 
 
 def _check_inbox(inbox: Array) -> Array:
@@ -129,7 +172,9 @@ class StepResult:
     (the C++ client's rule). `missing[i, j]`: nothing came from j (a NaN row of the inbox); its
     `values` are the service's prediction of j (NaN once j has been silent too long).
     `condition_scale[i]`: how much receiver i's detector widened its gates for a change of
-    conditions (1 in the baseline's conditions)."""
+    conditions (1 in the baseline's conditions). `sent[i]`: receiver i's frame went to the
+    service; a receiver with nothing (an all-NaN row, an agent that left) sends none, and its
+    row shows the inbox's NaN values with nothing trusted."""
     step: int
     values: Array
     trusted: npt.NDArray[np.bool_]
@@ -140,6 +185,7 @@ class StepResult:
     response: pb.StreamFilterResponse
     missing: npt.NDArray[np.bool_]
     condition_scale: Array
+    sent: npt.NDArray[np.bool_]
 
 
 class SwarmStream:
@@ -202,22 +248,30 @@ class SwarmStream:
         return self._agents
 
     def request_for(self, inbox: Array, own: Optional[Array] = None) -> pb.StreamFilterRequest:
-        """The StreamFilterRequest of the next step (what `step` sends)."""
+        """The StreamFilterRequest of the next step (what `step` sends): one frame for each
+        agent with anything to send (`receivers_present`), senders by their index in the
+        stream's agents."""
         n = inbox.shape[0]
         names = self.agent_names(n)
         request = pb.StreamFilterRequest(swarm=self._swarm, reset=self._step == 0,
                                          score_only=self._score_only)
+        present = receivers_present(inbox, own)
         for i in range(n):
-            af = request.frames.add(agent=names[i])
-            af.frame.CopyFrom(receiver_frame(self._step, inbox, i, own))
+            if present[i]:
+                af = request.frames.add(agent=names[i])
+                af.frame.CopyFrom(receiver_frame(self._step, inbox, i, own))
         return request
 
     def step(self, inbox: Array, own: Optional[Array] = None) -> StepResult:
-        """Sends one swarm step and returns the decisions (TrustError if the server refuses)."""
+        """Sends one swarm step and returns the decisions (TrustError if the server refuses).
+        A step in which no agent has anything to send is not sent."""
         inbox = _check_inbox(inbox)
         request = self.request_for(inbox, own)
-        response = self._client._with_retries(lambda: self._exchange(request))
-        result = self._decode(inbox, response)
+        if len(request.frames) == 0:
+            response = pb.StreamFilterResponse()
+        else:
+            response = self._client._with_retries(lambda: self._exchange(request))
+        result = self._decode(inbox, request, response)
         self._step += 1
         return result
 
@@ -236,14 +290,17 @@ class SwarmStream:
             self._requests = queue.Queue()
             raise
 
-    def _decode(self, inbox: Array, response: pb.StreamFilterResponse) -> StepResult:
+    def _decode(self, inbox: Array, request: pb.StreamFilterRequest,
+                response: pb.StreamFilterResponse) -> StepResult:
         n, _, size = inbox.shape
-        if len(response.results) != n:
+        if len(response.results) != len(request.frames):
             raise TrustError(grpc.StatusCode.INTERNAL,
                              f"the service answered for {len(response.results)} agents, "
-                             f"{n} were sent")
+                             f"{len(request.frames)} were sent")
+        index = {name: i for i, name in enumerate(self.agent_names(n))}
         values = inbox.copy()
-        trusted = np.ones((n, n), dtype=bool)
+        sent = np.zeros(n, dtype=bool)
+        trusted = np.zeros((n, n), dtype=bool)
         trust = np.full((n, n), np.nan)
         score = np.full((n, n), np.nan)
         recovered = np.zeros((n, n), dtype=bool)
@@ -253,7 +310,15 @@ class SwarmStream:
         if self._step == 0 or self._shown is None or self._shown.shape != inbox.shape:
             self._shown = None
         shown = self._shown
-        for i, result in enumerate(response.results):
+        for frame, result in zip(request.frames, response.results):
+            # Keyed by the agent's name: the answer is about the agent it names.
+            if result.agent and result.agent != frame.agent:
+                raise TrustError(grpc.StatusCode.INTERNAL,
+                                 f"the service answered for '{result.agent}' where "
+                                 f"'{frame.agent}' was sent")
+            i = index[frame.agent]
+            sent[i] = True
+            trusted[i] = True
             condition_scale[i] = result.condition_scale or 1.0
             for v in result.absent:
                 missing[i, v.sender] = True
@@ -278,14 +343,15 @@ class SwarmStream:
                     values[i, j] = shown[i, j]
         self._shown = values.copy()
         return StepResult(self._step, values, trusted, trust, score, recovered, withheld,
-                          response, missing, condition_scale)
+                          response, missing, condition_scale, sent)
 
 
 class TrustClient:
     """A client of tif-server's gRPC API.
 
-    `address` is host:port. Plaintext unless `tls` is given. The bearer token comes from
-    `token`, else `token_file`, else the TIF_TOKEN environment variable (none: no token).
+    `address` is host:port. Plaintext unless `tls` is given. The bearer token is `token` or
+    the first line of `token_file` (give one), else the TIF_TOKEN environment variable, else
+    none (`resolve_token`).
     `timeout` is each unary call's deadline in seconds (streams: `stream_timeout`). Calls failing
     with UNAVAILABLE are retried per `retry`; every other failure raises TrustError with the
     gRPC code and the server's error details."""
@@ -294,7 +360,7 @@ class TrustClient:
                  token: Optional[str] = None, token_file: Optional[str] = None,
                  timeout: float = 30.0, stream_timeout: Optional[float] = None,
                  retry: RetryPolicy = RetryPolicy()) -> None:
-        self._token = _read_token(token, token_file)
+        self._token = resolve_token(token, token_file)
         self._timeout = timeout
         self._stream_timeout = stream_timeout
         self._retry = retry
