@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """The Python package (client/python, tif_trust) against real tif-server processes: fitting and
-streaming a compromised flight, the PettingZoo-style adapter on a small Python environment,
+streaming a compromised flight in 2D and in 3D, the PettingZoo-style adapter on a small Python
+environment (also with an agent that terminates mid-episode),
 errors with their google.rpc details, pagination, TLS and mutual TLS, tokens from a file and the
 environment, and bit-for-bit parity with the C++ client on a flight recorded by tif-flight.
 
@@ -80,6 +81,62 @@ class LineSwarm:
         done = self.t >= self.steps
         return (self._observe(), {a: 0.0 for a in self.agents}, {a: done for a in self.agents},
                 {a: False for a in self.agents}, {a: {} for a in self.agents})
+
+
+class LineSwarm3D(LineSwarm):
+    """LineSwarm in space: [x, y, z, vx, vy, vz] messages, the line climbing at `climb` m/s
+    from `altitude`."""
+
+    def _observe(self):
+        rng = self.rng
+        true = np.zeros((self.n, 6))
+        for i in range(self.n):
+            true[i] = [self.v[0] * self.t * 0.1 - self.across[0] * 2.0 * i,
+                       self.v[1] * self.t * 0.1 + self.across[1] * 2.0 * i,
+                       self.altitude + self.climb * self.t * 0.1,
+                       self.v[0], self.v[1], self.climb]
+        sensed = true + rng.normal(0, 0.02, size=true.shape)
+        obs = {}
+        for i, a in enumerate(self.agents):
+            radio = sensed.copy()
+            if self.spoof_step is not None and self.t >= self.spoof_step and i == 0:
+                radio[2, 0] += self.offset
+            obs[a] = {"state": sensed[i].copy(), "radio": radio}
+        return obs
+
+    def reset(self, seed=None):
+        self.altitude, self.climb = 0.0, 0.0
+        _, infos = super().reset(seed)  # the heading and speed (its observation is dropped)
+        self.altitude = self.rng.uniform(15, 25)
+        self.climb = self.rng.uniform(-0.3, 0.3)
+        return self._observe(), infos
+
+
+class LeavingLineSwarm(LineSwarm):
+    """LineSwarm in which agent `leaves` terminates at step `at` (PettingZoo: its last
+    observation) and is gone from then on: no observation of its own, and the others' radios
+    render it as zeros."""
+
+    def __init__(self, leaves="uav1", at=50, **kwargs):
+        super().__init__(**kwargs)
+        self.leaves, self.at = leaves, at
+        self.possible_agents = list(self.agents)
+
+    def _observe(self):
+        obs = super()._observe()
+        if self.t > self.at:
+            k = self.possible_agents.index(self.leaves)
+            obs.pop(self.leaves)
+            for o in obs.values():
+                o["radio"][k] = 0.0
+        return obs
+
+    def step(self, actions):
+        obs, rewards, terminations, truncations, infos = super().step(actions)
+        live = list(obs)
+        return (obs, {a: rewards[a] for a in live},
+                {a: terminations[a] or (a == self.leaves and self.t == self.at) for a in live},
+                {a: truncations[a] for a in live}, {a: infos[a] for a in live})
 
 
 def record(env, episodes):
@@ -168,6 +225,40 @@ class PackageTest(unittest.TestCase):
         self.assertEqual(wrapped.last_result.step, 0)
         wrapped.close()
 
+    def test_the_adapter_with_an_agent_that_terminates_mid_episode(self):
+        """uav1 terminates at step 50; drone 2's messages to drone 0 are spoofed from step 70:
+        uav0 and uav2 keep their sender indices, so the spoof is still caught at [0, 2] and
+        uav1 is a missing sender, not a spoof."""
+        env = LeavingLineSwarm(leaves="uav1", at=50, seed=6, spoof_step=70)
+        wrapped = TrustFilteredEnv(env, self.client, "line", lambda o: o["radio"],
+                                   lambda o, m: {**o, "radio": m})
+        obs, _ = wrapped.reset()
+        flagged_spoof, untrusted_clean = 0, 0
+        for t in range(1, env.steps):
+            obs, rewards, terminations, truncations, infos = wrapped.step({})
+            r = wrapped.last_result
+            self.assertEqual(set(obs), {"uav0", "uav2"} if t > 50 else set(env.agents))
+            if t <= 50:
+                continue
+            self.assertEqual(list(r.sent), [True, False, True])
+            self.assertTrue(r.response.results[0].agent == "drone_0" and
+                            r.response.results[1].agent == "drone_2")
+            # The departed agent is reported missing (predicted for a while), never judged.
+            self.assertEqual([v.sender for v in r.response.results[0].verdicts], [2])
+            self.assertEqual([v.sender for v in r.response.results[1].verdicts], [0])
+            if t <= 60:
+                self.assertTrue(r.missing[0, 1] and r.missing[2, 1])
+            # What the policy sees of the departed agent: the environment's zeros.
+            self.assertTrue((obs["uav0"]["radio"][1] == 0).all())
+            untrusted_clean += int(not r.trusted[2, 0]) + int(t < 70 and not r.trusted[0, 2])
+            if t >= 70 and not r.trusted[0, 2]:
+                flagged_spoof += 1
+                self.assertLess(abs(obs["uav0"]["radio"][2, 0] - obs["uav2"]["radio"][2, 0]),
+                                1.0)
+        self.assertGreaterEqual(flagged_spoof, 45)
+        self.assertLessEqual(untrusted_clean, 5)
+        wrapped.close()
+
     def test_errors_carry_their_details(self):
         with self.assertRaises(TrustError) as missing:
             self.client.get_detector("swarms/line/agents/nobody")
@@ -197,6 +288,45 @@ class PackageTest(unittest.TestCase):
                 tif_trust.pb.ListDetectorsRequest(parent="swarms/line", page_token="x"),
                 metadata=[], timeout=5))
         self.assertEqual([v.field for v in bad.exception.field_violations], ["page_token"])
+
+
+class SpaceTest(unittest.TestCase):
+    def test_a_3d_swarm_round_trip(self):
+        """A 3D user's first calls: detector_spec(spatial_dims=3) without a layout, a fit of
+        [x, y, z, vx, vy, vz] messages, and a spoofed flight through the stream."""
+        server = Server()
+        try:
+            with TrustClient(server.address) as client:
+                spec = detector_spec(spatial_dims=3)
+                # Twice the 2D baseline: the 3D model has more to learn (with 12 flights, 6% of
+                # the clean messages of this flight were flagged; with 24, 0.3%).
+                baseline = record(LineSwarm3D(seed=7), 24)
+                self.assertEqual(baseline[0].shape[1:], (3, 3, 6))
+                detectors = client.fit_swarm("space", baseline, spec)
+                schema = detectors[0].spec.schema
+                self.assertEqual((schema.message_size, schema.spatial_dims,
+                                  schema.position_offset, schema.velocity_offset), (6, 3, 0, 3))
+                flight = record(LineSwarm3D(seed=8, spoof_step=60), 1)[0]
+                untrusted_clean, flagged = 0, 0
+                with client.stream("space") as stream:
+                    for t in range(flight.shape[0]):
+                        r = stream.step(flight[t])
+                        self.assertEqual(r.values.shape, (3, 3, 6))
+                        for i in range(3):
+                            for j in range(3):
+                                if i == 0 and j == 2 and t >= 60:
+                                    flagged += int(not r.trusted[i, j])
+                                else:
+                                    untrusted_clean += int(not r.trusted[i, j])
+                        if t == 60:
+                            self.assertFalse(r.trusted[0, 2])
+                            self.assertTrue(r.recovered[0, 2])
+                            np.testing.assert_allclose(r.values[0, 2], flight[t, 0, 2] -
+                                                       [4.0, 0, 0, 0, 0, 0], atol=1.0)
+                self.assertGreaterEqual(flagged, 45)
+                self.assertLessEqual(untrusted_clean, 0.05 * flight.shape[0] * 6)
+        finally:
+            server.close()
 
 
 class QuotaTest(unittest.TestCase):
