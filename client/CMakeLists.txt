@@ -25,7 +25,7 @@ target_link_libraries(tif-client PRIVATE tif_client tif_embedded_server tif_comm
   absl::flags_usage absl::str_format)
 
 # The Python package (client/python) as the test suite uses it: its sources with freshly
-# generated stubs in build/python (client/python/generate_stubs.py, which setup.py also runs).
+# generated stubs in build/python (client/python/generate_stubs.py, which the package build also runs).
 set(TIF_PYTHON_OUT ${CMAKE_BINARY_DIR}/python)
 file(GLOB TIF_PYTHON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/tif_trust/*)
 add_custom_command(

@@ -43,8 +43,9 @@ add_test(NAME deployment_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/deployment_check.sh ${PROJECT_SOURCE_DIR}
           ${CMAKE_BINARY_DIR}/bin)
 
-# The Python package (client/python) against real servers, its install in a fresh virtual
-# environment with the README's quickstart, and mypy --strict on it.
+# The Python package (client/python) against real servers, its install (offline, from
+# pyproject.toml) in a fresh virtual environment with the README's quickstart, and mypy --strict
+# on it.
 add_test(NAME python_package
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_package_test.py
           ${CMAKE_BINARY_DIR}/bin ${CMAKE_BINARY_DIR}/python)
@@ -53,6 +54,12 @@ add_test(NAME python_install
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/python_install_test.py
           ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
 set_tests_properties(python_install PROPERTIES TIMEOUT 600)
+# Its offline unit tests (pytest, no server: an in-process stand-in for the service) on the
+# package as assembled in build/python.
+add_test(NAME python_unit
+  COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/client/python/tests)
+set_tests_properties(python_unit PROPERTIES
+  ENVIRONMENT "TIF_PYTHON_DIR=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
 add_test(NAME python_mypy
   COMMAND mypy --strict --config-file ${PROJECT_SOURCE_DIR}/client/python/mypy.ini -p tif_trust
   WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/python)

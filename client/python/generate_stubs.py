@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Generates the Python stubs of the trust service into tif_trust/_proto, from proto/ and
 Google's API protos, with Debian's protoc and grpc_python_plugin (python3-grpc-tools is too old
-for protobuf 3.21). setup.py runs it when the package is built, and the CMake build runs it for
-the test suite, so the stubs are never older than the proto.
+for protobuf 3.21). The package build runs it (stub_build.py, named in pyproject.toml), and the
+CMake build runs it for the test suite, so the stubs are never older than the proto.
 
     generate_stubs.py --out <package dir> [--proto_dir DIR] [--googleapis_dir DIR]
 

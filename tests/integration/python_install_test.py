@@ -1,7 +1,9 @@
 #!/usr/bin/python3
 """`pip install ./client/python` in a fresh virtual environment (Debian's python3 with its system
-site packages, offline), then the quickstart of client/python/README.md, pasted as it stands,
-against a real tif-server: it must print the verdicts, the spoofed message untrusted.
+site packages, offline: no index, no extra wheel directories; the build from pyproject.toml with
+Debian's setuptools and wheel, the command of client/python/README.md "Install"), then the
+quickstart of client/python/README.md, pasted as it stands, against a real tif-server: it must
+print the verdicts, the spoofed message untrusted.
 
     python_install_test.py <source dir> <bin dir>
 """
@@ -40,14 +42,33 @@ def main():
         venv = os.path.join(work, "venv")
         subprocess.run(["/usr/bin/python3", "-m", "venv", "--system-site-packages", venv],
                        check=True)
-        env = dict(os.environ, PIP_DISABLE_PIP_VERSION_CHECK="1")
-        env.pop("PYTHONPATH", None)
-        pip = subprocess.run([os.path.join(venv, "bin", "pip"), "install", "./client/python"],
+        env = {k: v for k, v in os.environ.items()
+               if not k.startswith("PIP_") and k != "PYTHONPATH"}
+        env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+        env["PIP_CONFIG_FILE"] = os.devnull
+        # The command of the README's "Install", word for word.
+        pip = subprocess.run([os.path.join(venv, "bin", "python"), "-m", "pip", "install",
+                              "--no-build-isolation", "--no-index", "./client/python"],
                              cwd=work, env=env, capture_output=True, text=True, timeout=600)
         if pip.returncode != 0:
             print(pip.stdout, pip.stderr, file=sys.stderr)
             return 1
         print(pip.stdout.strip().splitlines()[-1])
+        if "(pyproject.toml)" not in pip.stdout:
+            print("pip did not build the package from pyproject.toml", file=sys.stderr)
+            return 1
+        # The installed package: its metadata from pyproject.toml, its generated stubs.
+        check = subprocess.run(
+            [os.path.join(venv, "bin", "python"), "-c",
+             "import importlib.metadata as m, tif_trust, tif_trust._proto.tif.v1."
+             "trust_service_pb2_grpc; d = m.metadata('tif-trust'); "
+             "print(d['Name'], d['Version'], d['Requires-Python'], tif_trust.__version__, "
+             "sorted(m.requires('tif-trust')))"],
+            cwd=work, env=env, capture_output=True, text=True, timeout=60)
+        print(check.stdout, end="")
+        if check.returncode != 0 or not check.stdout.startswith("tif-trust 1.0.0 >=3.9 1.0.0"):
+            print(check.stderr, file=sys.stderr)
+            return 1
         server = TifServer(bin_dir)
         try:
             port = server.ports["gRPC"]
