@@ -57,7 +57,7 @@ set_tests_properties(python_install PROPERTIES TIMEOUT 600)
 # Its offline unit tests (pytest, no server: an in-process stand-in for the service) on the
 # package as assembled in build/python.
 add_test(NAME python_unit
-  COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/client/python/tests)
+  COMMAND /usr/bin/python3 -m pytest -q ${PROJECT_SOURCE_DIR}/client/python/tests)
 set_tests_properties(python_unit PROPERTIES
   ENVIRONMENT "TIF_PYTHON_DIR=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
 add_test(NAME python_mypy

@@ -12,7 +12,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import generate_stubs  # noqa: E402
 
 
-class BuildPyWithStubs(build_py):  # type: ignore[misc]
+class BuildPyWithStubs(build_py):
     def run(self) -> None:
         super().run()
         proto_dir = pathlib.Path(os.environ.get("TIF_PROTO_DIR", generate_stubs.DEFAULT_PROTO_DIR))
