@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 #include "Eigen/Dense"
 #include "absl/strings/str_cat.h"
@@ -153,6 +155,205 @@ absl::Status KalmanFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
     }
   }
   return absl::OkStatus();
+}
+
+namespace {
+
+// The message size every frame of `flights` flights of `baseline` has; INVALID_ARGUMENT when
+// the baseline is empty, ragged, or its messages are not [p, v] in 2 or 3 dimensions.
+absl::StatusOr<int> BaselineMessageSize(const sim::SwarmBaseline& baseline, int flights) {
+  if (baseline.size() < 2 || flights < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "the Kalman gate is tuned on a baseline of at least 2 drones and 1 flight; it has ",
+        baseline.size(), " drones, ", flights, " flights asked for"));
+  }
+  int size = -1;
+  for (size_t i = 0; i < baseline.size(); ++i) {
+    if (static_cast<int>(baseline[i].size()) < flights) {
+      return absl::InvalidArgumentError(absl::StrCat("drone ", i, " has ", baseline[i].size(),
+                                                     " baseline flights, ", flights, " asked for"));
+    }
+    for (int e = 0; e < flights; ++e) {
+      if (baseline[i][e].size() != baseline[0][e].size()) {
+        return absl::InvalidArgumentError(absl::StrCat("flight ", e, " has ",
+                                                       baseline[i][e].size(), " frames at drone ",
+                                                       i, ", ", baseline[0][e].size(), " at 0"));
+      }
+      for (const Frame& f : baseline[i][e]) {
+        if (f.senders.size() + 1 != baseline.size() || f.own.size() == 0) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              "a baseline frame of drone ", i, " has ", f.senders.size(),
+              " messages and its own state ", f.own.size() > 0 ? "set" : "missing", "; the gate "
+              "is tuned on complete frames of ", baseline.size() - 1, " messages"));
+        }
+        for (const auto& m : f.messages) {
+          if (size < 0) size = static_cast<int>(m.size());
+          if (m.size() != size || (size != 4 && size != 6)) {
+            return absl::InvalidArgumentError(absl::StrCat(
+                "the Kalman gate is tuned on messages [p, v] of 4 or 6 values; a baseline "
+                "message has ", m.size()));
+          }
+        }
+      }
+    }
+  }
+  return size;
+}
+
+// The robust standard deviation of the noise under `values`, from the residuals of the 5-point
+// local quadratic fit: 1.4826 median |r| / sqrt(18 / 35).
+double NoiseFromResiduals(std::vector<double>& residuals) {
+  if (residuals.empty()) return 0;
+  for (double& r : residuals) r = std::abs(r);
+  auto mid = residuals.begin() + residuals.size() / 2;
+  std::nth_element(residuals.begin(), mid, residuals.end());
+  return 1.4826 * *mid / std::sqrt(18.0 / 35.0);
+}
+
+}  // namespace
+
+absl::StatusOr<double> KalmanRejectionRate(const sim::SwarmBaseline& baseline,
+                                           const KalmanFilter::Options& options, int flights) {
+  auto size = BaselineMessageSize(baseline, flights);
+  if (!size.ok()) return size.status();
+  const int n = static_cast<int>(baseline.size());
+  KalmanFilter filter(options);
+  int64_t flagged = 0, messages = 0;
+  std::vector<sim::Inbox> inboxes(n);
+  for (auto& inbox : inboxes) inbox.messages.resize(n);
+  for (int e = 0; e < flights; ++e) {
+    filter.Reset();
+    for (size_t t = 0; t < baseline[0][e].size(); ++t) {
+      for (int i = 0; i < n; ++i) {
+        const Frame& f = baseline[i][e][t];
+        inboxes[i].messages[i] = sim::ReceivedMessage{f.own};
+        for (size_t k = 0; k < f.senders.size(); ++k) {
+          inboxes[i].messages[f.senders[k]] = sim::ReceivedMessage{f.messages[k]};
+        }
+      }
+      if (auto s = filter.Filter(static_cast<int>(baseline[0][e][t].step), inboxes); !s.ok()) {
+        return s;
+      }
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) {
+          if (j == i) continue;
+          flagged += inboxes[i].messages[j].flagged ? 1 : 0;
+          ++messages;
+        }
+      }
+    }
+  }
+  return messages == 0 ? 0.0 : static_cast<double>(flagged) / messages;
+}
+
+absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& baseline,
+                                                  const KalmanCalibrationOptions& options) {
+  if (!(options.budget > 0 && options.budget < 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Kalman calibration budget ", options.budget, " (expected in (0, 1))"));
+  }
+  if (!(options.min_acceleration_std > 0 &&
+        options.max_acceleration_std >= options.min_acceleration_std &&
+        options.grid_factor > 1 && options.bisection_steps >= 0 && options.dt > 0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Kalman calibration grid ", options.min_acceleration_std, "..",
+        options.max_acceleration_std, " m/s^2 by x", options.grid_factor, ", ",
+        options.bisection_steps, " bisection steps, dt ", options.dt,
+        " (expected 0 < min <= max, factor > 1, steps >= 0, dt > 0)"));
+  }
+  if (baseline.empty() || baseline[0].empty()) {
+    return absl::InvalidArgumentError("the Kalman gate is tuned on a baseline; it is empty");
+  }
+  const int n = static_cast<int>(baseline.size());
+  // The first flights, up to max_messages messages (at least 2 when there are 2).
+  int flights = 0;
+  int64_t messages = 0;
+  const int available = static_cast<int>(baseline[0].size());
+  while (flights < available) {
+    const int64_t more = static_cast<int64_t>(baseline[0][flights].size()) * n * (n - 1);
+    if (flights >= 2 && messages + more > options.max_messages) break;
+    messages += more;
+    ++flights;
+  }
+  auto size = BaselineMessageSize(baseline, flights);
+  if (!size.ok()) return size.status();
+  const int dims = *size / 2;
+
+  // 1. Measurement noise: residuals of the local quadratic fit, pooled over links and axes.
+  std::vector<double> position_residuals, velocity_residuals;
+  for (int i = 0; i < n; ++i) {
+    for (int e = 0; e < flights; ++e) {
+      const Episode& frames = baseline[i][e];
+      for (size_t k = 0; k < frames[0].senders.size(); ++k) {
+        for (size_t t = 2; t + 2 < frames.size(); ++t) {
+          for (int c = 0; c < 2 * dims; ++c) {
+            const double r = (3 * frames[t - 2].messages[k](c) - 12 * frames[t - 1].messages[k](c) +
+                              18 * frames[t].messages[k](c) - 12 * frames[t + 1].messages[k](c) +
+                              3 * frames[t + 2].messages[k](c)) /
+                             35.0;
+            (c < dims ? position_residuals : velocity_residuals).push_back(r);
+          }
+        }
+      }
+    }
+  }
+  KalmanCalibration out;
+  out.calibrated = true;
+  out.budget = options.budget;
+  out.flights = flights;
+  out.messages = messages;
+  out.options.dt = options.dt;
+  out.options.position_std = std::max(options.noise_floor, NoiseFromResiduals(position_residuals));
+  out.options.velocity_std = std::max(options.noise_floor, NoiseFromResiduals(velocity_residuals));
+
+  // 2. Process noise: the smallest level within the budget.
+  auto rate_at = [&](double level) -> absl::StatusOr<double> {
+    KalmanFilter::Options o = out.options;
+    o.acceleration_std = level;
+    auto rate = KalmanRejectionRate(baseline, o, flights);
+    if (rate.ok()) out.sweep.emplace_back(level, *rate);
+    return rate;
+  };
+  double below = 0, below_rate = 0, chosen = 0, chosen_rate = 0;
+  bool passed = false;
+  for (double level = options.min_acceleration_std;
+       level <= options.max_acceleration_std * (1 + 1e-12); level *= options.grid_factor) {
+    auto rate = rate_at(level);
+    if (!rate.ok()) return rate.status();
+    chosen = level;
+    chosen_rate = *rate;
+    if (*rate <= options.budget) {
+      passed = true;
+      break;
+    }
+    below = level;
+    below_rate = *rate;
+  }
+  if (passed && below > 0) {
+    for (int s = 0; s < options.bisection_steps; ++s) {
+      const double mid = std::sqrt(below * chosen);
+      auto rate = rate_at(mid);
+      if (!rate.ok()) return rate.status();
+      if (*rate <= options.budget) {
+        chosen = mid;
+        chosen_rate = *rate;
+      } else {
+        below = mid;
+        below_rate = *rate;
+      }
+    }
+  }
+  out.within_budget = passed;
+  out.options.acceleration_std = chosen;
+  out.rejection_rate = chosen_rate;
+  if (!passed) {
+    // The largest level failed too: nothing below it is known to pass.
+    below = chosen;
+    below_rate = chosen_rate;
+  }
+  out.below_acceleration_std = below;
+  out.below_rejection_rate = below_rate;
+  return out;
 }
 
 }  // namespace tif::client

@@ -8,12 +8,15 @@
 //   KalmanFilter      per (receiver, sender) constant-velocity Kalman filter on [p, v] (2D or
 //                     3D, from the message size) with a chi-square innovation gate at 99.9%
 //                     (4 dof: 18.47, 6 dof: 22.46); a gated message is replaced by the
-//                     prediction and not used for the update
+//                     prediction and not used for the update. Its levels come from
+//                     CalibrateKalman (below) in the evaluation: tuned on the same clean
+//                     baseline as TIF, the way a user would tune their own gate
 // Each marks the messages it judged untrusted (`flagged`), so detection is scored the same way
 // for every arm. Reset at episode boundaries.
 #ifndef TIF_CLIENT_BASELINE_FILTERS_H_
 #define TIF_CLIENT_BASELINE_FILTERS_H_
 
+#include <cstdint>
 #include <deque>
 #include <map>
 #include <memory>
@@ -21,8 +24,10 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "absl/status/statusor.h"
 #include "models/dynamics_model.h"
 #include "models/recovery.h"
+#include "sim/baseline_recorder.h"
 #include "sim/swarm_env.h"
 
 namespace tif::client {
@@ -94,6 +99,57 @@ class KalmanFilter final : public ResettableFilter {
   Options options_;
   std::map<std::pair<int, int>, Track> tracks_;
 };
+
+// Tuning the Kalman gate on clean baseline flights, as a user tunes their own gate:
+//   1. measurement noise from the baseline's residuals: per (receiver, sender) and axis, the
+//      residual of each message's position (and velocity) from the 5-point local quadratic
+//      fit through it (Savitzky-Golay: (3, -12, 18, -12, 3) / 35, which cancels constant
+//      acceleration in positions and constant jerk in velocities); the robust standard
+//      deviation (1.4826 x median |residual|) divided by sqrt(18 / 35), floored;
+//   2. the smallest white-acceleration level (`acceleration_std`) whose rejections on the
+//      baseline flights, replayed as recorded, are within `budget`: a geometric grid from
+//      `min_acceleration_std` by `grid_factor`, then `bisection_steps` halvings (in log
+//      space) of the bracket between the last failing and the first passing level.
+// The chi-square gates stay at their 99.9% quantiles. Deterministic: no random draws.
+struct KalmanCalibrationOptions {
+  double budget = 0.01;  // the false-alarm budget, the same as TIF's default
+  double dt = 0.1;       // the swarm's step, s
+  double min_acceleration_std = 0.05;  // m/s^2
+  double max_acceleration_std = 51.2;  // m/s^2
+  double grid_factor = 2.0;
+  int bisection_steps = 6;  // the bracket's ratio ends at grid_factor^(1/64)
+  double noise_floor = 1e-3;  // m and m/s
+  // The first baseline flights are used up to this many messages (at least 2 flights).
+  int64_t max_messages = 1000000;
+};
+
+struct KalmanCalibration {
+  bool calibrated = false;  // false: the fixed levels of KalmanFilter::Options{} (reported only)
+  double budget = 0.01;
+  KalmanFilter::Options options;  // what the evaluation's gate uses
+  // No level of the grid was within the budget: the largest is used.
+  bool within_budget = false;
+  double rejection_rate = 0;  // of `options` on the calibration flights
+  // The largest level tried that rejected more than the budget (0: the grid's first passed),
+  // and its rate: the chosen level is the smallest passing one to within their ratio.
+  double below_acceleration_std = 0;
+  double below_rejection_rate = 0;
+  int flights = 0;       // baseline flights used
+  int64_t messages = 0;  // messages judged per level
+  std::vector<std::pair<double, double>> sweep;  // (acceleration_std, rate), in the order tried
+};
+
+// The first `flights` flights of `baseline` (baseline[receiver][flight], sim::RecordBaseline)
+// replayed through a KalmanFilter with `options`, every receiver at once: the share of the
+// messages it flags. INVALID_ARGUMENT for an empty or ragged baseline or messages that are not
+// [p, v] of 2 or 3 dimensions.
+absl::StatusOr<double> KalmanRejectionRate(const sim::SwarmBaseline& baseline,
+                                           const KalmanFilter::Options& options, int flights);
+
+// Measurement noise (step 1 above) and process noise (step 2) from the clean `baseline`.
+// INVALID_ARGUMENT as KalmanRejectionRate, or for a budget outside (0, 1) or a bad grid.
+absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& baseline,
+                                                  const KalmanCalibrationOptions& options);
 
 }  // namespace tif::client
 

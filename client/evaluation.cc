@@ -119,6 +119,34 @@ absl::StatusOr<std::vector<std::shared_ptr<const DynamicsModel>>> Evaluator::Ora
   return oracle_dynamics_;
 }
 
+absl::StatusOr<KalmanCalibration> Evaluator::KalmanGate() {
+  if (kalman_calibration_) return *kalman_calibration_;
+  if (auto s = RecordBaseline(); !s.ok()) return s;
+  KalmanCalibration gate;
+  if (options_.calibrate_kalman) {
+    KalmanCalibrationOptions tuning;
+    tuning.budget = options_.kalman_budget;
+    tuning.dt = config_.dt;
+    auto tuned = CalibrateKalman(baseline_, tuning);
+    if (!tuned.ok()) return tuned.status();
+    gate = *std::move(tuned);
+  } else {
+    gate.budget = options_.kalman_budget;
+    gate.options.dt = config_.dt;
+    gate.flights = static_cast<int>(baseline_[0].size());
+    for (const Episode& flight : baseline_[0]) {
+      gate.messages += static_cast<int64_t>(flight.size()) * config_.num_agents *
+                       (config_.num_agents - 1);
+    }
+    auto rate = KalmanRejectionRate(baseline_, gate.options, gate.flights);
+    if (!rate.ok()) return rate.status();
+    gate.rejection_rate = *rate;
+    gate.within_budget = *rate <= gate.budget;
+  }
+  kalman_calibration_ = gate;
+  return gate;
+}
+
 absl::StatusOr<std::string> Evaluator::EnsureFitted(const ScenarioSpec& spec) {
   const std::string swarm = absl::StrReplaceAll(
       absl::StrCat(options_.swarm_prefix, "-", spec.detector, "-", spec.configuration, "-",
@@ -235,15 +263,20 @@ absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
   auto gate = cached(compromise_key + "/median_gate",
                      [&] { return RunArm("median_gate", &spec.compromise, &median); });
   if (!gate.ok()) return gate.status();
-  KalmanFilter kalman_filter;
+  auto kalman_gate = KalmanGate();
+  if (!kalman_gate.ok()) return kalman_gate.status();
+  KalmanFilter kalman_filter(kalman_gate->options);
   auto kalman = cached(compromise_key + "/kalman",
                        [&] { return RunArm("kalman", &spec.compromise, &kalman_filter); });
   if (!kalman.ok()) return kalman.status();
+  auto kalman_clean =
+      cached("kalman_clean", [&] { return RunArm("kalman_clean", nullptr, &kalman_filter); });
+  if (!kalman_clean.ok()) return kalman_clean.status();
   ServiceFilter tif_clean_filter(client_, *swarm, withheld);
   auto tif_clean = cached(*swarm + "/tif_clean",
                           [&] { return RunArm("tif_clean", nullptr, &tif_clean_filter); });
   if (!tif_clean.ok()) return tif_clean.status();
-  result.arms = {*clean, *none, *tif, *oracle, *gate, *kalman, *tif_clean};
+  result.arms = {*clean, *none, *tif, *oracle, *gate, *kalman, *tif_clean, *kalman_clean};
   return result;
 }
 

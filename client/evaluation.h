@@ -5,16 +5,20 @@
 // Arms: clean (no compromise, no filter: the floor), no_filter (compromised: the paper's
 // baseline), tif (compromised, filtered by the service), oracle (ground-truth labels, same
 // recovery), median_gate and kalman (plain post-hoc filters), tif_clean (TIF on a clean channel:
-// its nominal cost).
+// its nominal cost), kalman_clean (the Kalman gate on a clean channel: its false alarms).
+// The Kalman gate is tuned on the same clean baseline flights as TIF's detectors
+// (CalibrateKalman, client/baseline_filters.h), once per evaluator.
 #ifndef TIF_CLIENT_EVALUATION_H_
 #define TIF_CLIENT_EVALUATION_H_
 
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "client/baseline_filters.h"
 #include "client/detection_metrics.h"
 #include "client/trust_client.h"
 #include "sim/baseline_recorder.h"
@@ -57,8 +61,8 @@ struct ScenarioResult {
 };
 
 inline const std::vector<std::string>& ArmNames() {
-  static const std::vector<std::string> names = {"clean",       "no_filter", "tif",   "oracle",
-                                                 "median_gate", "kalman",    "tif_clean"};
+  static const std::vector<std::string> names = {
+      "clean", "no_filter", "tif", "oracle", "median_gate", "kalman", "tif_clean", "kalman_clean"};
   return names;
 }
 
@@ -73,6 +77,10 @@ struct EvaluationOptions {
   int calibration_episodes = 20;
   uint64_t calibration_seed = 400000;
   std::string swarm_prefix = "eval";
+  // The Kalman arm's levels: tuned on the baseline within this budget (true), or the fixed
+  // levels of KalmanFilter::Options{} (false; their baseline rejections are still measured).
+  bool calibrate_kalman = true;
+  double kalman_budget = 0.01;
 };
 
 class Evaluator {
@@ -88,6 +96,13 @@ class Evaluator {
   // (sim::ValidateCompromiseForSwarm). The channel steps at the swarm's dt, whatever the spec's.
   absl::StatusOr<ScenarioResult> Run(const ScenarioSpec& spec);
   const sim::SwarmConfig& config() const { return config_; }
+  // The Kalman gate's levels and how they were set; empty until the first Run (or
+  // KalmanGate()) has tuned it.
+  const std::optional<KalmanCalibration>& kalman_calibration() const {
+    return kalman_calibration_;
+  }
+  // Tunes the Kalman gate on the baseline (once; records the baseline if needed).
+  absl::StatusOr<KalmanCalibration> KalmanGate();
 
  private:
   absl::StatusOr<std::string> EnsureFitted(const ScenarioSpec& spec);
@@ -104,6 +119,7 @@ class Evaluator {
   EvaluationOptions options_;
   sim::SwarmBaseline baseline_;
   std::vector<std::shared_ptr<const DynamicsModel>> oracle_dynamics_;
+  std::optional<KalmanCalibration> kalman_calibration_;
   std::map<std::string, bool> fitted_;  // swarm id -> fitted
   std::map<std::string, ArmResult> cached_;  // arms that do not depend on the whole scenario
 };

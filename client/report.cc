@@ -438,6 +438,70 @@ std::string TargetsTable(const std::vector<ScenarioResult>& results) {
   return out;
 }
 
+std::string KalmanGateSection(const EvaluationResults& run) {
+  std::string out;
+  if (const auto& k = run.kalman_gate) {
+    const KalmanFilter::Options& o = k->options;
+    absl::StrAppendFormat(
+        &out,
+        "%s: white acceleration %.4g m/s^2 (process noise), position %.4g m and velocity %.4g "
+        "m/s (measurement noise), chi-square gate %.2f (2D) / %.2f (3D), dt %g s. ",
+        k->calibrated ? "Tuned on the baseline TIF is fitted on" : "Fixed levels (not tuned)",
+        o.acceleration_std, o.position_std, o.velocity_std, o.gate, o.gate_3d, o.dt);
+    absl::StrAppendFormat(&out,
+                          "On %d baseline flights (%d messages, replayed as recorded) it rejects "
+                          "%.2f%% of the messages (budget %.2f%%%s)",
+                          k->flights, k->messages, 100 * k->rejection_rate, 100 * k->budget,
+                          k->within_budget ? "" : ", exceeded");
+    if (k->calibrated && k->within_budget && k->below_acceleration_std > 0) {
+      absl::StrAppendFormat(&out,
+                            "; %.4g m/s^2 rejected %.2f%%: the level is the smallest within the "
+                            "budget to within a factor %.4f",
+                            k->below_acceleration_std, 100 * k->below_rejection_rate,
+                            o.acceleration_std / k->below_acceleration_std);
+    }
+    absl::StrAppend(&out, ". Levels tried (m/s^2: rejected):");
+    for (const auto& [level, rate] : k->sweep) {
+      absl::StrAppendFormat(&out, " %.4g: %.2f%%;", level, 100 * rate);
+    }
+    if (!k->sweep.empty()) out.pop_back();
+    absl::StrAppend(&out, k->sweep.empty() ? " none.\n\n" : ".\n\n");
+  } else {
+    absl::StrAppend(&out, "This run did not record how the gate was set.\n\n");
+  }
+  // The gate's detection, once per compromise (its arm does not depend on TIF's method).
+  const int processes = ProcessColumns(run.scenarios);
+  Stat f1[kProcesses], precision, recall, fpr, clean_fpr;
+  std::set<std::string> seen;
+  for (const auto& r : run.scenarios) {
+    const std::string compromise = r.spec.Name().substr(0, r.spec.Name().find('/'));
+    if (!seen.insert(compromise).second) continue;
+    const ArmResult* a = r.Arm("kalman");
+    if (a == nullptr) continue;
+    f1[ProcessIndex(r)].Add(a->detection.f1());
+    precision.Add(a->detection.precision());
+    recall.Add(a->detection.recall());
+    fpr.Add(a->detection.false_positive_rate());
+    if (const ArmResult* c = r.Arm("kalman_clean"); c != nullptr && clean_fpr.values.empty()) {
+      clean_fpr.Add(c->detection.false_positive_rate());
+    }
+  }
+  absl::StrAppend(&out, "|");
+  for (int p = 0; p < processes; ++p) absl::StrAppend(&out, " mean F1 ", kProcessNames[p], " |");
+  absl::StrAppend(&out,
+                  " precision | recall | false alarms among genuine messages of compromised "
+                  "flights | clean-channel FPR |\n|");
+  for (int c = 0; c < processes + 4; ++c) absl::StrAppend(&out, "---|");
+  absl::StrAppend(&out, "\n|");
+  for (int p = 0; p < processes; ++p) absl::StrAppend(&out, " ", F1Cell(f1[p]), " |");
+  absl::StrAppendFormat(&out, " %.3f | %.3f | %.2f%% | %s |\n", precision.mean(), recall.mean(),
+                        100 * fpr.mean(),
+                        clean_fpr.values.empty()
+                            ? std::string("-")
+                            : absl::StrFormat("%.2f%%", 100 * clean_fpr.mean()));
+  return out;
+}
+
 std::string CompareTable(const std::vector<EvaluationResults>& runs) {
   int processes = 2;
   for (const EvaluationResults& run : runs) {
@@ -487,6 +551,7 @@ absl::Status WriteReport(const std::string& dir, const EvaluationResults& run) {
       "![Formation error by compromise type](fig1_error_by_type.svg)\n\n",
       "![TIF improvement by type and rate](fig2_improvement_by_type_and_rate.svg)\n\n",
       "## Each method against the issue's targets\n\n", TargetsTable(results),
+      "\n## The Kalman gate (the `kalman` arm)\n\n", KalmanGateSection(run),
       "\n## Detection and formation error by method, type and process\n\n"
       "Each cell: mean formation error (m) · F1 · precision, recall · false-positive rate "
       "(share of clean messages flagged, under compromise); means over the scenarios of the "

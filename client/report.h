@@ -19,6 +19,10 @@ std::string HeadlineTable(const std::vector<ScenarioResult>& results);
 // false-positive rate, share of the oracle's improvement, scenarios worse than no filter,
 // (type, process) groups worse than the Kalman gate, nominal cost.
 std::string TargetsTable(const std::vector<ScenarioResult>& results);
+// How the Kalman arm's gate was set (levels, baseline rejections, the levels tried) and its
+// detection: mean F1 by process, precision, recall, false alarms under compromise, and on a
+// clean channel (the kalman_clean arm).
+std::string KalmanGateSection(const EvaluationResults& run);
 // The targets table of several runs side by side, one row per run and method, with the swarm
 // (drones, dimensions) and the mean improvement over no filter: how the figures change with N
 // and the dimension (tif-client --compare).

@@ -148,17 +148,63 @@ ScenarioResult ScenarioFromJson(const json& j) {
   return r;
 }
 
+json KalmanToJson(const KalmanCalibration& k) {
+  json sweep = json::array();
+  for (const auto& [level, rate] : k.sweep) {
+    sweep.push_back({{"acceleration_std", level}, {"rejection_rate", rate}});
+  }
+  return {{"calibrated", k.calibrated},
+          {"budget", k.budget},
+          {"within_budget", k.within_budget},
+          {"dt", k.options.dt},
+          {"acceleration_std", k.options.acceleration_std},
+          {"position_std", k.options.position_std},
+          {"velocity_std", k.options.velocity_std},
+          {"gate", k.options.gate},
+          {"gate_3d", k.options.gate_3d},
+          {"rejection_rate", k.rejection_rate},
+          {"below_acceleration_std", k.below_acceleration_std},
+          {"below_rejection_rate", k.below_rejection_rate},
+          {"flights", k.flights},
+          {"messages", k.messages},
+          {"sweep", sweep}};
+}
+
+KalmanCalibration KalmanFromJson(const json& j) {
+  KalmanCalibration k;
+  k.calibrated = j.at("calibrated").get<bool>();
+  k.budget = j.at("budget").get<double>();
+  k.within_budget = j.at("within_budget").get<bool>();
+  k.options.dt = j.at("dt").get<double>();
+  k.options.acceleration_std = j.at("acceleration_std").get<double>();
+  k.options.position_std = j.at("position_std").get<double>();
+  k.options.velocity_std = j.at("velocity_std").get<double>();
+  k.options.gate = j.at("gate").get<double>();
+  k.options.gate_3d = j.at("gate_3d").get<double>();
+  k.rejection_rate = j.at("rejection_rate").get<double>();
+  k.below_acceleration_std = j.at("below_acceleration_std").get<double>();
+  k.below_rejection_rate = j.at("below_rejection_rate").get<double>();
+  k.flights = j.at("flights").get<int>();
+  k.messages = j.at("messages").get<int64_t>();
+  for (const auto& s : j.at("sweep")) {
+    k.sweep.emplace_back(s.at("acceleration_std").get<double>(),
+                         s.at("rejection_rate").get<double>());
+  }
+  return k;
+}
+
 }  // namespace
 
 std::string ResultsToJson(const EvaluationResults& results) {
   json scenarios = json::array();
   for (const auto& r : results.scenarios) scenarios.push_back(ScenarioToJson(r));
-  const json j = {{"format", kFormat},
-                  {"command_line", results.command_line},
-                  {"grid_size", results.grid_size},
-                  {"swarm", {{"drones", results.num_agents}, {"spatial_dims", results.spatial_dims}}},
-                  {"shard", {{"index", results.shard.index}, {"count", results.shard.count}}},
-                  {"scenarios", scenarios}};
+  json j = {{"format", kFormat},
+            {"command_line", results.command_line},
+            {"grid_size", results.grid_size},
+            {"swarm", {{"drones", results.num_agents}, {"spatial_dims", results.spatial_dims}}},
+            {"shard", {{"index", results.shard.index}, {"count", results.shard.count}}},
+            {"scenarios", scenarios}};
+  if (results.kalman_gate) j["kalman_gate"] = KalmanToJson(*results.kalman_gate);
   return j.dump(1) + "\n";
 }
 
@@ -181,6 +227,7 @@ absl::StatusOr<EvaluationResults> ResultsFromJson(const std::string& text,
     results.shard.index = j.at("shard").at("index").get<int>();
     results.shard.count = j.at("shard").at("count").get<int>();
     for (const auto& s : j.at("scenarios")) results.scenarios.push_back(ScenarioFromJson(s));
+    if (j.contains("kalman_gate")) results.kalman_gate = KalmanFromJson(j.at("kalman_gate"));
     return results;
   } catch (const std::exception& e) {
     return absl::InvalidArgumentError(
@@ -196,6 +243,10 @@ absl::StatusOr<EvaluationResults> MergeShards(const std::vector<EvaluationResult
   merged.grid_size = first.grid_size;
   merged.num_agents = first.num_agents;
   merged.spatial_dims = first.spatial_dims;
+  // Every shard tunes the gate on the same baseline: the first shard that ran a scenario says.
+  for (const auto& s : shards) {
+    if (s.kalman_gate && !merged.kalman_gate) merged.kalman_gate = s.kalman_gate;
+  }
   std::set<int> seen_shards;
   std::map<int, const ScenarioResult*> by_index;
   for (const auto& s : shards) {

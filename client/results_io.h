@@ -4,6 +4,7 @@
 #ifndef TIF_CLIENT_RESULTS_IO_H_
 #define TIF_CLIENT_RESULTS_IO_H_
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,8 @@ struct EvaluationResults {
   int num_agents = 3;        // the swarm flown (files written before it was recorded: 3, 2D)
   int spatial_dims = 2;
   std::vector<ScenarioResult> scenarios;  // ascending grid_index
+  // How the Kalman arm's gate was set (files written before it was recorded: empty).
+  std::optional<KalmanCalibration> kalman_gate;
 };
 
 std::string ResultsToJson(const EvaluationResults& results);

@@ -23,6 +23,7 @@ absl::StatusOr<EvaluationResults> RunGrid(Evaluator& evaluator,
     run.scenarios.push_back(*std::move(result));
     if (on_done) on_done(run.scenarios.back(), i + 1, mine.size());
   }
+  run.kalman_gate = evaluator.kalman_calibration();
   return run;
 }
 

@@ -79,6 +79,11 @@ ABSL_FLAG(bool, realism, false,
           "sensor noise (0.05 m, 0.05 m/s) and accelerations up to 4 m/s^2 (sim/swarm_env.h)");
 ABSL_FLAG(int, calibration_episodes, 20,
           "dynamics detector: clean flights with the filter in the loop that set its threshold");
+ABSL_FLAG(bool, kalman_calibration, true,
+          "tune the Kalman arm's gate on the baseline (false: its fixed levels, acceleration "
+          "2 m/s^2, position 0.05 m, velocity 0.1 m/s)");
+ABSL_FLAG(double, kalman_budget, 0.01,
+          "share of the baseline's messages the tuned Kalman gate may reject (TIF's budget)");
 ABSL_FLAG(int, baseline_episodes, 100, "clean episodes recorded for fitting");
 ABSL_FLAG(uint64_t, baseline_seed, 200000, "seed of the first baseline episode");
 ABSL_FLAG(int, episodes, 20, "evaluation episodes per arm and scenario");
@@ -112,6 +117,15 @@ std::string LaterCompromiseFlags(const sim::CompromiseSpec& c) {
       c.takeover_last, c.takeover_senders);
 }
 
+// The Kalman arm's flags when they differ from the defaults (earlier runs' lines stay as they
+// were).
+std::string KalmanFlags(const EvaluationOptions& options) {
+  std::string out;
+  if (!options.calibrate_kalman) out += " --kalman_calibration=false";
+  if (options.kalman_budget != 0.01) out += absl::StrFormat(" --kalman_budget %g", options.kalman_budget);
+  return out;
+}
+
 // Everything that determines the results, so the report can say how to repeat the run (the
 // shard is left out: every shard of a run records the same line).
 std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& options) {
@@ -120,13 +134,14 @@ std::string RepeatCommand(const GridOptions& grid, const EvaluationOptions& opti
       "tif-client --policy %s --types %s --rates %s --process %s --detectors %s --configurations %s "
       "--recoveries %s --episodes %d --baseline_episodes %d --first_seed %d --baseline_seed %d "
       "--offset_m %g --noise_m %g --noise_velocity %g --mean_burst_length %g "
-      "--calibration_episodes %d%s%s%s",
+      "--calibration_episodes %d%s%s%s%s",
       absl::GetFlag(FLAGS_policy), grid.types, grid.rates, grid.processes, grid.detectors,
       grid.configurations,
       grid.recoveries, options.episodes, options.baseline_episodes, options.first_seed,
       options.baseline_seed, c.offset_m, c.noise_position_m, c.noise_velocity,
       c.mean_burst_length, options.calibration_episodes, c.faulty_agent ? " --faulty_agent" : "",
-      absl::GetFlag(FLAGS_realism) ? " --realism" : "", LaterCompromiseFlags(c));
+      absl::GetFlag(FLAGS_realism) ? " --realism" : "", LaterCompromiseFlags(c),
+      KalmanFlags(options));
 }
 
 // The compromise parameters of the flags shared by every scenario of the grid, on a swarm
@@ -239,6 +254,12 @@ int Main() {
   options.episodes = absl::GetFlag(FLAGS_episodes);
   options.first_seed = absl::GetFlag(FLAGS_first_seed);
   options.calibration_episodes = absl::GetFlag(FLAGS_calibration_episodes);
+  options.calibrate_kalman = absl::GetFlag(FLAGS_kalman_calibration);
+  options.kalman_budget = absl::GetFlag(FLAGS_kalman_budget);
+  if (!(options.kalman_budget > 0 && options.kalman_budget < 1)) {
+    return Fail(absl::InvalidArgumentError(absl::StrFormat(
+        "--kalman_budget %g (expected in (0, 1))", options.kalman_budget)));
+  }
   if (options.episodes < 1 || options.baseline_episodes < 2) {
     return Fail(absl::InvalidArgumentError(absl::StrFormat(
         "--episodes %d, --baseline_episodes %d (expected at least 1 and 2)", options.episodes,
@@ -295,9 +316,10 @@ int Main() {
   auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
   if (!run.ok()) return Fail(run.status());
   if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
-  std::printf("\n%s\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
+  std::printf("\n%s\nThe Kalman gate: %s\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
               "%s/fig*.svg)\n",
-              TargetsTable(run->scenarios).c_str(), HeadlineTable(run->scenarios).c_str(),
+              TargetsTable(run->scenarios).c_str(), KalmanGateSection(*run).c_str(),
+              HeadlineTable(run->scenarios).c_str(),
               out.c_str(), out.c_str(), out.c_str());
   return 0;
 }

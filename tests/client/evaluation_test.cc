@@ -138,6 +138,16 @@ TEST(EvaluatorTest, TinyGridRunsEveryArmOnPairedSeeds) {
   EXPECT_GT(result->Arm("no_filter")->mean_formation_error,
             result->Arm("clean")->mean_formation_error);
   EXPECT_GT(result->ImprovementPercent("oracle"), 0.0);
+  // The Kalman arm's gate was tuned on the baseline (its 12 flights) within the 1% budget; on
+  // a clean channel (2,400 messages) it flags about that share, where the fixed levels flag
+  // 5-14% of genuine messages.
+  ASSERT_TRUE(evaluator.kalman_calibration().has_value());
+  EXPECT_TRUE(evaluator.kalman_calibration()->calibrated);
+  EXPECT_EQ(evaluator.kalman_calibration()->flights, 12);
+  EXPECT_LE(evaluator.kalman_calibration()->rejection_rate, 0.01);
+  const ArmResult* kalman_clean = result->Arm("kalman_clean");
+  EXPECT_EQ(kalman_clean->detection.true_positives + kalman_clean->detection.false_negatives, 0);
+  EXPECT_LT(kalman_clean->detection.false_positive_rate(), 0.025);
   // Exported per scenario; the exposition is valid for promtool.
   auto exporter = EvaluationExporter::Create("127.0.0.1:0", "");
   ASSERT_TRUE(exporter.ok()) << exporter.status();
