@@ -112,9 +112,15 @@ void KalmanFilter::FilterMessage(int step, int receiver, int sender, sim::Receiv
   const double q = options_.acceleration_std * options_.acceleration_std;
   Matrix qm = Matrix::Zero();
   for (int a = 0; a < Dims; ++a) {
-    qm(a, a) = q * std::pow(g, 4) / 4;
-    qm(a, a + Dims) = qm(a + Dims, a) = q * std::pow(g, 3) / 2;
-    qm(a + Dims, a + Dims) = q * g * g;
+    if (options_.continuous_process_noise) {
+      qm(a, a) = q * std::pow(g, 3) / 3;
+      qm(a, a + Dims) = qm(a + Dims, a) = q * g * g / 2;
+      qm(a + Dims, a + Dims) = q * g;
+    } else {
+      qm(a, a) = q * std::pow(g, 4) / 4;
+      qm(a, a + Dims) = qm(a + Dims, a) = q * std::pow(g, 3) / 2;
+      qm(a + Dims, a + Dims) = q * g * g;
+    }
   }
   const Vector x_pred = f * x;
   const Matrix p_pred = f * p * f.transpose() + qm;
@@ -306,53 +312,56 @@ absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& base
   out.options.position_std = std::max(options.noise_floor, NoiseFromResiduals(position_residuals));
   out.options.velocity_std = std::max(options.noise_floor, NoiseFromResiduals(velocity_residuals));
 
-  // 2. Process noise: the smallest level within the budget.
-  auto rate_at = [&](double level) -> absl::StatusOr<double> {
-    KalmanFilter::Options o = out.options;
-    o.acceleration_std = level;
-    auto rate = KalmanRejectionRate(baseline, o, flights);
-    if (rate.ok()) out.sweep.emplace_back(level, *rate);
-    return rate;
-  };
+  // 2. Process noise: the smallest level within the budget, with the discrete model first.
   double below = 0, below_rate = 0, chosen = 0, chosen_rate = 0;
   bool passed = false;
-  for (double level = options.min_acceleration_std;
-       level <= options.max_acceleration_std * (1 + 1e-12); level *= options.grid_factor) {
-    auto rate = rate_at(level);
-    if (!rate.ok()) return rate.status();
-    chosen = level;
-    chosen_rate = *rate;
-    if (*rate <= options.budget) {
-      passed = true;
-      break;
-    }
-    below = level;
-    below_rate = *rate;
-  }
-  if (passed && below > 0) {
-    for (int s = 0; s < options.bisection_steps; ++s) {
-      const double mid = std::sqrt(below * chosen);
-      auto rate = rate_at(mid);
+  for (const bool continuous : {false, true}) {
+    auto rate_at = [&](double level) -> absl::StatusOr<double> {
+      KalmanFilter::Options o = out.options;
+      o.acceleration_std = level;
+      o.continuous_process_noise = continuous;
+      auto rate = KalmanRejectionRate(baseline, o, flights);
+      if (rate.ok()) out.sweep.push_back({continuous, level, *rate});
+      return rate;
+    };
+    below = below_rate = chosen = chosen_rate = 0;
+    for (double level = options.min_acceleration_std;
+         level <= options.max_acceleration_std * (1 + 1e-12); level *= options.grid_factor) {
+      auto rate = rate_at(level);
       if (!rate.ok()) return rate.status();
+      chosen = level;
+      chosen_rate = *rate;
       if (*rate <= options.budget) {
-        chosen = mid;
-        chosen_rate = *rate;
-      } else {
-        below = mid;
-        below_rate = *rate;
+        passed = true;
+        break;
+      }
+      below = level;
+      below_rate = *rate;
+    }
+    out.options.continuous_process_noise = continuous;
+    if (!passed) continue;
+    if (below > 0) {
+      for (int s = 0; s < options.bisection_steps; ++s) {
+        const double mid = std::sqrt(below * chosen);
+        auto rate = rate_at(mid);
+        if (!rate.ok()) return rate.status();
+        if (*rate <= options.budget) {
+          chosen = mid;
+          chosen_rate = *rate;
+        } else {
+          below = mid;
+          below_rate = *rate;
+        }
       }
     }
+    break;
   }
+  // Not passed: the continuous model's largest level, which failed too.
   out.within_budget = passed;
   out.options.acceleration_std = chosen;
   out.rejection_rate = chosen_rate;
-  if (!passed) {
-    // The largest level failed too: nothing below it is known to pass.
-    below = chosen;
-    below_rate = chosen_rate;
-  }
-  out.below_acceleration_std = below;
-  out.below_rejection_rate = below_rate;
+  out.below_acceleration_std = passed ? below : chosen;
+  out.below_rejection_rate = passed ? below_rate : chosen_rate;
   return out;
 }
 

@@ -81,6 +81,11 @@ class KalmanFilter final : public ResettableFilter {
     double velocity_std = 0.1;
     double gate = 18.47;            // chi-square, 4 dof, 99.9%: messages [x, y, vx, vy]
     double gate_3d = 22.46;         // chi-square, 6 dof, 99.9%: messages [x, y, z, vx, vy, vz]
+    // The white-acceleration process noise over a gap g, per axis (both textbook models):
+    //   discrete (piecewise-constant acceleration): a^2 [g^4/4, g^3/2; g^3/2, g^2], rank one
+    //   continuous: a^2 [g^3/3, g^2/2; g^2/2, g] (a^2 the spectral density, m^2/s^3), full rank
+    // where a = acceleration_std.
+    bool continuous_process_noise = false;
   };
   KalmanFilter() : KalmanFilter(Options{}) {}
   explicit KalmanFilter(const Options& options) : options_(options) {}
@@ -109,7 +114,12 @@ class KalmanFilter final : public ResettableFilter {
 //   2. the smallest white-acceleration level (`acceleration_std`) whose rejections on the
 //      baseline flights, replayed as recorded, are within `budget`: a geometric grid from
 //      `min_acceleration_std` by `grid_factor`, then `bisection_steps` halvings (in log
-//      space) of the bracket between the last failing and the first passing level.
+//      space) of the bracket between the last failing and the first passing level. First with
+//      the discrete process noise (the fixed gate's); when no level of the grid passes, with
+//      the continuous one. (The discrete model's noise is rank one per axis, along (g/2, 1);
+//      a simulator whose velocity steps and whose position follows the new velocity, like
+//      sim/'s, moves along (g, 1): with measurement noise as small as its baseline says, no
+//      level of the discrete model is within 1%.)
 // The chi-square gates stay at their 99.9% quantiles. Deterministic: no random draws.
 struct KalmanCalibrationOptions {
   double budget = 0.01;  // the false-alarm budget, the same as TIF's default
@@ -136,7 +146,13 @@ struct KalmanCalibration {
   double below_rejection_rate = 0;
   int flights = 0;       // baseline flights used
   int64_t messages = 0;  // messages judged per level
-  std::vector<std::pair<double, double>> sweep;  // (acceleration_std, rate), in the order tried
+  struct Level {
+    bool continuous_process_noise = false;
+    double acceleration_std = 0;
+    double rejection_rate = 0;
+    bool operator==(const Level&) const = default;
+  };
+  std::vector<Level> sweep;  // every level tried, in order
 };
 
 // The first `flights` flights of `baseline` (baseline[receiver][flight], sim::RecordBaseline)

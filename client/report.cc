@@ -444,10 +444,12 @@ std::string KalmanGateSection(const EvaluationResults& run) {
     const KalmanFilter::Options& o = k->options;
     absl::StrAppendFormat(
         &out,
-        "%s: white acceleration %.4g m/s^2 (process noise), position %.4g m and velocity %.4g "
-        "m/s (measurement noise), chi-square gate %.2f (2D) / %.2f (3D), dt %g s. ",
+        "%s: white acceleration %.4g (process noise, %s model), position %.4g m and velocity "
+        "%.4g m/s (measurement noise), chi-square gate %.2f (2D) / %.2f (3D), dt %g s. ",
         k->calibrated ? "Tuned on the baseline TIF is fitted on" : "Fixed levels (not tuned)",
-        o.acceleration_std, o.position_std, o.velocity_std, o.gate, o.gate_3d, o.dt);
+        o.acceleration_std,
+        o.continuous_process_noise ? "continuous, m/s^1.5" : "discrete, m/s^2",
+        o.position_std, o.velocity_std, o.gate, o.gate_3d, o.dt);
     absl::StrAppendFormat(&out,
                           "On %d baseline flights (%d messages, replayed as recorded) it rejects "
                           "%.2f%% of the messages (budget %.2f%%%s)",
@@ -455,14 +457,16 @@ std::string KalmanGateSection(const EvaluationResults& run) {
                           k->within_budget ? "" : ", exceeded");
     if (k->calibrated && k->within_budget && k->below_acceleration_std > 0) {
       absl::StrAppendFormat(&out,
-                            "; %.4g m/s^2 rejected %.2f%%: the level is the smallest within the "
+                            "; %.4g rejected %.2f%%: the level is the smallest within the "
                             "budget to within a factor %.4f",
                             k->below_acceleration_std, 100 * k->below_rejection_rate,
                             o.acceleration_std / k->below_acceleration_std);
     }
-    absl::StrAppend(&out, ". Levels tried (m/s^2: rejected):");
-    for (const auto& [level, rate] : k->sweep) {
-      absl::StrAppendFormat(&out, " %.4g: %.2f%%;", level, 100 * rate);
+    absl::StrAppend(&out, ". Levels tried (model level: rejected):");
+    for (const auto& l : k->sweep) {
+      absl::StrAppendFormat(&out, " %s %.4g: %.2f%%;",
+                            l.continuous_process_noise ? "continuous" : "discrete",
+                            l.acceleration_std, 100 * l.rejection_rate);
     }
     if (!k->sweep.empty()) out.pop_back();
     absl::StrAppend(&out, k->sweep.empty() ? " none.\n\n" : ".\n\n");

@@ -150,8 +150,10 @@ ScenarioResult ScenarioFromJson(const json& j) {
 
 json KalmanToJson(const KalmanCalibration& k) {
   json sweep = json::array();
-  for (const auto& [level, rate] : k.sweep) {
-    sweep.push_back({{"acceleration_std", level}, {"rejection_rate", rate}});
+  for (const auto& l : k.sweep) {
+    sweep.push_back({{"continuous_process_noise", l.continuous_process_noise},
+                     {"acceleration_std", l.acceleration_std},
+                     {"rejection_rate", l.rejection_rate}});
   }
   return {{"calibrated", k.calibrated},
           {"budget", k.budget},
@@ -162,6 +164,7 @@ json KalmanToJson(const KalmanCalibration& k) {
           {"velocity_std", k.options.velocity_std},
           {"gate", k.options.gate},
           {"gate_3d", k.options.gate_3d},
+          {"continuous_process_noise", k.options.continuous_process_noise},
           {"rejection_rate", k.rejection_rate},
           {"below_acceleration_std", k.below_acceleration_std},
           {"below_rejection_rate", k.below_rejection_rate},
@@ -181,14 +184,16 @@ KalmanCalibration KalmanFromJson(const json& j) {
   k.options.velocity_std = j.at("velocity_std").get<double>();
   k.options.gate = j.at("gate").get<double>();
   k.options.gate_3d = j.at("gate_3d").get<double>();
+  k.options.continuous_process_noise = j.at("continuous_process_noise").get<bool>();
   k.rejection_rate = j.at("rejection_rate").get<double>();
   k.below_acceleration_std = j.at("below_acceleration_std").get<double>();
   k.below_rejection_rate = j.at("below_rejection_rate").get<double>();
   k.flights = j.at("flights").get<int>();
   k.messages = j.at("messages").get<int64_t>();
   for (const auto& s : j.at("sweep")) {
-    k.sweep.emplace_back(s.at("acceleration_std").get<double>(),
-                         s.at("rejection_rate").get<double>());
+    k.sweep.push_back({s.at("continuous_process_noise").get<bool>(),
+                       s.at("acceleration_std").get<double>(),
+                       s.at("rejection_rate").get<double>()});
   }
   return k;
 }

@@ -117,8 +117,17 @@ TEST_F(KalmanCalibrationTest, ChoosesTheSmallestProcessNoiseWithinTheBudget) {
   EXPECT_GT(*at_below, 0.01);
   EXPECT_DOUBLE_EQ(*at_below, k.below_rejection_rate);
   // Every smaller level, tried or not, fails the budget.
-  for (const auto& [level, rate] : k.sweep) {
-    if (level < k.options.acceleration_std) EXPECT_GT(rate, 0.01) << level;
+  for (const auto& l : k.sweep) {
+    if (l.continuous_process_noise == k.options.continuous_process_noise &&
+        l.acceleration_std < k.options.acceleration_std) {
+      EXPECT_GT(l.rejection_rate, 0.01) << l.acceleration_std;
+    }
+  }
+  // The discrete model (the fixed gate's) is kept when one of its levels passes.
+  if (k.options.continuous_process_noise) {
+    for (const auto& l : k.sweep) {
+      if (!l.continuous_process_noise) EXPECT_GT(l.rejection_rate, 0.01) << l.acceleration_std;
+    }
   }
   for (double factor : {0.9, 0.7, 0.5, 0.25}) {
     auto rate = KalmanRejectionRate(
