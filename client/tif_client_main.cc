@@ -122,7 +122,9 @@ std::string LaterCompromiseFlags(const sim::CompromiseSpec& c) {
 std::string KalmanFlags(const EvaluationOptions& options) {
   std::string out;
   if (!options.calibrate_kalman) out += " --kalman_calibration=false";
-  if (options.kalman_budget != 0.01) out += absl::StrFormat(" --kalman_budget %g", options.kalman_budget);
+  if (options.kalman_budget != 0.01) {
+    out += absl::StrFormat(" --kalman_budget %g", options.kalman_budget);
+  }
   return out;
 }
 
@@ -316,8 +318,8 @@ int Main() {
   auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
   if (!run.ok()) return Fail(run.status());
   if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
-  std::printf("\n%s\nThe Kalman gate: %s\n%s\ntif-client: report in %s/report.md (CSV: %s/scenarios.csv, figures: "
-              "%s/fig*.svg)\n",
+  std::printf("\n%s\nThe Kalman gate: %s\n%s\ntif-client: report in %s/report.md (CSV: "
+              "%s/scenarios.csv, figures: %s/fig*.svg)\n",
               TargetsTable(run->scenarios).c_str(), KalmanGateSection(*run).c_str(),
               HeadlineTable(run->scenarios).c_str(),
               out.c_str(), out.c_str(), out.c_str());

@@ -21,8 +21,8 @@ constexpr int kFlights = 30;
 class KalmanCalibrationTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    auto policy = sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) +
-                                             "/models/policy_3drones.tifp");
+    auto policy =
+        sim::MappoPolicy::LoadFile(std::string(TIF_SOURCE_DIR) + "/models/policy_3drones.tifp");
     ASSERT_TRUE(policy.ok()) << policy.status();
     policy_ = new sim::MappoPolicy(*std::move(policy));
     auto baseline = sim::RecordBaseline(sim::SwarmConfig{}, *policy_, {}, kFlights, 200000);
@@ -111,8 +111,8 @@ TEST_F(KalmanCalibrationTest, ChoosesTheSmallestProcessNoiseWithinTheBudget) {
   // bisection's resolution (2^(1/64)).
   ASSERT_GT(k.below_acceleration_std, 0);
   EXPECT_LE(k.options.acceleration_std / k.below_acceleration_std, std::pow(2.0, 1.0 / 64) + 1e-9);
-  auto at_below = KalmanRejectionRate(*baseline_, WithAcceleration(k.below_acceleration_std),
-                                      kFlights);
+  auto at_below =
+      KalmanRejectionRate(*baseline_, WithAcceleration(k.below_acceleration_std), kFlights);
   ASSERT_TRUE(at_below.ok());
   EXPECT_GT(*at_below, 0.01);
   EXPECT_DOUBLE_EQ(*at_below, k.below_rejection_rate);
@@ -150,6 +150,8 @@ TEST_F(KalmanCalibrationTest, HeldOutCleanFlightsStayNearTheBudget) {
   EXPECT_NEAR(tuned, 0.01, 0.006);
   const double fixed = ClosedLoopRejections(KalmanFilter::Options{}, 900000, 6);
   EXPECT_GT(fixed, 0.03);
+  RecordProperty("tuned_rejections", std::to_string(tuned));
+  RecordProperty("fixed_rejections", std::to_string(fixed));
 }
 
 // The same baseline gives the same levels, bit for bit.
