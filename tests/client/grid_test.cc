@@ -296,6 +296,10 @@ TEST(ShardMergeTest, MergedShardsEqualTheUnshardedRun) {
   }
   auto merged = MergeShards(shards);
   ASSERT_TRUE(merged.ok()) << merged.status();
+  // How the Kalman gate was tuned travels with the shards (the same baseline: the same levels).
+  ASSERT_TRUE(merged->kalman_gate.has_value());
+  EXPECT_EQ(merged->kalman_gate->options.acceleration_std,
+            whole->kalman_gate->options.acceleration_std);
   ASSERT_TRUE(WriteReport(dir + "/merged", *merged).ok());
   for (const char* file : {"report.md", "scenarios.csv", "scenarios.json", "fig1_error_by_type.svg",
                            "fig2_improvement_by_type_and_rate.svg", "fig3_f1_by_configuration.svg"}) {
