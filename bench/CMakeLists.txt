@@ -1,3 +1,15 @@
+# The load generator is a test's tool too (tests/CMakeLists.txt): always built.
+add_executable(load_tool load_tool.cc)
+target_link_libraries(load_tool PRIVATE tif_client tif_server tif_sim tif_common absl::flags
+  absl::flags_parse)
+
+# The benchmarks proper: off in the sanitizer builds (scripts/sanitize), where timing means
+# nothing and each costs a compile and a link.
+option(TIF_BENCHMARKS "build the benchmarks under bench/" ON)
+if(NOT TIF_BENCHMARKS)
+  return()
+endif()
+
 find_package(benchmark REQUIRED)
 
 add_executable(mappo_training_bench mappo_training_bench.cc)
@@ -8,10 +20,6 @@ target_link_libraries(detector_bench PRIVATE tif_models tif_common benchmark::be
 
 add_executable(service_bench service_bench.cc)
 target_link_libraries(service_bench PRIVATE tif_client tif_server tif_sim tif_health_proto absl::flags
-  absl::flags_parse)
-
-add_executable(load_tool load_tool.cc)
-target_link_libraries(load_tool PRIVATE tif_client tif_server tif_sim tif_common absl::flags
   absl::flags_parse)
 
 # The filter as the swarm grows: fit time, memory, detection, per-message cost and whole-swarm
