@@ -60,6 +60,13 @@
 // receiver, a sender the baseline did not have): a lie that keeps its own chain (an offset, a
 // replay, a spoof) would otherwise earn trust back just by persisting.
 //
+// Placement (placement.h). A lie that keeps p_t = p_{t-1} + v_t dt with normal accelerations (a
+// spoofed velocity bias and the position it integrates to, a ramping one) passes the one-step
+// test at every message; it cannot stay in the sender's slot in the formation. A CUSUM of how
+// far beyond the slot's baseline spread the sender's trusted messages sit flags the sender while
+// it is over an alarm set by `placement_share` of the budget; such a message is not trusted, its
+// velocity never aids the track, and the track is never re-acquired onto it.
+//
 // Bounded recovery. An untrusted message's prediction is fused with where the formation puts
 // the sender (FuseContext, `context_prior`): over a few steps the prediction is much tighter
 // than the formation's spread and barely moves; over a long compromise it widens and the
