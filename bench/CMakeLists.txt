@@ -23,7 +23,7 @@ target_link_libraries(service_bench PRIVATE tif_client tif_server tif_sim tif_he
   absl::flags_parse)
 
 # The filter as the swarm grows: fit time, memory, detection, per-message cost and whole-swarm
-# step latency at N = 3..64 (README "Bigger swarms").
+# step latency at N = 3..64 (docs/benchmarks.md "Cost as N grows").
 add_executable(swarm_scale_bench swarm_scale_bench.cc)
 target_link_libraries(swarm_scale_bench PRIVATE tif_client tif_server tif_sim tif_common
   absl::flags absl::flags_parse)

@@ -10,8 +10,8 @@
 //
 //   build/bin/swarm_scale_bench --sizes 3,10,32,64 --episodes 100
 //
-// The real-time target (README "Bigger swarms"): a 64-drone step (64 x 63 = 4,032 messages) in at
-// most 100 ms, sustained, i.e. >= 40k messages/s.
+// The real-time target (docs/benchmarks.md "Cost as N grows"): a 64-drone step (64 x 63 = 4,032
+// messages) in at most 100 ms, sustained, i.e. >= 40k messages/s.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>

@@ -34,7 +34,8 @@ inline constexpr char kSwarmRoutingHeader[] = "x-tif-swarm";
 // that fail with UNAVAILABLE are retried after exponentially growing pauses, up to
 // `max_attempts` in all. Fit is safe to repeat (a refit gives the same detector); a filter
 // stream is reopened and the step resent, and the restarted server treats it as the first step
-// of that agent's history (recovery state lives only in memory, README "Scaling").
+// of that agent's history (recovery state lives only in memory, docs/operations.md "Scaling past
+// one machine").
 struct RetryPolicy {
   int max_attempts = 10;
   absl::Duration initial_backoff = absl::Milliseconds(100);

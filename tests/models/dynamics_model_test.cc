@@ -268,7 +268,7 @@ TEST(DynamicsModelTest, VelocityAidOnNoisyMessagesDoesNotTurnIntoFalseAlarms) {
   // with the aided tracks judged by the one-step gate instead (AidedScale 1), 12.5% false
   // alarms. The 3.7% are the ramps, which a one-step model (velocity as a random walk) does not
   // follow over the steps it predicts through; the simulator's realism switch costs less (1.2%
-  // in closed loop, README).
+  // in closed loop, docs/evaluation.md).
   EXPECT_LT(static_cast<double>(missed) / offsets, 0.02) << missed << " of " << offsets;
   EXPECT_LT(static_cast<double>(false_alarms) / clean, 0.05) << false_alarms << " of " << clean;
 }
