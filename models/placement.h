@@ -47,12 +47,12 @@ class PlacementEvidence {
   static constexpr double kCeiling = 10;
   static constexpr int kAges = 100;  // steps after a sender's first message with an age scale
   // Clean calibration messages expected beyond the alarm, at least, for the evidence to be used.
-  static constexpr double kMinExceedances = 10;
+  static constexpr double kMinExceedances = 20;
 
   // Fits the slots of `frames` ((sender, world frame) per sender with a context) on `fit`, and
   // the alarm on `calibration`: the sum's (1 - alarm_share) quantile over its clean messages.
   // Disabled (never displaced) for alarm_share <= 0, or when the baseline is too small (fewer than
-  // kMinExceedances / alarm_share calibration messages with a slot: 4,000 at the defaults).
+  // kMinExceedances / alarm_share calibration messages with a slot: 8,000 at the defaults).
   static PlacementEvidence Fit(const MessageSchema& schema, const std::vector<LinkSequence>& fit,
                                const std::vector<LinkSequence>& calibration,
                                const std::vector<std::pair<int, bool>>& frames,

@@ -189,7 +189,7 @@ TEST(PlacementTest, AConsistentLieIsNotReacquiredAndItsRecoveryStaysNearTheSlot)
 
 TEST(PlacementTest, TooFewCalibrationFlightsToPlaceTheAlarmLeaveItOff) {
   // 20 episodes hold out 4 for calibration: about 3,200 messages with a slot, short of the
-  // 4,000 that put 10 clean ones beyond an alarm at a quarter of a 1% budget.
+  // 8,000 that put 20 clean ones beyond an alarm at a quarter of a 1% budget.
   std::vector<Episode> baseline;
   for (uint64_t i = 0; i < 20; ++i) baseline.push_back(AsEpisode(FlyFormation(100 + i), 7 + i));
   auto model = FilterModel::Fit(baseline, Spec());
