@@ -98,6 +98,13 @@ add_test(NAME layering
 add_test(NAME layering_rules
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/layering_check.py --self-test)
 
+# No function body over 60 lines in models/, server/, client/, sim/ (scripts/long_functions.allow
+# lists the files excused for now), and the checker's parser against small sources.
+add_test(NAME long_functions
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/long_functions ${PROJECT_SOURCE_DIR})
+add_test(NAME long_functions_rules
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/long_functions --self-test)
+
 # The REST API's OpenAPI document: generated from the proto, every declared route and status
 # exercised against a real server, every answer validated against its schema.
 add_test(NAME openapi
