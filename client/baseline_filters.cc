@@ -252,8 +252,9 @@ absl::StatusOr<double> KalmanRejectionRate(const sim::SwarmBaseline& baseline,
   return messages == 0 ? 0.0 : static_cast<double>(flagged) / messages;
 }
 
-absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& baseline,
-                                                  const KalmanCalibrationOptions& options) {
+namespace {
+
+absl::Status ValidateCalibrationOptions(const KalmanCalibrationOptions& options) {
   if (!(options.budget > 0 && options.budget < 1)) {
     return absl::InvalidArgumentError(
         absl::StrCat("Kalman calibration budget ", options.budget, " (expected in (0, 1))"));
@@ -267,25 +268,14 @@ absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& base
         options.bisection_steps, " bisection steps, dt ", options.dt,
         " (expected 0 < min <= max, factor > 1, steps >= 0, dt > 0)"));
   }
-  if (baseline.empty() || baseline[0].empty()) {
-    return absl::InvalidArgumentError("the Kalman gate is tuned on a baseline; it is empty");
-  }
-  const int n = static_cast<int>(baseline.size());
-  // The first flights, up to max_messages messages (at least 2 when there are 2).
-  int flights = 0;
-  int64_t messages = 0;
-  const int available = static_cast<int>(baseline[0].size());
-  while (flights < available) {
-    const int64_t more = static_cast<int64_t>(baseline[0][flights].size()) * n * (n - 1);
-    if (flights >= 2 && messages + more > options.max_messages) break;
-    messages += more;
-    ++flights;
-  }
-  auto size = BaselineMessageSize(baseline, flights);
-  if (!size.ok()) return size.status();
-  const int dims = *size / 2;
+  return absl::OkStatus();
+}
 
-  // 1. Measurement noise: residuals of the local quadratic fit, pooled over links and axes.
+// Measurement noise: the residuals of the local quadratic fit, pooled over links and axes of the
+// first `flights` flights, into `out`'s position and velocity deviations.
+void MeasurementNoise(const sim::SwarmBaseline& baseline, int flights, int dims, double floor,
+                      KalmanFilter::Options& out) {
+  const int n = static_cast<int>(baseline.size());
   std::vector<double> position_residuals, velocity_residuals;
   for (int i = 0; i < n; ++i) {
     for (int e = 0; e < flights; ++e) {
@@ -303,16 +293,15 @@ absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& base
       }
     }
   }
-  KalmanCalibration out;
-  out.calibrated = true;
-  out.budget = options.budget;
-  out.flights = flights;
-  out.messages = messages;
-  out.options.dt = options.dt;
-  out.options.position_std = std::max(options.noise_floor, NoiseFromResiduals(position_residuals));
-  out.options.velocity_std = std::max(options.noise_floor, NoiseFromResiduals(velocity_residuals));
+  out.position_std = std::max(floor, NoiseFromResiduals(position_residuals));
+  out.velocity_std = std::max(floor, NoiseFromResiduals(velocity_residuals));
+}
 
-  // 2. Process noise: the smallest level within the budget, with the discrete model first.
+// Process noise: the smallest level within the budget, with the discrete model first; every level
+// tried goes to out.sweep. Not within budget: the continuous model's largest level, which failed
+// too.
+absl::Status ProcessNoise(const sim::SwarmBaseline& baseline,
+                          const KalmanCalibrationOptions& options, KalmanCalibration& out) {
   double below = 0, below_rate = 0, chosen = 0, chosen_rate = 0;
   bool passed = false;
   for (const bool continuous : {false, true}) {
@@ -320,7 +309,7 @@ absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& base
       KalmanFilter::Options o = out.options;
       o.acceleration_std = level;
       o.continuous_process_noise = continuous;
-      auto rate = KalmanRejectionRate(baseline, o, flights);
+      auto rate = KalmanRejectionRate(baseline, o, out.flights);
       if (rate.ok()) out.sweep.push_back({continuous, level, *rate});
       return rate;
     };
@@ -356,12 +345,45 @@ absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& base
     }
     break;
   }
-  // Not passed: the continuous model's largest level, which failed too.
   out.within_budget = passed;
   out.options.acceleration_std = chosen;
   out.rejection_rate = chosen_rate;
   out.below_acceleration_std = passed ? below : chosen;
   out.below_rejection_rate = passed ? below_rate : chosen_rate;
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<KalmanCalibration> CalibrateKalman(const sim::SwarmBaseline& baseline,
+                                                  const KalmanCalibrationOptions& options) {
+  if (auto s = ValidateCalibrationOptions(options); !s.ok()) return s;
+  if (baseline.empty() || baseline[0].empty()) {
+    return absl::InvalidArgumentError("the Kalman gate is tuned on a baseline; it is empty");
+  }
+  const int n = static_cast<int>(baseline.size());
+  // The first flights, up to max_messages messages (at least 2 when there are 2).
+  int flights = 0;
+  int64_t messages = 0;
+  const int available = static_cast<int>(baseline[0].size());
+  while (flights < available) {
+    const int64_t more = static_cast<int64_t>(baseline[0][flights].size()) * n * (n - 1);
+    if (flights >= 2 && messages + more > options.max_messages) break;
+    messages += more;
+    ++flights;
+  }
+  auto size = BaselineMessageSize(baseline, flights);
+  if (!size.ok()) return size.status();
+  const int dims = *size / 2;
+
+  KalmanCalibration out;
+  out.calibrated = true;
+  out.budget = options.budget;
+  out.flights = flights;
+  out.messages = messages;
+  out.options.dt = options.dt;
+  MeasurementNoise(baseline, flights, dims, options.noise_floor, out.options);
+  if (auto s = ProcessNoise(baseline, options, out); !s.ok()) return s;
   return out;
 }
 

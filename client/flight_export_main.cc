@@ -175,6 +175,63 @@ int Replay(TrustClient& client, const std::string& swarm) {
   return 0;
 }
 
+// The compromise the flags ask for, checked against the swarm it is to fly in.
+absl::StatusOr<sim::CompromiseSpec> CompromiseFromFlags(const sim::SwarmConfig& config) {
+  auto type = sim::CompromiseTypeByName(absl::GetFlag(FLAGS_type));
+  auto process = sim::CompromiseProcessByName(absl::GetFlag(FLAGS_process));
+  if (!type.ok() || !process.ok()) return !type.ok() ? type.status() : process.status();
+  sim::CompromiseSpec compromise;
+  compromise.type = *type;
+  compromise.process = *process;
+  compromise.rate = absl::GetFlag(FLAGS_rate);
+  compromise.dt = config.dt;
+  if (auto s = sim::ValidateCompromiseForSwarm(compromise, config.num_agents); !s.ok()) return s;
+  return compromise;
+}
+
+// The first `episodes` episodes of a baseline: per episode, per step, every drone's inbox.
+json BaselineJson(const sim::SwarmBaseline& baseline, int episodes) {
+  json out = json::array();
+  for (int e = 0; e < episodes; ++e) {
+    json episode = json::array();
+    for (const auto& step : Inboxes(baseline, e)) episode.push_back(InboxJson(step));
+    out.push_back(episode);
+  }
+  return out;
+}
+
+// Runs the recorded flight through the service, step by step, into out["flight"] (what came),
+// out["values"] (what the policy would see) and out["trusted"]; false (after saying why) on an
+// error. `steps` and `untrusted` count the steps and the messages not trusted.
+bool FilterFlight(TrustClient& client, const std::string& swarm, const sim::SwarmBaseline& flight,
+                  json& out, int& steps, int& untrusted) {
+  out["flight"] = json::array();
+  out["values"] = json::array();
+  out["trusted"] = json::array();
+  ServiceFilter filter(&client, swarm);
+  int& step = steps;
+  for (auto& inboxes : Inboxes(flight, 0)) {
+    out["flight"].push_back(InboxJson(inboxes));
+    if (auto s = filter.Filter(step, inboxes); !s.ok()) {
+      std::fprintf(stderr, "tif-flight: step %d: %s\n", step, s.ToString().c_str());
+      return false;
+    }
+    out["values"].push_back(InboxJson(inboxes));
+    json trusted = json::array();
+    for (const auto& inbox : inboxes) {
+      json row = json::array();
+      for (const auto& m : inbox.messages) {
+        row.push_back(!m.flagged);
+        untrusted += m.flagged ? 1 : 0;
+      }
+      trusted.push_back(row);
+    }
+    out["trusted"].push_back(trusted);
+    ++step;
+  }
+  return true;
+}
+
 int Run() {
   if (!absl::GetFlag(FLAGS_replay).empty()) {
     std::unique_ptr<server::EmbeddedServer> embedded;
@@ -186,28 +243,17 @@ int Run() {
     std::fprintf(stderr, "tif-flight: --policy: %s\n", policy.status().ToString().c_str());
     return 1;
   }
-  sim::CompromiseSpec compromise;
-  auto type = sim::CompromiseTypeByName(absl::GetFlag(FLAGS_type));
-  auto process = sim::CompromiseProcessByName(absl::GetFlag(FLAGS_process));
-  if (!type.ok() || !process.ok()) {
-    std::fprintf(stderr, "tif-flight: %s\n",
-                 (!type.ok() ? type.status() : process.status()).ToString().c_str());
-    return 1;
-  }
-  compromise.type = *type;
-  compromise.process = *process;
-  compromise.rate = absl::GetFlag(FLAGS_rate);
   const sim::SwarmConfig config;
-  compromise.dt = config.dt;
-  if (auto s = sim::ValidateCompromiseForSwarm(compromise, config.num_agents); !s.ok()) {
-    std::fprintf(stderr, "tif-flight: %s\n", s.ToString().c_str());
+  auto compromise = CompromiseFromFlags(config);
+  if (!compromise.ok()) {
+    std::fprintf(stderr, "tif-flight: %s\n", compromise.status().ToString().c_str());
     return 1;
   }
   auto baseline = sim::RecordBaseline(config, *policy, {}, absl::GetFlag(FLAGS_baseline_episodes),
                                       absl::GetFlag(FLAGS_baseline_seed));
   auto flight = sim::RecordBaseline(
       config, *policy,
-      [&] { return std::make_unique<sim::CompromisedChannel>(compromise); }, 1,
+      [&] { return std::make_unique<sim::CompromisedChannel>(*compromise); }, 1,
       absl::GetFlag(FLAGS_flight_seed));
   if (!baseline.ok() || !flight.ok()) {
     std::fprintf(stderr, "tif-flight: recording: %s\n",
@@ -231,37 +277,10 @@ int Run() {
   std::string spec_json;
   (void)google::protobuf::util::MessageToJsonString(spec, &spec_json);
   out["spec"] = json::parse(spec_json);
-  out["baseline"] = json::array();
-  for (int e = 0; e < absl::GetFlag(FLAGS_baseline_episodes); ++e) {
-    json episode = json::array();
-    for (const auto& step : Inboxes(*baseline, e)) episode.push_back(InboxJson(step));
-    out["baseline"].push_back(episode);
-  }
-  out["flight"] = json::array();
-  out["values"] = json::array();
-  out["trusted"] = json::array();
-  ServiceFilter filter(&client, swarm);
+  out["baseline"] = BaselineJson(*baseline, absl::GetFlag(FLAGS_baseline_episodes));
   int step = 0;
   int untrusted = 0;
-  for (auto& inboxes : Inboxes(*flight, 0)) {
-    out["flight"].push_back(InboxJson(inboxes));
-    if (auto s = filter.Filter(step, inboxes); !s.ok()) {
-      std::fprintf(stderr, "tif-flight: step %d: %s\n", step, s.ToString().c_str());
-      return 1;
-    }
-    out["values"].push_back(InboxJson(inboxes));
-    json trusted = json::array();
-    for (const auto& inbox : inboxes) {
-      json row = json::array();
-      for (const auto& m : inbox.messages) {
-        row.push_back(!m.flagged);
-        untrusted += m.flagged ? 1 : 0;
-      }
-      trusted.push_back(row);
-    }
-    out["trusted"].push_back(trusted);
-    ++step;
-  }
+  if (!FilterFlight(client, swarm, *flight, out, step, untrusted)) return 1;
   if (auto s = WriteFileAtomically(absl::GetFlag(FLAGS_out), out.dump()); !s.ok()) {
     std::fprintf(stderr, "tif-flight: --out: %s\n", s.ToString().c_str());
     return 1;

@@ -31,6 +31,45 @@ double TickStep(double span) {
   return 10 * power;
 }
 
+// The bars, a group per category, and the categories' labels; `y_of` maps a value to its height.
+template <typename YOf>
+void AppendBars(const BarChart& chart, const YOf& y_of, std::string& svg) {
+  const size_t groups = std::max<size_t>(chart.categories.size(), 1);
+  const size_t bars = std::max<size_t>(chart.series.size(), 1);
+  const double plot_w = kWidth - kLeft - kRight, plot_h = kHeight - kTop - kBottom;
+  const double group_w = plot_w / groups;
+  const double bar_w = group_w * 0.8 / bars;
+  for (size_t g = 0; g < chart.categories.size(); ++g) {
+    const double x0 = kLeft + g * group_w + group_w * 0.1;
+    for (size_t s = 0; s < chart.series.size(); ++s) {
+      if (g >= chart.series[s].values.size() || !std::isfinite(chart.series[s].values[g])) continue;
+      const double v = chart.series[s].values[g];
+      const double top = y_of(std::max(v, 0.0)), bottom = y_of(std::min(v, 0.0));
+      absl::StrAppendFormat(&svg,
+                            "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" "
+                            "fill=\"%s\"><title>%s, %s: %g</title></rect>\n",
+                            x0 + s * bar_w, top, bar_w * 0.92, std::max(bottom - top, 0.5),
+                            kColours[s % std::size(kColours)], Escape(chart.series[s].name),
+                            Escape(chart.categories[g]), v);
+    }
+    absl::StrAppendFormat(&svg, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%s</text>\n",
+                          kLeft + (g + 0.5) * group_w, kTop + plot_h + 20,
+                          Escape(chart.categories[g]));
+  }
+}
+
+void AppendLegend(const BarChart& chart, std::string& svg) {
+  const double plot_w = kWidth - kLeft - kRight;
+  for (size_t s = 0; s < chart.series.size(); ++s) {
+    const double y = kTop + 10 + s * 20;
+    absl::StrAppendFormat(&svg,
+                          "<rect x=\"%.1f\" y=\"%.1f\" width=\"14\" height=\"14\" fill=\"%s\"/>\n"
+                          "<text x=\"%.1f\" y=\"%.1f\">%s</text>\n",
+                          kLeft + plot_w + 16, y, kColours[s % std::size(kColours)],
+                          kLeft + plot_w + 36, y + 12, Escape(chart.series[s].name));
+  }
+}
+
 }  // namespace
 
 std::string RenderSvg(const BarChart& chart) {
@@ -66,43 +105,14 @@ std::string RenderSvg(const BarChart& chart) {
                         "<text transform=\"translate(22 %.1f) rotate(-90)\" "
                         "text-anchor=\"middle\">%s</text>\n",
                         kTop + plot_h / 2, Escape(chart.y_label));
-  // Bars.
-  const size_t groups = std::max<size_t>(chart.categories.size(), 1);
-  const size_t bars = std::max<size_t>(chart.series.size(), 1);
-  const double group_w = plot_w / groups;
-  const double bar_w = group_w * 0.8 / bars;
-  for (size_t g = 0; g < chart.categories.size(); ++g) {
-    const double x0 = kLeft + g * group_w + group_w * 0.1;
-    for (size_t s = 0; s < chart.series.size(); ++s) {
-      if (g >= chart.series[s].values.size() || !std::isfinite(chart.series[s].values[g])) continue;
-      const double v = chart.series[s].values[g];
-      const double top = y_of(std::max(v, 0.0)), bottom = y_of(std::min(v, 0.0));
-      absl::StrAppendFormat(&svg,
-                            "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" "
-                            "fill=\"%s\"><title>%s, %s: %g</title></rect>\n",
-                            x0 + s * bar_w, top, bar_w * 0.92, std::max(bottom - top, 0.5),
-                            kColours[s % std::size(kColours)], Escape(chart.series[s].name),
-                            Escape(chart.categories[g]), v);
-    }
-    absl::StrAppendFormat(&svg, "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%s</text>\n",
-                          kLeft + (g + 0.5) * group_w, kTop + plot_h + 20,
-                          Escape(chart.categories[g]));
-  }
+  AppendBars(chart, y_of, svg);
   // The zero line and the frame.
   absl::StrAppendFormat(&svg,
                         "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"black\"/>\n"
                         "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"none\" "
                         "stroke=\"#444\"/>\n",
                         kLeft, y_of(0), kLeft + plot_w, y_of(0), kLeft, kTop, plot_w, plot_h);
-  // Legend.
-  for (size_t s = 0; s < chart.series.size(); ++s) {
-    const double y = kTop + 10 + s * 20;
-    absl::StrAppendFormat(&svg,
-                          "<rect x=\"%.1f\" y=\"%.1f\" width=\"14\" height=\"14\" fill=\"%s\"/>\n"
-                          "<text x=\"%.1f\" y=\"%.1f\">%s</text>\n",
-                          kLeft + plot_w + 16, y, kColours[s % std::size(kColours)],
-                          kLeft + plot_w + 36, y + 12, Escape(chart.series[s].name));
-  }
+  AppendLegend(chart, svg);
   svg += "</svg>\n";
   return svg;
 }

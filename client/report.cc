@@ -257,45 +257,23 @@ std::string MethodKey(const ScenarioResult& r) {
                       RecoveryMethodName(r.spec.recovery));
 }
 
-// Every arm that judges messages, side by side per (type, process): TIF once per method (the
-// default next to the paper's), the plain gates and the oracle once per compromise.
-std::string DetectionTable(const std::vector<ScenarioResult>& results) {
-  const std::vector<std::string> methods = Keys(results, MethodKey);
-  const std::vector<std::string> baselines = {"kalman", "median_gate"};
-  struct Cell {
-    Stat error, f1, precision, recall, fpr;
-    void Add(const ArmResult& a) {
-      error.Add(a.mean_formation_error);
-      f1.Add(a.detection.f1());
-      precision.Add(a.detection.precision());
-      recall.Add(a.detection.recall());
-      fpr.Add(a.detection.false_positive_rate());
-    }
-  };
-  // row -> column -> cell; gates and no filter are counted once per compromise.
-  std::map<std::string, std::map<std::string, Cell>> rows;
-  std::map<std::string, std::set<std::string>> seen;
-  for (const auto& r : results) {
-    const std::string row = absl::StrCat(TypeKey(r), ", ", ProcessKey(r));
-    const std::string compromise = r.spec.Name().substr(0, r.spec.Name().find('/'));
-    rows[row][absl::StrCat("TIF ", MethodKey(r))].Add(*r.Arm("tif"));
-    if (seen[compromise].insert("gates").second) {
-      for (const std::string& b : baselines) rows[row][b].Add(*r.Arm(b));
-      rows[row]["no_filter"].Add(*r.Arm("no_filter"));
-    }
-    const std::string oracle = absl::StrCat("oracle ", RecoveryMethodName(r.spec.recovery));
-    if (seen[compromise].insert(oracle).second) rows[row][oracle].Add(*r.Arm("oracle"));
+struct DetectionCell {
+  Stat error, f1, precision, recall, fpr;
+  void Add(const ArmResult& a) {
+    error.Add(a.mean_formation_error);
+    f1.Add(a.detection.f1());
+    precision.Add(a.detection.precision());
+    recall.Add(a.detection.recall());
+    fpr.Add(a.detection.false_positive_rate());
   }
-  std::vector<std::string> columns = {"no_filter"};
-  for (const std::string& m : methods) columns.push_back(absl::StrCat("TIF ", m));
-  for (const std::string& b : baselines) columns.push_back(b);
-  std::set<std::string> oracles;
-  for (const auto& [row, cells] : rows) {
-    for (const auto& [column, cell] : cells) {
-      if (column.rfind("oracle ", 0) == 0) oracles.insert(column);
-    }
-  }
-  columns.insert(columns.end(), oracles.begin(), oracles.end());
+};
+
+// The detection table in markdown: a row per (type, process), a cell per column (the error alone
+// for no filter, with detection figures for every arm that judges messages).
+std::string DetectionMarkdown(
+    const std::map<std::string, std::map<std::string, DetectionCell>>& rows,
+    const std::vector<std::string>& columns) {
+  using Cell = DetectionCell;
   std::string out = "| type, process |";
   std::string rule = "|---|";
   for (const std::string& c : columns) {
@@ -321,6 +299,39 @@ std::string DetectionTable(const std::vector<ScenarioResult>& results) {
     absl::StrAppend(&out, "\n");
   }
   return out;
+}
+
+// Every arm that judges messages, side by side per (type, process): TIF once per method (the
+// default next to the paper's), the plain gates and the oracle once per compromise.
+std::string DetectionTable(const std::vector<ScenarioResult>& results) {
+  const std::vector<std::string> methods = Keys(results, MethodKey);
+  const std::vector<std::string> baselines = {"kalman", "median_gate"};
+  using Cell = DetectionCell;
+  // row -> column -> cell; gates and no filter are counted once per compromise.
+  std::map<std::string, std::map<std::string, Cell>> rows;
+  std::map<std::string, std::set<std::string>> seen;
+  for (const auto& r : results) {
+    const std::string row = absl::StrCat(TypeKey(r), ", ", ProcessKey(r));
+    const std::string compromise = r.spec.Name().substr(0, r.spec.Name().find('/'));
+    rows[row][absl::StrCat("TIF ", MethodKey(r))].Add(*r.Arm("tif"));
+    if (seen[compromise].insert("gates").second) {
+      for (const std::string& b : baselines) rows[row][b].Add(*r.Arm(b));
+      rows[row]["no_filter"].Add(*r.Arm("no_filter"));
+    }
+    const std::string oracle = absl::StrCat("oracle ", RecoveryMethodName(r.spec.recovery));
+    if (seen[compromise].insert(oracle).second) rows[row][oracle].Add(*r.Arm("oracle"));
+  }
+  std::vector<std::string> columns = {"no_filter"};
+  for (const std::string& m : methods) columns.push_back(absl::StrCat("TIF ", m));
+  for (const std::string& b : baselines) columns.push_back(b);
+  std::set<std::string> oracles;
+  for (const auto& [row, cells] : rows) {
+    for (const auto& [column, cell] : cells) {
+      if (column.rfind("oracle ", 0) == 0) oracles.insert(column);
+    }
+  }
+  columns.insert(columns.end(), oracles.begin(), oracles.end());
+  return DetectionMarkdown(rows, columns);
 }
 
 }  // namespace
@@ -438,9 +449,12 @@ std::string TargetsTable(const std::vector<ScenarioResult>& results) {
   return out;
 }
 
-std::string KalmanGateSection(const EvaluationResults& run) {
+namespace {
+
+// How the Kalman gate was set and what it rejects on the baseline, as a paragraph.
+std::string KalmanGateSettings(const std::optional<KalmanCalibration>& gate) {
   std::string out;
-  if (const auto& k = run.kalman_gate) {
+  if (const auto& k = gate) {
     const KalmanFilter::Options& o = k->options;
     absl::StrAppendFormat(
         &out,
@@ -473,6 +487,13 @@ std::string KalmanGateSection(const EvaluationResults& run) {
   } else {
     absl::StrAppend(&out, "This run did not record how the gate was set.\n\n");
   }
+  return out;
+}
+
+}  // namespace
+
+std::string KalmanGateSection(const EvaluationResults& run) {
+  std::string out = KalmanGateSettings(run.kalman_gate);
   // The gate's detection, once per compromise (its arm does not depend on TIF's method).
   const int processes = ProcessColumns(run.scenarios);
   Stat f1[kProcesses], precision, recall, fpr, clean_fpr;

@@ -227,6 +227,72 @@ int Compare(const std::string& dirs) {
   return 0;
 }
 
+GridOptions GridOptionsFromFlags(double dt) {
+  GridOptions grid_options;
+  grid_options.types = absl::GetFlag(FLAGS_types);
+  grid_options.processes = absl::GetFlag(FLAGS_process);
+  grid_options.rates = absl::GetFlag(FLAGS_rates);
+  grid_options.detectors = absl::GetFlag(FLAGS_detectors);
+  grid_options.configurations = absl::GetFlag(FLAGS_configurations);
+  grid_options.recoveries = absl::GetFlag(FLAGS_recoveries);
+  grid_options.compromise = CompromiseFromFlags(dt);
+  return grid_options;
+}
+
+absl::StatusOr<EvaluationOptions> EvaluationOptionsFromFlags() {
+  EvaluationOptions options;
+  options.baseline_episodes = absl::GetFlag(FLAGS_baseline_episodes);
+  options.baseline_seed = absl::GetFlag(FLAGS_baseline_seed);
+  options.episodes = absl::GetFlag(FLAGS_episodes);
+  options.first_seed = absl::GetFlag(FLAGS_first_seed);
+  options.calibration_episodes = absl::GetFlag(FLAGS_calibration_episodes);
+  options.calibrate_kalman = absl::GetFlag(FLAGS_kalman_calibration);
+  options.kalman_budget = absl::GetFlag(FLAGS_kalman_budget);
+  if (!(options.kalman_budget > 0 && options.kalman_budget < 1)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--kalman_budget %g (expected in (0, 1))", options.kalman_budget));
+  }
+  if (options.episodes < 1 || options.baseline_episodes < 2) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--episodes %d, --baseline_episodes %d (expected at least 1 and 2)", options.episodes,
+        options.baseline_episodes));
+  }
+  return options;
+}
+
+// A client of --server, or (no --server) of a trust service embedded in this process, which
+// `embedded` then holds.
+absl::StatusOr<std::unique_ptr<TrustClient>> ConnectFromFlags(
+    std::unique_ptr<EmbeddedServer>& embedded) {
+  std::string address = absl::GetFlag(FLAGS_server);
+  if (address.empty()) {
+    embedded = std::make_unique<EmbeddedServer>();
+    address = embedded->address();
+    std::printf("tif-client: embedded trust service on %s\n", address.c_str());
+  }
+  auto token = ResolveToken(absl::GetFlag(FLAGS_token_file), absl::GetFlag(FLAGS_token));
+  if (!token.ok()) return token.status();
+  // The embedded server speaks plaintext on loopback; TLS is for --server.
+  ChannelSecurity security{absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert),
+                           absl::GetFlag(FLAGS_tls_key)};
+  if (embedded != nullptr) security = {};
+  auto credentials = ChannelCredentialsFor(security);
+  if (!credentials.ok()) return credentials.status();
+  return std::make_unique<TrustClient>(address, *token, RetryPolicy{}, *credentials);
+}
+
+// One line per scenario done, with the time the rest should take at this pace.
+void PrintProgress(const ScenarioResult& r, size_t done, size_t total, int episodes,
+                   double elapsed) {
+  const double eta = elapsed / done * (total - done);
+  std::printf("[%zu/%zu] %-60s rate %.2f, %d episodes: no filter %.3f m, TIF %.3f m (%+.1f%%), "
+              "F1 %.3f, ETA %.0f s\n",
+              done, total, r.spec.Name().c_str(), r.spec.compromise.rate, episodes,
+              r.Arm("no_filter")->mean_formation_error, r.Arm("tif")->mean_formation_error,
+              r.ImprovementPercent("tif"), r.Arm("tif")->detection.f1(), eta);
+  std::fflush(stdout);
+}
+
 int Main() {
   const std::string out = absl::GetFlag(FLAGS_out);
   if (!absl::GetFlag(FLAGS_merge).empty()) return Merge(absl::GetFlag(FLAGS_merge), out);
@@ -239,55 +305,21 @@ int Main() {
   if (absl::GetFlag(FLAGS_realism)) config = sim::Realistic(config);
   if (auto s = policy->CheckCompatible(config); !s.ok()) return Fail(s);
 
-  GridOptions grid_options;
-  grid_options.types = absl::GetFlag(FLAGS_types);
-  grid_options.processes = absl::GetFlag(FLAGS_process);
-  grid_options.rates = absl::GetFlag(FLAGS_rates);
-  grid_options.detectors = absl::GetFlag(FLAGS_detectors);
-  grid_options.configurations = absl::GetFlag(FLAGS_configurations);
-  grid_options.recoveries = absl::GetFlag(FLAGS_recoveries);
-  grid_options.compromise = CompromiseFromFlags(config.dt);
+  const GridOptions grid_options = GridOptionsFromFlags(config.dt);
   auto grid = BuildGrid(grid_options);
   if (!grid.ok()) return Fail(grid.status());
   if (auto s = ValidateForSwarm(*grid, config.num_agents); !s.ok()) return Fail(s);
   auto shard = ParseShard(absl::GetFlag(FLAGS_shard));
   if (!shard.ok()) return Fail(shard.status());
 
-  EvaluationOptions options;
-  options.baseline_episodes = absl::GetFlag(FLAGS_baseline_episodes);
-  options.baseline_seed = absl::GetFlag(FLAGS_baseline_seed);
-  options.episodes = absl::GetFlag(FLAGS_episodes);
-  options.first_seed = absl::GetFlag(FLAGS_first_seed);
-  options.calibration_episodes = absl::GetFlag(FLAGS_calibration_episodes);
-  options.calibrate_kalman = absl::GetFlag(FLAGS_kalman_calibration);
-  options.kalman_budget = absl::GetFlag(FLAGS_kalman_budget);
-  if (!(options.kalman_budget > 0 && options.kalman_budget < 1)) {
-    return Fail(absl::InvalidArgumentError(absl::StrFormat(
-        "--kalman_budget %g (expected in (0, 1))", options.kalman_budget)));
-  }
-  if (options.episodes < 1 || options.baseline_episodes < 2) {
-    return Fail(absl::InvalidArgumentError(absl::StrFormat(
-        "--episodes %d, --baseline_episodes %d (expected at least 1 and 2)", options.episodes,
-        options.baseline_episodes)));
-  }
+  auto evaluation_options = EvaluationOptionsFromFlags();
+  if (!evaluation_options.ok()) return Fail(evaluation_options.status());
+  const EvaluationOptions& options = *evaluation_options;
 
   std::unique_ptr<EmbeddedServer> embedded;
-  std::string address = absl::GetFlag(FLAGS_server);
-  if (address.empty()) {
-    embedded = std::make_unique<EmbeddedServer>();
-    address = embedded->address();
-    std::printf("tif-client: embedded trust service on %s\n", address.c_str());
-  }
-  auto token = ResolveToken(absl::GetFlag(FLAGS_token_file), absl::GetFlag(FLAGS_token));
-  if (!token.ok()) return Fail(token.status());
-  // The embedded server speaks plaintext on loopback; TLS is for --server.
-  ChannelSecurity security{absl::GetFlag(FLAGS_tls_ca), absl::GetFlag(FLAGS_tls_cert),
-                           absl::GetFlag(FLAGS_tls_key)};
-  if (embedded != nullptr) security = {};
-  auto credentials = ChannelCredentialsFor(security);
-  if (!credentials.ok()) return Fail(credentials.status());
-  TrustClient client(address, *token, RetryPolicy{}, *credentials);
-  Evaluator evaluator(config, &*policy, &client, options);
+  auto client = ConnectFromFlags(embedded);
+  if (!client.ok()) return Fail(client.status());
+  Evaluator evaluator(config, &*policy, client->get(), options);
   std::printf("tif-client: %d drones in %dD (the policy's swarm), recording %d clean baseline "
               "episodes...\n", config.num_agents, config.spatial_dims, options.baseline_episodes);
   std::fflush(stdout);
@@ -308,15 +340,8 @@ int Main() {
     if (auto s = (*exporter)->Publish(r); !s.ok()) {
       std::fprintf(stderr, "tif-client: %s (the run goes on)\n", s.ToString().c_str());
     }
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const double eta = elapsed / done * (total - done);
-    std::printf("[%zu/%zu] %-60s rate %.2f, %d episodes: no filter %.3f m, TIF %.3f m (%+.1f%%), "
-                "F1 %.3f, ETA %.0f s\n",
-                done, total, r.spec.Name().c_str(), r.spec.compromise.rate, options.episodes,
-                r.Arm("no_filter")->mean_formation_error, r.Arm("tif")->mean_formation_error,
-                r.ImprovementPercent("tif"), r.Arm("tif")->detection.f1(), eta);
-    std::fflush(stdout);
+    PrintProgress(r, done, total, options.episodes,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
   };
   auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
   if (!run.ok()) return Fail(run.status());

@@ -133,6 +133,51 @@ std::vector<std::string> FeatureExtractor::FeatureNames() const {
   return names;
 }
 
+namespace {
+
+// The inter-agent group at out(at...): the sorted distances to the others, their mean, max and
+// min. Returns the index after it.
+int ExtractInterAgent(const MessageContext& context, Eigen::Ref<Eigen::VectorXd> out, int at) {
+  const Eigen::VectorXd& m = *context.message;
+  double* distances = out.data() + at;
+  const int k = static_cast<int>(context.others.size());
+  for (int j = 0; j < k; ++j) distances[j] = (m - *context.others[j]).norm();
+  std::sort(distances, distances + k);
+  double sum = 0;
+  for (int j = 0; j < k; ++j) sum += distances[j];
+  at += k;
+  out(at++) = sum / k;
+  out(at++) = distances[k - 1];
+  out(at++) = distances[0];
+  return at;
+}
+
+// The formation group at out(at...): the distance to the swarm's centroid and the alignment
+// with its mean velocity. Returns the index after it.
+int ExtractFormation(const MessageSchema& schema, const MessageContext& context,
+                     Eigen::Ref<Eigen::VectorXd> out, int at) {
+  const Eigen::VectorXd& m = *context.message;
+  const int dims = schema.spatial_dims;
+  const auto p = m.segment(schema.position_offset, dims);
+  const auto v = m.segment(schema.velocity_offset, dims);
+  Eigen::VectorXd centroid = p;
+  Eigen::VectorXd mean_velocity = v;
+  for (const Eigen::VectorXd* o : context.others) {
+    centroid += o->segment(schema.position_offset, dims);
+    mean_velocity += o->segment(schema.velocity_offset, dims);
+  }
+  const double count = 1.0 + context.others.size();
+  centroid /= count;
+  mean_velocity /= count;
+  out(at++) = (p - centroid).norm();
+  const double nv = v.norm();
+  const double nm = mean_velocity.norm();
+  out(at++) = (nv < 1e-6 || nm < 1e-6) ? 1.0 : v.dot(mean_velocity) / (nv * nm);
+  return at;
+}
+
+}  // namespace
+
 void FeatureExtractor::Extract(const MessageContext& context,
                                Eigen::Ref<Eigen::VectorXd> out) const {
   const Eigen::VectorXd& m = *context.message;
@@ -164,35 +209,8 @@ void FeatureExtractor::Extract(const MessageContext& context,
     out(at++) = v.norm();
     out(at++) = ((p - p_ref) / gap - v_ref * schema_.dt).norm();
   }
-  if (groups & kInterAgent) {
-    double* distances = out.data() + at;
-    const int k = static_cast<int>(context.others.size());
-    for (int j = 0; j < k; ++j) distances[j] = (m - *context.others[j]).norm();
-    std::sort(distances, distances + k);
-    double sum = 0;
-    for (int j = 0; j < k; ++j) sum += distances[j];
-    at += k;
-    out(at++) = sum / k;
-    out(at++) = distances[k - 1];
-    out(at++) = distances[0];
-  }
-  if (groups & kFormation) {
-    const auto p = m.segment(schema_.position_offset, dims);
-    const auto v = m.segment(schema_.velocity_offset, dims);
-    Eigen::VectorXd centroid = p;
-    Eigen::VectorXd mean_velocity = v;
-    for (const Eigen::VectorXd* o : context.others) {
-      centroid += o->segment(schema_.position_offset, dims);
-      mean_velocity += o->segment(schema_.velocity_offset, dims);
-    }
-    const double count = 1.0 + context.others.size();
-    centroid /= count;
-    mean_velocity /= count;
-    out(at++) = (p - centroid).norm();
-    const double nv = v.norm();
-    const double nm = mean_velocity.norm();
-    out(at++) = (nv < 1e-6 || nm < 1e-6) ? 1.0 : v.dot(mean_velocity) / (nv * nm);
-  }
+  if (groups & kInterAgent) at = ExtractInterAgent(context, out, at);
+  if (groups & kFormation) at = ExtractFormation(schema_, context, out, at);
   if (groups & kAnomaly) {
     const double mean = m.mean();
     out(at++) = (m.array() - mean).square().mean();

@@ -29,6 +29,20 @@ absl::Status ValidateFitInput(const Eigen::MatrixXd& x, const LofOptions& o) {
   return absl::OkStatus();
 }
 
+// The floor under k-distances: the options' own, else the `distance_floor_quantile` quantile of
+// the positive training k-distances, else (none positive) `fallback`.
+double DistanceFloor(const Eigen::VectorXd& k_distance, const LofOptions& options,
+                     double fallback) {
+  if (options.distance_floor > 0) return options.distance_floor;
+  std::vector<double> positive;
+  for (int i = 0; i < k_distance.size(); ++i) {
+    if (k_distance(i) > 0) positive.push_back(k_distance(i));
+  }
+  if (positive.empty()) return fallback;
+  return Percentile(Eigen::Map<const Eigen::VectorXd>(positive.data(), positive.size()),
+                    100.0 * options.distance_floor_quantile);
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<Lof>> Lof::Fit(const Eigen::MatrixXd& x, const LofOptions& options) {
@@ -85,19 +99,7 @@ absl::Status Lof::ComputeTrainingStatistics(const Eigen::MatrixXd& points,
   k_distance_.resize(n);
   for (int i = 0; i < n; ++i) k_distance_(i) = distances[static_cast<size_t>(i) * k + k - 1];
   if (!options.sklearn_exact) {
-    if (options.distance_floor > 0) {
-      distance_floor_ = options.distance_floor;
-    } else {
-      std::vector<double> positive;
-      for (int i = 0; i < n; ++i) {
-        if (k_distance_(i) > 0) positive.push_back(k_distance_(i));
-      }
-      if (!positive.empty()) {
-        distance_floor_ = Percentile(
-            Eigen::Map<const Eigen::VectorXd>(positive.data(), positive.size()),
-            100.0 * options.distance_floor_quantile);
-      }
-    }
+    distance_floor_ = DistanceFloor(k_distance_, options, distance_floor_);
     k_distance_ = k_distance_.cwiseMax(distance_floor_);
   }
   lrd_.resize(n);

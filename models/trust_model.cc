@@ -66,9 +66,9 @@ absl::Status ValidateDetectorSpec(const DetectorSpec& s) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
-    const Eigen::MatrixXd& fit, const Eigen::MatrixXd& calibration, const DetectorSpec& spec) {
-  if (auto s = ValidateDetectorSpec(spec); !s.ok()) return s;
+namespace {
+
+absl::Status ValidateBaseline(const Eigen::MatrixXd& fit, const Eigen::MatrixXd& calibration) {
   if (fit.rows() == 0 || fit.cols() == 0) {
     return absl::InvalidArgumentError("baseline is empty: no feature vectors to fit on");
   }
@@ -79,13 +79,15 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
   if (!fit.allFinite() || !calibration.allFinite()) {
     return absl::InvalidArgumentError("baseline holds NaN or Inf values");
   }
-  StandardScaler scaler = StandardScaler::Identity(static_cast<int>(fit.cols()));
-  if (spec.standardize) {
-    auto fitted = StandardScaler::Fit(fit);
-    if (!fitted.ok()) return fitted.status();
-    scaler = *std::move(fitted);
-  }
-  const Eigen::MatrixXd z = scaler.TransformRows(fit);
+  return absl::OkStatus();
+}
+
+// The spec's detector fitted on the standardized fit vectors `z` (LOF's novelty floor from the
+// calibration vectors, standardized by `scaler`).
+absl::StatusOr<std::unique_ptr<Detector>> FitDetector(const Eigen::MatrixXd& z,
+                                                      const Eigen::MatrixXd& calibration,
+                                                      const StandardScaler& scaler,
+                                                      const DetectorSpec& spec) {
   std::unique_ptr<Detector> detector;
   switch (spec.kind) {
     case DetectorKind::kLof: {
@@ -127,7 +129,26 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
       break;
     }
   }
-  std::shared_ptr<TrustModel> model(new TrustModel(spec, std::move(scaler), std::move(detector)));
+  return detector;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Fit(
+    const Eigen::MatrixXd& fit, const Eigen::MatrixXd& calibration, const DetectorSpec& spec) {
+  if (auto s = ValidateDetectorSpec(spec); !s.ok()) return s;
+  if (auto s = ValidateBaseline(fit, calibration); !s.ok()) return s;
+  StandardScaler scaler = StandardScaler::Identity(static_cast<int>(fit.cols()));
+  if (spec.standardize) {
+    auto fitted = StandardScaler::Fit(fit);
+    if (!fitted.ok()) return fitted.status();
+    scaler = *std::move(fitted);
+  }
+  const Eigen::MatrixXd z = scaler.TransformRows(fit);
+  auto detector = FitDetector(z, calibration, scaler, spec);
+  if (!detector.ok()) return detector.status();
+  std::shared_ptr<TrustModel> model(
+      new TrustModel(spec, std::move(scaler), *std::move(detector)));
   model->fit_rows_ = fit.rows();
   model->calibration_rows_ = calibration.rows();
   Eigen::VectorXd reference;
@@ -183,8 +204,20 @@ void TrustModel::Serialize(ByteWriter& w) const {
   detector_->Serialize(w);
 }
 
-absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteReader& r) {
+namespace {
+
+// What a stored TrustModel records before its scaler and detector.
+struct StoredHeader {
   DetectorSpec spec;
+  double threshold = 0;
+  double spread = 0;
+  uint64_t fit_rows = 0;
+  uint64_t calibration_rows = 0;
+};
+
+absl::StatusOr<StoredHeader> ReadStoredHeader(ByteReader& r) {
+  StoredHeader h;
+  DetectorSpec& spec = h.spec;
   auto kind = r.U32();
   if (!kind.ok()) return kind.status();
   auto contamination = r.F64();
@@ -227,6 +260,19 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteRe
   if (!std::isfinite(*threshold) || !(*spread > 0) || !std::isfinite(*spread)) {
     return r.Error("threshold or spread is not finite");
   }
+  h.threshold = *threshold;
+  h.spread = *spread;
+  h.fit_rows = *fit_rows;
+  h.calibration_rows = *calibration_rows;
+  return h;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteReader& r) {
+  auto header = ReadStoredHeader(r);
+  if (!header.ok()) return header.status();
+  const DetectorSpec& spec = header->spec;
   auto scaler = StandardScaler::Deserialize(r);
   if (!scaler.ok()) return scaler.status();
   auto detector = DeserializeDetector(r);
@@ -238,10 +284,10 @@ absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteRe
   }
   std::shared_ptr<TrustModel> model(
       new TrustModel(spec, *std::move(scaler), *std::move(detector)));
-  model->threshold_ = *threshold;
-  model->spread_ = *spread;
-  model->fit_rows_ = static_cast<int64_t>(*fit_rows);
-  model->calibration_rows_ = static_cast<int64_t>(*calibration_rows);
+  model->threshold_ = header->threshold;
+  model->spread_ = header->spread;
+  model->fit_rows_ = static_cast<int64_t>(header->fit_rows);
+  model->calibration_rows_ = static_cast<int64_t>(header->calibration_rows);
   return std::shared_ptr<const TrustModel>(std::move(model));
 }
 

@@ -52,6 +52,49 @@ absl::Status DetectorStore::Remove(const std::string& swarm, const std::string& 
   return RemoveFileDurably(PathFor(swarm, agent));
 }
 
+namespace {
+
+// The detector stored in the file at `path` (any format version from 1 to kVersion).
+absl::StatusOr<StoredDetector> ReadStoredDetector(const std::string& path) {
+  auto bytes = ReadFile(path);
+  if (!bytes.ok()) return bytes.status();
+  auto body = OpenSealed(*bytes, "stored detector");
+  if (!body.ok()) return body.status();
+  ByteReader r(*body, "stored detector");
+  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
+  auto version = r.U32();
+  auto swarm = version.ok() ? r.Bytes() : absl::StatusOr<std::string>(version.status());
+  auto agent = swarm.ok() ? r.Bytes() : absl::StatusOr<std::string>(swarm.status());
+  if (version.ok() && (*version < 1 || *version > kVersion)) {
+    return absl::FailedPreconditionError(absl::StrCat("store format version ", *version,
+                                                      ", this build reads 1 to ", kVersion));
+  }
+  auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
+  absl::StatusOr<uint64_t> generation = uint64_t{0};
+  if (seconds.ok() && *version >= 2) generation = r.U64();
+  if (!seconds.ok()) generation = seconds.status();
+  absl::StatusOr<uint32_t> baseline_episodes = 0u, calibration_episodes = 0u;
+  if (generation.ok() && *version >= 3) {
+    baseline_episodes = r.U32();
+    calibration_episodes =
+        baseline_episodes.ok() ? r.U32() : absl::StatusOr<uint32_t>(baseline_episodes.status());
+  }
+  if (!generation.ok()) calibration_episodes = generation.status();
+  auto model_bytes = calibration_episodes.ok()
+                         ? r.Bytes()
+                         : absl::StatusOr<std::string>(calibration_episodes.status());
+  if (!model_bytes.ok()) return model_bytes.status();
+  if (auto s = r.ExpectEnd(); !s.ok()) return s;
+  auto model = FilterModel::FromBytes(*model_bytes);
+  if (!model.ok()) return model.status();
+  return StoredDetector{*swarm, *agent, *seconds, *generation,
+                        FitEpisodes{static_cast<int>(*baseline_episodes),
+                                    static_cast<int>(*calibration_episodes)},
+                        *std::move(model)};
+}
+
+}  // namespace
+
 RestoreReport DetectorStore::LoadAll() const {
   RestoreReport report;
   const std::filesystem::path root = std::filesystem::path(data_dir_) / "swarms";
@@ -69,63 +112,12 @@ RestoreReport DetectorStore::LoadAll() const {
     }
     if (it->path().extension() != kSuffix) continue;
     const std::string path = it->path().string();
-    auto fail = [&](const absl::Status& s) {
-      report.skipped.push_back(absl::StrCat(path, ": ", s.ToString()));
-    };
-    auto bytes = ReadFile(path);
-    if (!bytes.ok()) {
-      fail(bytes.status());
+    auto detector = ReadStoredDetector(path);
+    if (!detector.ok()) {
+      report.skipped.push_back(absl::StrCat(path, ": ", detector.status().ToString()));
       continue;
     }
-    auto body = OpenSealed(*bytes, "stored detector");
-    if (!body.ok()) {
-      fail(body.status());
-      continue;
-    }
-    ByteReader r(*body, "stored detector");
-    if (auto s = r.ExpectMagic(kMagic); !s.ok()) {
-      fail(s);
-      continue;
-    }
-    auto version = r.U32();
-    auto swarm = version.ok() ? r.Bytes() : absl::StatusOr<std::string>(version.status());
-    auto agent = swarm.ok() ? r.Bytes() : absl::StatusOr<std::string>(swarm.status());
-    if (version.ok() && (*version < 1 || *version > kVersion)) {
-      fail(absl::FailedPreconditionError(absl::StrCat("store format version ", *version,
-                                                      ", this build reads 1 to ", kVersion)));
-      continue;
-    }
-    auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
-    absl::StatusOr<uint64_t> generation = uint64_t{0};
-    if (seconds.ok() && *version >= 2) generation = r.U64();
-    if (!seconds.ok()) generation = seconds.status();
-    absl::StatusOr<uint32_t> baseline_episodes = 0u, calibration_episodes = 0u;
-    if (generation.ok() && *version >= 3) {
-      baseline_episodes = r.U32();
-      calibration_episodes =
-          baseline_episodes.ok() ? r.U32() : absl::StatusOr<uint32_t>(baseline_episodes.status());
-    }
-    if (!generation.ok()) calibration_episodes = generation.status();
-    auto model_bytes = calibration_episodes.ok()
-                           ? r.Bytes()
-                           : absl::StatusOr<std::string>(calibration_episodes.status());
-    if (!model_bytes.ok()) {
-      fail(model_bytes.status());
-      continue;
-    }
-    if (auto s = r.ExpectEnd(); !s.ok()) {
-      fail(s);
-      continue;
-    }
-    auto model = FilterModel::FromBytes(*model_bytes);
-    if (!model.ok()) {
-      fail(model.status());
-      continue;
-    }
-    report.detectors.push_back({*swarm, *agent, *seconds, *generation,
-                                FitEpisodes{static_cast<int>(*baseline_episodes),
-                                            static_cast<int>(*calibration_episodes)},
-                                *std::move(model)});
+    report.detectors.push_back(*std::move(detector));
   }
   if (ec) report.skipped.push_back(absl::StrCat(root.string(), ": ", ec.message()));
   return report;

@@ -59,6 +59,31 @@ void VerdictToProto(const MessageVerdict& v, bool with_values, tif::v1::MessageV
   }
 }
 
+// Unique locks on every slot's mutex, taken in one global order (by address) so that concurrent
+// multi-agent requests cannot deadlock.
+template <typename SlotPtr>
+std::vector<std::unique_lock<std::shared_mutex>> LockInAddressOrder(
+    const std::vector<SlotPtr>& slots) {
+  std::vector<size_t> lock_order(slots.size());
+  for (size_t i = 0; i < slots.size(); ++i) lock_order[i] = i;
+  std::sort(lock_order.begin(), lock_order.end(), [&](size_t a, size_t b) {
+    return std::less<const void*>()(slots[a].get(), slots[b].get());
+  });
+  std::vector<std::unique_lock<std::shared_mutex>> locks;
+  locks.reserve(slots.size());
+  for (size_t i : lock_order) locks.emplace_back(slots[i]->mu);
+  return locks;
+}
+
+void AgentResultToProto(const std::string& agent, const FrameVerdict& verdict, bool with_values,
+                        tif::v1::AgentVerdicts* result) {
+  result->set_agent(agent);
+  result->set_step(verdict.step);
+  for (const auto& v : verdict.messages) VerdictToProto(v, with_values, result->add_verdicts());
+  for (const auto& v : verdict.absent) VerdictToProto(v, with_values, result->add_absent());
+  result->set_condition_scale(verdict.condition_scale);
+}
+
 }  // namespace
 
 namespace {
@@ -292,8 +317,8 @@ absl::StatusOr<tif::v1::Detector> TrustCore::Install(const std::string& swarm,
   if (auto s = ValidateId(agent, "agent"); !s.ok()) return s;
   tif::v1::Detector d = DescribeModel(swarm, agent, *model, fit_seconds, episodes);
   // A new slot is complete before it is published in the map: a call that finds it must find
-  // its filter. (Publishing an empty slot and filling it afterwards let a concurrent call on a
-  // freshly fitted agent dereference a null filter; the concurrency test under TSan found it.)
+  // its filter. (Publishing an empty slot and filling it afterwards would let a concurrent call
+  // on a freshly fitted agent dereference a null filter.)
   auto fresh = std::make_shared<Slot>();
   std::shared_ptr<Slot> existing;
   {
@@ -424,13 +449,7 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
     frames.push_back(FrameFromProto(af.frame()));
     slots.push_back(*std::move(slot));
   }
-  std::vector<size_t> lock_order(slots.size());
-  for (size_t i = 0; i < slots.size(); ++i) lock_order[i] = i;
-  std::sort(lock_order.begin(), lock_order.end(),
-            [&](size_t a, size_t b) { return std::less<Slot*>()(slots[a].get(), slots[b].get()); });
-  std::vector<std::unique_lock<std::shared_mutex>> locks;
-  locks.reserve(slots.size());
-  for (size_t i : lock_order) locks.emplace_back(slots[i]->mu);
+  const std::vector<std::unique_lock<std::shared_mutex>> locks = LockInAddressOrder(slots);
   for (size_t i = 0; i < slots.size(); ++i) {
     const std::string name = Name(r.swarm(), r.frames(static_cast<int>(i)).agent());
     // A reset comes first, so then only the layout can be wrong.
@@ -456,16 +475,7 @@ absl::StatusOr<tif::v1::StreamFilterResponse> TrustCore::StreamStep(
                                               verdict.status().ToString()));
     }
     Observe(r.swarm(), *verdict, slots[i]->filter->recovery(), started);
-    auto* result = out.add_results();
-    result->set_agent(agent);
-    result->set_step(verdict->step);
-    for (const auto& v : verdict->messages) {
-      VerdictToProto(v, !r.score_only(), result->add_verdicts());
-    }
-    for (const auto& v : verdict->absent) {
-      VerdictToProto(v, !r.score_only(), result->add_absent());
-    }
-    result->set_condition_scale(verdict->condition_scale);
+    AgentResultToProto(agent, *verdict, !r.score_only(), out.add_results());
   }
   return out;
 }

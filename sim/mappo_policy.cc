@@ -70,6 +70,54 @@ std::string MappoPolicy::ToBytes() const {
   return SealWithChecksum(std::move(body));
 }
 
+namespace {
+
+// A policy file's header, after the magic and the format version.
+struct PolicyHeader {
+  uint32_t agents = 0;
+  uint32_t dims = 2;
+  uint32_t shared = 0;
+  uint32_t obs_size = 0;
+  uint32_t action_size = 0;
+  double scale = 0;
+};
+
+absl::StatusOr<PolicyHeader> ReadHeader(ByteReader& r, uint32_t version) {
+  PolicyHeader h;
+  auto agents = r.U32();
+  if (!agents.ok()) return agents.status();
+  h.agents = *agents;
+  if (version >= 2) {  // version 1 is a per-drone 2D policy
+    auto d = r.U32();
+    if (!d.ok()) return d.status();
+    auto s = r.U32();
+    if (!s.ok()) return s.status();
+    h.dims = *d;
+    h.shared = *s;
+  }
+  auto obs_size = r.U32();
+  if (!obs_size.ok()) return obs_size.status();
+  auto action_size = r.U32();
+  if (!action_size.ok()) return action_size.status();
+  auto scale = r.F64();
+  if (!scale.ok()) return scale.status();
+  h.obs_size = *obs_size;
+  h.action_size = *action_size;
+  h.scale = *scale;
+  if (h.agents < 1 || h.agents > 64 || (h.dims != 2 && h.dims != 3) || h.shared > 1 ||
+      h.action_size != static_cast<uint32_t>(ActionSize(static_cast<int>(h.dims))) ||
+      !(h.scale > 0)) {
+    return r.Error(absl::StrCat("header says ", h.agents, " agents, ", h.dims,
+                                " dimensions, shared ", h.shared, ", action size ", h.action_size,
+                                ", action scale ", h.scale,
+                                "; expected 1..64 agents, 2 or 3 dimensions, shared 0 or 1, "
+                                "one action per dimension, a positive scale"));
+  }
+  return h;
+}
+
+}  // namespace
+
 absl::StatusOr<MappoPolicy> MappoPolicy::FromBytes(absl::string_view bytes) {
   auto body = OpenSealed(bytes, kWhat);
   if (!body.ok()) return body.status();
@@ -82,33 +130,12 @@ absl::StatusOr<MappoPolicy> MappoPolicy::FromBytes(absl::string_view bytes) {
                                                       ", this build reads versions 1 and ",
                                                       kFormatVersion));
   }
-  auto agents = r.U32();
-  if (!agents.ok()) return agents.status();
-  uint32_t dims = 2, shared = 0;
-  if (*version >= 2) {
-    auto d = r.U32();
-    if (!d.ok()) return d.status();
-    auto s = r.U32();
-    if (!s.ok()) return s.status();
-    dims = *d;
-    shared = *s;
-  }
-  auto obs_size = r.U32();
-  if (!obs_size.ok()) return obs_size.status();
-  auto action_size = r.U32();
-  if (!action_size.ok()) return action_size.status();
-  auto scale = r.F64();
-  if (!scale.ok()) return scale.status();
-  if (*agents < 1 || *agents > 64 || (dims != 2 && dims != 3) || shared > 1 ||
-      *action_size != static_cast<uint32_t>(ActionSize(static_cast<int>(dims))) ||
-      !(*scale > 0)) {
-    return r.Error(absl::StrCat("header says ", *agents, " agents, ", dims, " dimensions, shared ",
-                                shared, ", action size ", *action_size, ", action scale ", *scale,
-                                "; expected 1..64 agents, 2 or 3 dimensions, shared 0 or 1, "
-                                "one action per dimension, a positive scale"));
-  }
-  const uint32_t input_size = *obs_size + (shared ? *agents : 0);
-  const uint32_t num_actors = shared ? 1 : *agents;
+  auto header = ReadHeader(r, *version);
+  if (!header.ok()) return header.status();
+  const uint32_t agents = header->agents, dims = header->dims, shared = header->shared;
+  const uint32_t action_size = header->action_size;
+  const uint32_t input_size = header->obs_size + (shared ? agents : 0);
+  const uint32_t num_actors = shared ? 1 : agents;
   std::vector<Actor> actors;
   for (uint32_t i = 0; i < num_actors; ++i) {
     auto norm = RunningNormalizer::Deserialize(r);
@@ -118,18 +145,18 @@ absl::StatusOr<MappoPolicy> MappoPolicy::FromBytes(absl::string_view bytes) {
     auto log_std = r.Vector();
     if (!log_std.ok()) return log_std.status();
     if (net->input_size() != static_cast<int>(input_size) || norm->size() != net->input_size() ||
-        net->output_size() != static_cast<int>(*action_size) ||
-        log_std->size() != static_cast<int>(*action_size)) {
+        net->output_size() != static_cast<int>(action_size) ||
+        log_std->size() != static_cast<int>(action_size)) {
       return absl::InvalidArgumentError(absl::StrCat(
           "policy file: actor ", i, " has sizes (normalizer ", norm->size(), ", input ",
           net->input_size(), ", output ", net->output_size(), ") but the header says input ",
-          input_size, " and action ", *action_size));
+          input_size, " and action ", action_size));
     }
     actors.push_back(Actor{*std::move(norm), *std::move(net), *std::move(log_std)});
   }
   if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  return MappoPolicy(std::move(actors), *scale,
-                     PolicyLayout{static_cast<int>(*agents), static_cast<int>(dims), shared == 1});
+  return MappoPolicy(std::move(actors), header->scale,
+                     PolicyLayout{static_cast<int>(agents), static_cast<int>(dims), shared == 1});
 }
 
 absl::StatusOr<MappoPolicy> MappoPolicy::LoadFile(const std::string& path) {

@@ -174,8 +174,59 @@ absl::Status MappoTrainer::CollectEpisode(SwarmEnv& env, int64_t episode_index,
   return absl::OkStatus();
 }
 
-void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
-                             const std::vector<EpisodeBuffer>& buffers, double lr) const {
+struct MappoTrainer::LearnBatch {
+  Eigen::MatrixXd raw_obs;        // O x B, with the drone's id when shared
+  Eigen::MatrixXd actions;        // A x B
+  Eigen::VectorXd old_log_probs;  // B
+  Eigen::MatrixXd raw_states;     // S x B, with the drone's id when shared
+  Eigen::VectorXd advantages;     // B
+  Eigen::VectorXd values;         // B
+  int size() const { return static_cast<int>(advantages.size()); }
+};
+
+// Forward and backward passes over column blocks of a batch (one block for a per-drone learner:
+// its drones run in parallel already). The block gradients are added in block order.
+class MappoTrainer::BlockPasses {
+ public:
+  BlockPasses(int batch, int blocks, int threads)
+      : batch_(batch), blocks_(blocks), threads_(threads), edge_(blocks + 1), caches_(blocks),
+        block_grads_(blocks) {
+    for (int c = 0; c <= blocks; ++c) edge_[c] = static_cast<int>(int64_t{batch} * c / blocks);
+  }
+
+  // REQUIRES: x has the batch's columns. Keeps each block's cache for the next Backward.
+  Eigen::MatrixXd Forward(const Mlp& net, const Eigen::MatrixXd& x) {
+    Eigen::MatrixXd y(net.output_size(), batch_);
+    ParallelFor(blocks_, threads_, [&](int c) {
+      const int width = edge_[c + 1] - edge_[c];
+      y.middleCols(edge_[c], width) = net.Forward(x.middleCols(edge_[c], width), &caches_[c]);
+    });
+    return y;
+  }
+
+  // The parameter gradient of the last Forward through `net`, given the output's gradient.
+  Eigen::VectorXd Backward(const Mlp& net, const Eigen::MatrixXd& grad_output) {
+    ParallelFor(blocks_, threads_, [&](int c) {
+      const int width = edge_[c + 1] - edge_[c];
+      block_grads_[c] = net.Backward(caches_[c], grad_output.middleCols(edge_[c], width));
+    });
+    Eigen::VectorXd sum = block_grads_[0];
+    for (int c = 1; c < blocks_; ++c) sum += block_grads_[c];
+    return sum;
+  }
+
+ private:
+  const int batch_;
+  const int blocks_;
+  const int threads_;
+  std::vector<int> edge_;
+  std::vector<MlpCache> caches_;
+  std::vector<Eigen::VectorXd> block_grads_;
+};
+
+MappoTrainer::LearnBatch MappoTrainer::GatherBatch(
+    AgentLearner& l, const std::vector<int>& agents,
+    const std::vector<EpisodeBuffer>& buffers) const {
   const int n = config_.num_agents;
   const int horizon = config_.max_steps;
   const int episodes = static_cast<int>(buffers.size());
@@ -190,25 +241,22 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
     id_buffer = SharedActorInput(x, agent, n);
     return id_buffer;
   };
-  l.actor_optimizer.set_learning_rate(lr);
-  l.critic_optimizer.set_learning_rate(lr);
-  Eigen::MatrixXd raw_obs(l.observation_normalizer.size(), batch);
-  Eigen::MatrixXd actions(action, batch);
-  Eigen::VectorXd old_log_probs(batch);
-  Eigen::MatrixXd raw_states(l.state_normalizer.size(), batch);
-  Eigen::VectorXd advantages(batch);
-  Eigen::VectorXd returns(batch);
-  Eigen::VectorXd values(batch);
+  LearnBatch out{Eigen::MatrixXd(l.observation_normalizer.size(), batch),
+                 Eigen::MatrixXd(action, batch),
+                 Eigen::VectorXd(batch),
+                 Eigen::MatrixXd(l.state_normalizer.size(), batch),
+                 Eigen::VectorXd(batch),
+                 Eigen::VectorXd(batch)};
   for (size_t k = 0; k < agents.size(); ++k) {
     const int i = agents[k];
     for (int e = 0; e < episodes; ++e) {
       const EpisodeBuffer& b = buffers[e];
       const int offset = (static_cast<int>(k) * episodes + e) * horizon;
-      raw_obs.middleCols(offset, horizon) = with_id(b.observations[i], i);
-      actions.middleCols(offset, horizon) = b.actions[i];
-      old_log_probs.segment(offset, horizon) = b.log_probs[i];
+      out.raw_obs.middleCols(offset, horizon) = with_id(b.observations[i], i);
+      out.actions.middleCols(offset, horizon) = b.actions[i];
+      out.old_log_probs.segment(offset, horizon) = b.log_probs[i];
       const Eigen::MatrixXd& states = with_id(b.states, i);
-      raw_states.middleCols(offset, horizon) = states.leftCols(horizon);
+      out.raw_states.middleCols(offset, horizon) = states.leftCols(horizon);
       // Values of every state of the episode plus the bootstrap state after truncation.
       const Eigen::MatrixXd v_norm = l.critic.Forward(l.state_normalizer.Normalize(states));
       const Eigen::MatrixXd v = l.value_normalizer.Denormalize(v_norm);
@@ -217,118 +265,106 @@ void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
         // Truncation is not termination: the value of the final state is bootstrapped.
         const double delta = b.rewards[i](t) + options_.gamma * v(0, t + 1) - v(0, t);
         gae = delta + options_.gamma * options_.gae_lambda * gae;
-        advantages(offset + t) = gae;
-        values(offset + t) = v(0, t);
+        out.advantages(offset + t) = gae;
+        out.values(offset + t) = v(0, t);
       }
     }
   }
-  returns = advantages + values;
+  return out;
+}
+
+void MappoTrainer::ActorEpoch(AgentLearner& l, BlockPasses& passes, const LearnBatch& data,
+                              const Eigen::MatrixXd& obs, const Eigen::VectorXd& adv) const {
+  const int batch = data.size();
+  const int action = ActionSize(config_.spatial_dims);
+  const int actor_params = l.actor.num_parameters();
+  const Eigen::MatrixXd mean = passes.Forward(l.actor, obs);
+  const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
+  Eigen::MatrixXd grad_mean(action, batch);
+  Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(action);
+  for (int b = 0; b < batch; ++b) {
+    double log_prob = 0;
+    for (int d = 0; d < action; ++d) {
+      const double diff = data.actions(d, b) - mean(d, b);
+      log_prob += -0.5 * diff * diff * inv_var(d) - l.log_std(d) - kHalfLog2Pi;
+    }
+    const double ratio = std::exp(log_prob - data.old_log_probs(b));
+    const bool clipped = (adv(b) > 0 && ratio > 1 + options_.clip) ||
+                         (adv(b) < 0 && ratio < 1 - options_.clip);
+    const double w = clipped ? 0.0 : -ratio * adv(b) / batch;  // d loss / d log_prob
+    for (int d = 0; d < action; ++d) {
+      const double diff = data.actions(d, b) - mean(d, b);
+      grad_mean(d, b) = w * diff * inv_var(d);
+      grad_log_std(d) += w * (diff * diff * inv_var(d) - 1.0);
+    }
+  }
+  grad_log_std.array() -= options_.entropy_coef;
+  Eigen::VectorXd actor_grad(actor_params + action);
+  actor_grad << passes.Backward(l.actor, grad_mean), grad_log_std;
+  Eigen::VectorXd actor_theta(actor_params + action);
+  actor_theta << l.actor.GetParameters(), l.log_std;
+  l.actor_optimizer.Step(actor_grad, actor_theta);
+  l.actor.SetParameters(actor_theta.head(actor_params));
+  l.log_std = actor_theta.tail(action);
+}
+
+void MappoTrainer::CriticEpoch(AgentLearner& l, BlockPasses& passes,
+                               const Eigen::MatrixXd& states,
+                               const Eigen::RowVectorXd& old_values,
+                               const Eigen::RowVectorXd& targets) const {
+  const int batch = static_cast<int>(states.cols());
+  const Eigen::MatrixXd v = passes.Forward(l.critic, states);
+  Eigen::MatrixXd grad_v(1, batch);
+  for (int b = 0; b < batch; ++b) {
+    const double change = v(0, b) - old_values(b);
+    const double clipped_v =
+        old_values(b) + std::clamp(change, -options_.value_clip, options_.value_clip);
+    const double err = v(0, b) - targets(b);
+    const double err_clipped = clipped_v - targets(b);
+    double g;
+    if (err * err >= err_clipped * err_clipped) {
+      g = err;
+    } else {
+      g = std::abs(change) < options_.value_clip ? err_clipped : 0.0;
+    }
+    grad_v(0, b) = g / batch;
+  }
+  Eigen::VectorXd critic_theta = l.critic.GetParameters();
+  l.critic_optimizer.Step(passes.Backward(l.critic, grad_v), critic_theta);
+  l.critic.SetParameters(critic_theta);
+}
+
+void MappoTrainer::LearnFrom(AgentLearner& l, const std::vector<int>& agents,
+                             const std::vector<EpisodeBuffer>& buffers, double lr) const {
+  l.actor_optimizer.set_learning_rate(lr);
+  l.critic_optimizer.set_learning_rate(lr);
+  const LearnBatch data = GatherBatch(l, agents, buffers);
+  const Eigen::VectorXd returns = data.advantages + data.values;
   l.value_normalizer.Update(returns.transpose());
   const Eigen::RowVectorXd targets = l.value_normalizer.Normalize(returns.transpose());
-  const Eigen::RowVectorXd old_values = l.value_normalizer.Normalize(values.transpose());
-  const double adv_mean = advantages.mean();
+  const Eigen::RowVectorXd old_values = l.value_normalizer.Normalize(data.values.transpose());
+  const double adv_mean = data.advantages.mean();
   const double adv_std =
-      std::sqrt((advantages.array() - adv_mean).square().mean()) + 1e-8;
-  const Eigen::VectorXd adv = (advantages.array() - adv_mean) / adv_std;
+      std::sqrt((data.advantages.array() - adv_mean).square().mean()) + 1e-8;
+  const Eigen::VectorXd adv = (data.advantages.array() - adv_mean) / adv_std;
 
-  const Eigen::MatrixXd obs = l.observation_normalizer.Normalize(raw_obs);
-  const Eigen::MatrixXd states = l.state_normalizer.Normalize(raw_states);
-  const int actor_params = l.actor.num_parameters();
-  Eigen::VectorXd actor_theta(actor_params + action);
-  Eigen::VectorXd critic_theta;
-
-  // Passes over column blocks (one block for a per-drone learner: its drones run in parallel
-  // already).
-  const int blocks = shared ? kSharedBlocks : 1;
-  const int threads = shared ? options_.threads : 1;
-  std::vector<int> edge(blocks + 1);
-  for (int c = 0; c <= blocks; ++c) edge[c] = static_cast<int>(int64_t{batch} * c / blocks);
-  std::vector<MlpCache> caches(blocks);
-  std::vector<Eigen::VectorXd> block_grads(blocks);
-  const auto forward = [&](const Mlp& net, const Eigen::MatrixXd& x) {
-    Eigen::MatrixXd y(net.output_size(), batch);
-    ParallelFor(blocks, threads, [&](int c) {
-      const int width = edge[c + 1] - edge[c];
-      y.middleCols(edge[c], width) = net.Forward(x.middleCols(edge[c], width), &caches[c]);
-    });
-    return y;
-  };
-  const auto backward = [&](const Mlp& net, const Eigen::MatrixXd& grad_output) {
-    ParallelFor(blocks, threads, [&](int c) {
-      const int width = edge[c + 1] - edge[c];
-      block_grads[c] = net.Backward(caches[c], grad_output.middleCols(edge[c], width));
-    });
-    Eigen::VectorXd sum = block_grads[0];
-    for (int c = 1; c < blocks; ++c) sum += block_grads[c];
-    return sum;
-  };
-
+  const Eigen::MatrixXd obs = l.observation_normalizer.Normalize(data.raw_obs);
+  const Eigen::MatrixXd states = l.state_normalizer.Normalize(data.raw_states);
+  const bool shared = options_.share_parameters;
+  BlockPasses passes(data.size(), shared ? kSharedBlocks : 1, shared ? options_.threads : 1);
   for (int epoch = 0; epoch < options_.epochs; ++epoch) {
-    // Actor: clipped surrogate plus entropy bonus.
-    const Eigen::MatrixXd mean = forward(l.actor, obs);
-    const Eigen::ArrayXd inv_var = (-2.0 * l.log_std.array()).exp();
-    Eigen::MatrixXd grad_mean(action, batch);
-    Eigen::VectorXd grad_log_std = Eigen::VectorXd::Zero(action);
-    for (int b = 0; b < batch; ++b) {
-      double log_prob = 0;
-      for (int d = 0; d < action; ++d) {
-        const double diff = actions(d, b) - mean(d, b);
-        log_prob += -0.5 * diff * diff * inv_var(d) - l.log_std(d) - kHalfLog2Pi;
-      }
-      const double ratio = std::exp(log_prob - old_log_probs(b));
-      const bool clipped = (adv(b) > 0 && ratio > 1 + options_.clip) ||
-                           (adv(b) < 0 && ratio < 1 - options_.clip);
-      const double w = clipped ? 0.0 : -ratio * adv(b) / batch;  // d loss / d log_prob
-      for (int d = 0; d < action; ++d) {
-        const double diff = actions(d, b) - mean(d, b);
-        grad_mean(d, b) = w * diff * inv_var(d);
-        grad_log_std(d) += w * (diff * diff * inv_var(d) - 1.0);
-      }
-    }
-    grad_log_std.array() -= options_.entropy_coef;
-    Eigen::VectorXd actor_grad(actor_params + action);
-    actor_grad << backward(l.actor, grad_mean), grad_log_std;
-    actor_theta << l.actor.GetParameters(), l.log_std;
-    l.actor_optimizer.Step(actor_grad, actor_theta);
-    l.actor.SetParameters(actor_theta.head(actor_params));
-    l.log_std = actor_theta.tail(action);
-
-    // Critic: clipped value loss on normalised returns.
-    const Eigen::MatrixXd v = forward(l.critic, states);
-    Eigen::MatrixXd grad_v(1, batch);
-    for (int b = 0; b < batch; ++b) {
-      const double change = v(0, b) - old_values(b);
-      const double clipped_v =
-          old_values(b) + std::clamp(change, -options_.value_clip, options_.value_clip);
-      const double err = v(0, b) - targets(b);
-      const double err_clipped = clipped_v - targets(b);
-      double g;
-      if (err * err >= err_clipped * err_clipped) {
-        g = err;
-      } else {
-        g = std::abs(change) < options_.value_clip ? err_clipped : 0.0;
-      }
-      grad_v(0, b) = g / batch;
-    }
-    critic_theta = l.critic.GetParameters();
-    l.critic_optimizer.Step(backward(l.critic, grad_v), critic_theta);
-    l.critic.SetParameters(critic_theta);
+    ActorEpoch(l, passes, data, obs, adv);
+    CriticEpoch(l, passes, states, old_values, targets);
   }
   // Normalisers follow the data only after the update, so that the update saw the same inputs
   // the actions were sampled from.
-  l.observation_normalizer.Update(raw_obs);
-  l.state_normalizer.Update(raw_states);
+  l.observation_normalizer.Update(data.raw_obs);
+  l.state_normalizer.Update(data.raw_states);
 }
 
-absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
-  const auto started = std::chrono::steady_clock::now();
-  const int n = config_.num_agents;
-  const int horizon = config_.max_steps;
-  const int episodes = options_.episodes_per_update;
-  const int batch = episodes * horizon;
-
+absl::Status MappoTrainer::CollectEpisodes(std::vector<EpisodeBuffer>& buffers) {
   // Rollouts: worker w owns envs_[w] and plays episodes w, w + W, ...
-  std::vector<EpisodeBuffer> buffers(episodes);
+  const int episodes = static_cast<int>(buffers.size());
   std::vector<absl::Status> statuses(episodes);
   const int workers = static_cast<int>(envs_.size());
   ParallelFor(workers, workers, [&](int w) {
@@ -339,6 +375,35 @@ absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
   for (const auto& s : statuses) {
     if (!s.ok()) return s;
   }
+  return absl::OkStatus();
+}
+
+void MappoTrainer::Summarize(const std::vector<EpisodeBuffer>& buffers,
+                             TrainingProgress& p) const {
+  const int n = config_.num_agents;
+  const int episodes = static_cast<int>(buffers.size());
+  for (const EpisodeBuffer& b : buffers) {
+    p.mean_episode_return += b.metrics.total_reward / n;
+    p.mean_formation_error += b.metrics.mean_formation_error;
+    p.steady_formation_error += b.metrics.steady_formation_error;
+    p.collision_free_fraction += b.metrics.collisions == 0 ? 1.0 : 0.0;
+  }
+  p.mean_episode_return /= episodes;
+  p.mean_formation_error /= episodes;
+  p.steady_formation_error /= episodes;
+  p.collision_free_fraction /= episodes;
+  for (const auto& l : learners_) {
+    p.policy_std += l->log_std.array().exp().mean() / static_cast<double>(learners_.size());
+  }
+}
+
+absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
+  const auto started = std::chrono::steady_clock::now();
+  const int n = config_.num_agents;
+  const int episodes = options_.episodes_per_update;
+  const int batch = episodes * config_.max_steps;
+  std::vector<EpisodeBuffer> buffers(episodes);
+  if (auto s = CollectEpisodes(buffers); !s.ok()) return s;
 
   const double progress = static_cast<double>(update_) / std::max(1, total_updates());
   const double lr = options_.learning_rate *
@@ -357,19 +422,7 @@ absl::StatusOr<TrainingProgress> MappoTrainer::Update() {
   });
 
   TrainingProgress p;
-  for (const EpisodeBuffer& b : buffers) {
-    p.mean_episode_return += b.metrics.total_reward / n;
-    p.mean_formation_error += b.metrics.mean_formation_error;
-    p.steady_formation_error += b.metrics.steady_formation_error;
-    p.collision_free_fraction += b.metrics.collisions == 0 ? 1.0 : 0.0;
-  }
-  p.mean_episode_return /= episodes;
-  p.mean_formation_error /= episodes;
-  p.steady_formation_error /= episodes;
-  p.collision_free_fraction /= episodes;
-  for (const auto& l : learners_) {
-    p.policy_std += l->log_std.array().exp().mean() / static_cast<double>(learners_.size());
-  }
+  Summarize(buffers, p);
   ++update_;
   episodes_ += episodes;
   steps_ += batch;

@@ -84,9 +84,28 @@ class MappoTrainer {
   MappoTrainer(const SwarmConfig& config, const MappoOptions& options);
   absl::Status CollectEpisode(SwarmEnv& env, int64_t episode_index, EpisodeBuffer& out) const;
   absl::StatusOr<TrainingProgress> Update();
+  // Plays this update's episodes on the rollout workers into `buffers` (one per episode).
+  absl::Status CollectEpisodes(std::vector<EpisodeBuffer>& buffers);
   // One PPO update of `learner` from the samples of `agents` (its drone, or all when shared).
   void LearnFrom(AgentLearner& learner, const std::vector<int>& agents,
                  const std::vector<EpisodeBuffer>& buffers, double lr) const;
+
+  struct LearnBatch;
+  class BlockPasses;
+  // The samples of `agents` side by side (agent-major, then episode, then step), with their
+  // advantages (GAE) and the critic's values before the update.
+  LearnBatch GatherBatch(AgentLearner& learner, const std::vector<int>& agents,
+                         const std::vector<EpisodeBuffer>& buffers) const;
+  // One epoch's step of the actor (clipped surrogate plus entropy bonus) on normalised
+  // observations `obs` and normalised advantages `adv`.
+  void ActorEpoch(AgentLearner& learner, BlockPasses& passes, const LearnBatch& batch,
+                  const Eigen::MatrixXd& obs, const Eigen::VectorXd& adv) const;
+  // One epoch's step of the critic (clipped value loss on normalised returns `targets`).
+  void CriticEpoch(AgentLearner& learner, BlockPasses& passes, const Eigen::MatrixXd& states,
+                   const Eigen::RowVectorXd& old_values,
+                   const Eigen::RowVectorXd& targets) const;
+  // The episode figures of `buffers` averaged into `p`, and the policies' mean spread.
+  void Summarize(const std::vector<EpisodeBuffer>& buffers, TrainingProgress& p) const;
 
   SwarmConfig config_;
   MappoOptions options_;

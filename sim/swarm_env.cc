@@ -99,10 +99,7 @@ void SwarmEnv::SetMission(const WorldVector& start, const WorldVector& endpoint)
   heading_ = length > 0 ? Eigen::Vector2d(horizontal / length) : Eigen::Vector2d::UnitX();
 }
 
-absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const int n = num_agents();
+void SwarmEnv::DrawMission(std::mt19937_64& rng, std::uniform_real_distribution<double>& unit) {
   const bool in_space = spatial_dims() == 3;
   // The draws of the 2D mode come first and in the same order in 3D, so that the plane's
   // episodes stay what they were before there was a 3D mode.
@@ -126,11 +123,15 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
     direction_ = WorldVector(heading.x(), heading.y(), 0.0);
     mission_length_ = length;
   }
-  step_ = 0;
+}
 
+absl::Status SwarmEnv::PlaceDrones(std::mt19937_64& rng,
+                                   std::uniform_real_distribution<double>& unit) {
   // Each drone starts at rest near its own slot (uniform in a square, 3D: a cube, of half-width
   // start_spread around it), at least min_start_separation from the others: formation recovery
   // from perturbed positions, without forcing paths to cross.
+  const int n = num_agents();
+  const bool in_space = spatial_dims() == 3;
   const double half_width = config_.start_spread;
   positions_.clear();
   for (int i = 0; i < n; ++i) {
@@ -156,8 +157,17 @@ absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
     }
     positions_.push_back(candidate);
   }
-  velocities_.assign(n, WorldVector::Zero());
-  channel_->Reset(n, seed ^ kChannelSeedSalt);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<Eigen::VectorXd>> SwarmEnv::Reset(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  DrawMission(rng, unit);
+  step_ = 0;
+  if (auto s = PlaceDrones(rng, unit); !s.ok()) return s;
+  velocities_.assign(num_agents(), WorldVector::Zero());
+  channel_->Reset(num_agents(), seed ^ kChannelSeedSalt);
   sensor_rng_.seed(seed ^ 0x5e5503a1d0c4b7f1ULL);
 
   std::vector<Eigen::VectorXd> observations;

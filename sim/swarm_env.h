@@ -213,6 +213,10 @@ class SwarmEnv {
                             const std::vector<WorldVector>& slots) const;
   // Sets the mission from its two ends (heading, travel direction and length).
   void SetMission(const WorldVector& start, const WorldVector& endpoint);
+  // Reset's draws, in the order episodes have always drawn them: the mission, then each drone's
+  // start near its slot (rejection sampling; INVALID_ARGUMENT when a drone cannot be placed).
+  void DrawMission(std::mt19937_64& rng, std::uniform_real_distribution<double>& unit);
+  absl::Status PlaceDrones(std::mt19937_64& rng, std::uniform_real_distribution<double>& unit);
   WorldVector Slot(int i, const WorldVector& reference) const;
 
   SwarmConfig config_;
