@@ -2,8 +2,8 @@
 //
 // Convention, as scikit-learn's score_samples: higher scores are more normal. A detector's
 // `offset` is the score at its contamination percentile on its training data (scikit-learn's
-// offset_); the trust decision made by the filter uses a threshold that is this offset or one
-// calibrated on held-out baseline data (detector_pipeline.h): trusted iff score >= threshold.
+// offset_); the trust decision uses a threshold that is this offset or one calibrated on
+// held-out baseline data (TrustModel, models/trust_model.h): trusted iff score >= threshold.
 #ifndef TIF_MODELS_DETECTOR_H_
 #define TIF_MODELS_DETECTOR_H_
 

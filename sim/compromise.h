@@ -35,9 +35,8 @@
 // takeover); at an independent rate most runs last one step.
 // Defaults are relative to the formation spacing (2 m) and the maximum speed (2 m/s): offset 4 m
 // (two spacings), position noise 2 m (one spacing), velocity noise 1 m/s (half the maximum
-// speed), random positions within 100 m and velocities within 10 m/s. Smaller ones barely move
-// this policy (an offset of half a spacing at a 20% rate raised its formation error by 4%), so
-// they would measure nothing.
+// speed), random positions within 100 m and velocities within 10 m/s. Much smaller ones barely
+// move the formation of a policy trained to hold it, so they would measure nothing.
 //
 // Processes, for a compromise rate r:
 //   independent  every received message is compromised with probability r (the paper's setting)

@@ -1,7 +1,9 @@
 // The false-positive rate of every detector and feature configuration on fresh clean episodes:
 // fit one filter per drone on a recorded clean baseline, then filter clean episodes never used for
 // fitting (other seeds) and count the messages flagged. On a clean channel every flag is false,
-// so the rate should sit near the contamination (0.05) when the threshold is calibrated well.
+// so the count is each configuration's false-alarm rate on data it was not fitted on: the
+// contamination sets where a threshold sits on the data it was calibrated on, not the rate it
+// gives on fresh, closed-loop data, which is why the rate is measured here rather than assumed.
 #ifndef TIF_SIM_FALSE_POSITIVE_REPORT_H_
 #define TIF_SIM_FALSE_POSITIVE_REPORT_H_
 
