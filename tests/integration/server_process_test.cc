@@ -253,42 +253,79 @@ TEST(ServerProcessTest, HealthIsServingOnlyOnceTheRestoreIsComplete) {
 }
 
 // SIGTERM gives calls in flight the grace period, and nothing else: a client that keeps an idle
-// channel open does not hold the stop (it did, for the whole grace: 5.02 s instead of 0.02 s).
-TEST(ServerProcessTest, OnlyCallsInFlightHoldTheShutdown) {
-  for (const bool stream_open : {false, true}) {
-    ServerProcess server("", {"--shutdown_grace_s=3"});
-    ASSERT_GT(server.port(), 0) << server.output();
-    auto stub = tif::v1::TrustService::NewStub(
-        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
-    {
-      grpc::ClientContext ctx;
-      tif::v1::ListDetectorsResponse out;
-      ASSERT_TRUE(stub->ListDetectors(&ctx, {}, &out).ok());  // the channel is connected, idle
-    }
-    grpc::ClientContext stream_ctx;
-    std::unique_ptr<grpc::ClientReaderWriter<tif::v1::StreamFilterRequest,
-                                             tif::v1::StreamFilterResponse>> stream;
-    if (stream_open) {
-      stream = stub->StreamFilter(&stream_ctx);
-      tif::v1::StreamFilterRequest r;
-      r.set_swarm("s");
-      tif::v1::StreamFilterResponse out;
-      ASSERT_TRUE(stream->Write(r) && stream->Read(&out));
-    }
-    const auto started = std::chrono::steady_clock::now();
-    EXPECT_EQ(server.Terminate(), 0) << server.output();
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    if (stream_open) {
-      EXPECT_GE(seconds, 2.5) << "an open stream gets the grace period";
-      EXPECT_THAT(server.output(), HasSubstr("1 calls still in flight"));
-      tif::v1::StreamFilterResponse out;
-      EXPECT_FALSE(stream->Read(&out));
-      EXPECT_FALSE(stream->Finish().ok());
-    } else {
-      EXPECT_LT(seconds, 1.0) << "an idle channel held the shutdown";
-    }
-  }
+// channel open does not hold the stop (it once held it for the whole grace). Shown by what
+// happens, not by how long it takes: with a grace far longer than any test may run, the server
+// stops as soon as its last call ends (none: at once; an open stream: when its client ends it,
+// and it is still answered after the stop began); with a short grace, a stream still open is
+// cancelled and the server says so.
+namespace {
+
+using StreamPtr = std::unique_ptr<
+    grpc::ClientReaderWriter<tif::v1::StreamFilterRequest, tif::v1::StreamFilterResponse>>;
+
+// One exchange on the stream: true when the server answered.
+bool Exchange(const StreamPtr& stream) {
+  tif::v1::StreamFilterRequest r;
+  r.set_swarm("s");
+  tif::v1::StreamFilterResponse out;
+  return stream->Write(r) && stream->Read(&out);
+}
+
+std::unique_ptr<tif::v1::TrustService::Stub> ConnectedStub(const ServerProcess& server) {
+  auto stub = tif::v1::TrustService::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  tif::v1::ListDetectorsResponse out;
+  EXPECT_TRUE(stub->ListDetectors(&ctx, {}, &out).ok());  // the channel is connected, idle
+  return stub;
+}
+
+constexpr char kLongGrace[] = "--shutdown_grace_s=3600";  // longer than ctest lets a test run
+constexpr char kCancelled[] = "calls still in flight after the grace period";
+
+}  // namespace
+
+TEST(ServerProcessTest, AnIdleChannelDoesNotHoldTheShutdown) {
+  ServerProcess server("", {kLongGrace});
+  ASSERT_GT(server.port(), 0) << server.output();
+  auto stub = ConnectedStub(server);
+  // Held for the grace, the server would not exit within Terminate's wait.
+  EXPECT_EQ(server.Terminate(), 0) << server.output();
+  EXPECT_THAT(server.output(), HasSubstr("tif-server: stopped"));
+  EXPECT_THAT(server.output(), Not(HasSubstr(kCancelled)));
+}
+
+TEST(ServerProcessTest, AStreamInFlightIsServedUntilItEndsThenTheServerStops) {
+  ServerProcess server("", {kLongGrace});
+  ASSERT_GT(server.port(), 0) << server.output();
+  auto stub = ConnectedStub(server);
+  grpc::ClientContext stream_ctx;
+  StreamPtr stream = stub->StreamFilter(&stream_ctx);
+  ASSERT_TRUE(Exchange(stream));
+  server.Signal(SIGTERM);
+  ASSERT_TRUE(server.WaitForOutput("tif-server: shutting down (SIGTERM)")) << server.output();
+  // The stop has begun and the call in flight is still answered: it has the grace period.
+  EXPECT_TRUE(Exchange(stream)) << server.output();
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+  // Its end, not the grace (an hour), lets the server stop.
+  EXPECT_TRUE(server.WaitForOutput("tif-server: stopped")) << server.output();
+  EXPECT_EQ(server.Terminate(), 0) << server.output();
+  EXPECT_THAT(server.output(), Not(HasSubstr(kCancelled)));
+}
+
+TEST(ServerProcessTest, AStreamStillOpenAfterTheGraceIsCancelled) {
+  ServerProcess server("", {"--shutdown_grace_s=1"});
+  ASSERT_GT(server.port(), 0) << server.output();
+  auto stub = ConnectedStub(server);
+  grpc::ClientContext stream_ctx;
+  StreamPtr stream = stub->StreamFilter(&stream_ctx);
+  ASSERT_TRUE(Exchange(stream));
+  EXPECT_EQ(server.Terminate(), 0) << server.output();
+  EXPECT_THAT(server.output(), HasSubstr(absl::StrCat("1 ", kCancelled)));
+  tif::v1::StreamFilterResponse out;
+  EXPECT_FALSE(stream->Read(&out));
+  EXPECT_FALSE(stream->Finish().ok());
 }
 
 TEST(ServerProcessTest, APortInUseIsAClearExitOne) {

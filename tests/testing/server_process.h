@@ -4,6 +4,8 @@
 #ifndef TIF_TESTS_TESTING_SERVER_PROCESS_H_
 #define TIF_TESTS_TESTING_SERVER_PROCESS_H_
 
+#include <signal.h>
+
 #include <chrono>
 #include <optional>
 #include <regex>
@@ -42,6 +44,14 @@ class ServerProcess {
   int Terminate() { return child_ ? child_->Terminate(std::chrono::seconds(15)) : -1; }
   void Drain() {
     if (child_) child_->Drain();
+  }
+  // Sends `signal` and returns at once.
+  void Signal(int signal) {
+    if (child_) ::kill(child_->pid(), signal);
+  }
+  // Reads the output until it holds `text` (true) or the server closes it.
+  bool WaitForOutput(const std::string& text) {
+    return child_ && child_->WaitForOutput(text, std::chrono::seconds(20));
   }
   pid_t pid() const { return child_ ? child_->pid() : -1; }
   int port() const { return port_; }
