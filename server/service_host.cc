@@ -19,12 +19,12 @@ ServiceHost::ServiceHost(const ServiceHostOptions& options)
 absl::StatusOr<std::unique_ptr<ServiceHost>> ServiceHost::Start(ServiceHostOptions options) {
   std::unique_ptr<ServiceHost> host(new ServiceHost(options));
   // Before the port opens, so that a client that reaches the server finds it whole.
-  if (options.store != nullptr) host->Restore(*options.store);
+  if (options.store != nullptr) host->Restore(*options.store, options);
   if (auto s = host->Listen(options); !s.ok()) return s;
   return host;
 }
 
-void ServiceHost::Restore(const DetectorStore& store) {
+void ServiceHost::Restore(const DetectorStore& store, const ServiceHostOptions& options) {
   RestoreReport report = store.LoadAll();
   restored_.loaded = report.detectors.size();
   restored_.skipped = std::move(report.skipped);
@@ -35,6 +35,7 @@ void ServiceHost::Restore(const DetectorStore& store) {
       restored_.refused.push_back(
           absl::StrCat(d.swarm, "/", d.agent, ": ", installed.status().ToString()));
     }
+    if (options.on_restored) options.on_restored(d.swarm, d.agent);
   }
 }
 

@@ -6,6 +6,7 @@
 #define TIF_SERVER_SERVICE_HOST_H_
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -38,6 +39,10 @@ struct ServiceHostOptions {
   bool health_service = false;       // the standard gRPC health service (grpc.health.v1)
   // Not owned by the host: whatever they report to must outlive it.
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  // Called during the restore, after each stored detector is installed and before the next,
+  // before the gRPC port opens: it makes the window in which nothing may answer for the service
+  // observable (tests). Empty: nothing is called.
+  std::function<void(const std::string& swarm, const std::string& agent)> on_restored;
 };
 
 // What the start restored from the store.
@@ -71,7 +76,7 @@ class ServiceHost {
 
  private:
   explicit ServiceHost(const ServiceHostOptions& options);
-  void Restore(const DetectorStore& store);
+  void Restore(const DetectorStore& store, const ServiceHostOptions& options);
   absl::Status Listen(ServiceHostOptions& options);
 
   TrustCore core_;

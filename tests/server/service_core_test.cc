@@ -1,13 +1,16 @@
 // The service core as the one door: every entry point authorizes the call it is given, so no
 // adapter (and no handler added later) can act on an agent without the caller's credentials
 // being checked; and the composition both tif-server and the embedded server are built from.
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 #include <unistd.h>
 
 #include "absl/strings/str_cat.h"
 #include "client/trust_client.h"
+#include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "proto/convert.h"
@@ -219,6 +222,55 @@ TEST(ServiceHostTest, RestoresTheStoreBeforeServing) {
     EXPECT_TRUE(stub->GetDetector(&context, get, &detector).ok());
     EXPECT_EQ(detector.agent(), "drone_0");
   }
+  std::filesystem::remove_all(dir);
+}
+
+// The restore window made observable: while the stored detectors are installed, nothing answers
+// on the service's port (not health, not a call): a replica that answered then would list, or
+// say NOT_FOUND for, detectors it has on disk. The hook runs in the window, every time, so the
+// test does not depend on a poller happening to sample it.
+TEST(ServiceHostTest, NothingAnswersOnThePortWhileTheStoreIsRestored) {
+  const std::string dir = ::testing::TempDir() + "/tif_window_" + std::to_string(getpid());
+  std::filesystem::remove_all(dir);
+  DetectorStore store(dir);
+  int port = 0;
+  {
+    ServiceHostOptions options;
+    options.store = &store;
+    auto host = ServiceHost::Start(std::move(options));
+    ASSERT_TRUE(host.ok()) << host.status();
+    port = (*host)->port();
+    CallContext call{Caller{}};
+    for (const char* agent : {"drone_0", "drone_1"}) {
+      FitSession session((*host)->service().limits());
+      FillSession(session, "s", agent);
+      ASSERT_TRUE((*host)->service().FitAndCommit(call, session).ok());
+    }
+  }
+  const std::string address = absl::StrCat("127.0.0.1:", port);
+  const auto list = [&] {
+    auto stub = tif::v1::TrustService::NewStub(
+        grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    tif::v1::ListDetectorsResponse listed;
+    const grpc::Status s = stub->ListDetectors(&context, {}, &listed);
+    return s.ok() ? listed.detectors_size() : -1;
+  };
+  std::vector<std::string> in_window;  // what was installed; and what the port answered then
+  ServiceHostOptions options;
+  options.store = &store;
+  options.health_service = true;
+  options.address = address;
+  options.on_restored = [&](const std::string& swarm, const std::string& agent) {
+    const int listed = list();
+    in_window.push_back(absl::StrCat(swarm, "/", agent,
+                                     listed < 0 ? "" : absl::StrCat(": listed ", listed)));
+  };
+  auto host = ServiceHost::Start(std::move(options));
+  ASSERT_TRUE(host.ok()) << host.status();
+  EXPECT_THAT(in_window, ::testing::UnorderedElementsAre("s/drone_0", "s/drone_1"));
+  EXPECT_EQ(list(), 2) << "after the restore the port answers with every detector";
   std::filesystem::remove_all(dir);
 }
 
