@@ -289,7 +289,9 @@ TEST(ServerProcessTest, AnIdleChannelDoesNotHoldTheShutdown) {
   ServerProcess server("", {kLongGrace});
   ASSERT_GT(server.port(), 0) << server.output();
   auto stub = ConnectedStub(server);
-  // Held for the grace, the server would not exit within Terminate's wait.
+  // It stops, with no call cancelled, although the channel stays open and the grace is an hour.
+  // (Not caught here: a stop that passes the grace to gRPC's Shutdown(deadline), which in 1.51
+  // drops an idle connection after a few seconds by itself; that difference is one of time.)
   EXPECT_EQ(server.Terminate(), 0) << server.output();
   EXPECT_THAT(server.output(), HasSubstr("tif-server: stopped"));
   EXPECT_THAT(server.output(), Not(HasSubstr(kCancelled)));
