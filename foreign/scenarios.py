@@ -2,7 +2,8 @@
 precision and share of genuine messages flagged, and each arm's formation error; `adaptive` runs
 the white-box adaptive attacker instead (the lie's distance from the truth after 5, 10 and 20 s).
 
-usage: scenarios.py SERVER MEMBER FLIGHTS KIND/PROCESS/CONDITION[,...] [ARM,...]
+usage: scenarios.py SERVER MEMBER FLIGHTS KIND/PROCESS/CONDITION[,...] [ARM,...] [FIELD=VALUE,...]
+  FIELD=VALUE: DetectorSpec fields set on top of the service's defaults (e.g. placement_share=0)
   e.g. foreign/scenarios.py build/bin/tif-server consensus2d 6 \
          clean/independent/nominal,spoof/takeover/nominal,adaptive/x/nominal tif,none,kalman
 """
@@ -23,6 +24,11 @@ server_bin, member = sys.argv[1:3]
 flights = int(sys.argv[3])
 scen = [x.split("/") for x in sys.argv[4].split(",")]  # kind/process/condition
 arms = sys.argv[5].split(",") if len(sys.argv) > 5 else ["tif", "none"]
+if len(sys.argv) > 6:
+    import tif_trust
+    overrides = {k: float(v) for k, v in (f.split("=") for f in sys.argv[6].split(","))}
+    plain = tif_trust.detector_spec
+    tif_trust.detector_spec = lambda *a, **kw: plain(*a, **{**kw, **overrides})
 class A: pass
 args = A(); args.baseline = 100
 srv = ServerProcess(server_bin)
