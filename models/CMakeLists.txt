@@ -15,6 +15,7 @@ add_library(tif_models
   order_statistics.cc
   placement.cc
   recovery.cc
+  residual_window.cc
   standard_scaler.cc
   trust_model.cc
   running_normalizer.cc

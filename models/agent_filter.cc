@@ -445,6 +445,7 @@ void AgentFilter::Reset() {
   untrusted_run_.clear();
   last_heard_.clear();
   windows_.clear();
+  placement_windows_.clear();
   own_track_ = SenderTrack();
   own_window_.Clear();
   last_step_ = -1;
@@ -609,6 +610,12 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
   if (own_window_.ready()) levels.push_back(own_window_.Level());
   const double scale = dynamics.ConditionScale(std::move(levels));
   verdict.condition_scale = scale;
+  std::vector<double> placement_levels;
+  for (const auto& [sender, window] : placement_windows_) {
+    if (window.ready()) placement_levels.push_back(window.Level());
+  }
+  const double placement_scale = dynamics.placement().ConditionScale(
+      std::move(placement_levels), dynamics.options().max_condition_scale);
   const SenderTrack none;
   for (size_t k = 0; k < n; ++k) {
     MessageVerdict& v = verdict.messages[k];
@@ -616,7 +623,8 @@ absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
     const auto it = tracks_.find(v.sender);
     const SenderTrack& track = it == tracks_.end() ? none : it->second;
     TrackAssessment a = track.Assess(dynamics, v.sender, frame.step, frame.messages[k],
-                                     frame.own, nullptr, CommitPlan::kEither, scale);
+                                     frame.own, nullptr, CommitPlan::kEither, scale,
+                                     placement_scale);
     v.score = DynamicsModel::ScoreOf(dynamics.EvidenceDistance(a, scale));
     // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
     const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
@@ -663,6 +671,10 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
       if (track.initialized()) {
         windows_[v.sender].Add(assessments[k].distance,
                                model_->dynamics()->WindowCap(verdict->condition_scale));
+        if (assessments[k].placement_distance >= 0) {
+          placement_windows_[v.sender].Add(assessments[k].placement_distance,
+                                           model_->dynamics()->placement().WindowCap());
+        }
       }
       track.Commit(*model_->dynamics(), frame.step, frame.messages[k], assessments[k],
                    v.trusted);

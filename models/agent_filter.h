@@ -263,6 +263,7 @@ class AgentFilter {
   // Dynamics: each link's recent residual level and the receiver's own state's track and
   // level (the condition scale's evidence; the own state is the one link no sender controls).
   std::map<int, ResidualWindow> windows_;
+  std::map<int, ResidualWindow> placement_windows_;  // of each link's placement distances
   SenderTrack own_track_;
   ResidualWindow own_window_;
   int64_t last_step_ = -1;

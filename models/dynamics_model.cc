@@ -60,39 +60,9 @@ std::vector<size_t> SampleIndices(size_t total, size_t count) {
 
 double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
 
-void ResidualWindow::Add(double distance, double cap) {
-  if (!(distance <= cap)) return;
-  // A log, so that one enormous distance (a random value) counts as one large value, not as
-  // an overflow; distances of zero (a noiseless exact relation) are floored.
-  const double level = std::log(std::clamp(distance, 1e-300, 1e300));
-  values_[next_] = std::isfinite(level) ? level : 690.0;
-  next_ = (next_ + 1) % kWindow;
-  count_ = std::min(count_ + 1, kWindow);
-}
-
-double ResidualWindow::Level() const {
-  double sorted[kWindow];
-  std::copy(values_, values_ + count_, sorted);
-  const int k = static_cast<int>(kLevelQuantile * (count_ - 1) + 0.5);
-  std::nth_element(sorted, sorted + k, sorted + count_);
-  return sorted[k];
-}
-
 double DynamicsModel::ConditionScale(std::vector<double> levels) const {
-  if (levels.empty() || !(options_.max_condition_scale > 1)) return 1;
-  // The k-th smallest level with k = floor(n / 2): fewer than half of the links cannot push it
-  // above an honest link's level (and the median is less biased low than the lower median,
-  // which matters: the gate's false alarms grow fast when the scale falls short). Two links
-  // cannot outvote one liar: the smaller level.
-  const size_t n = levels.size();
-  const size_t k = (n - 1) / 2;
-  std::nth_element(levels.begin(), levels.begin() + k, levels.end());
-  const double excess = levels[k] - baseline_level_;
-  if (!(excess > condition_trigger_)) return 1;
-  // Plus one spread of a window's level: the false alarms grow much faster when the scale
-  // falls short than they fall when it overshoots, and a level estimated from a window falls
-  // short about as often as it overshoots.
-  return std::min(std::exp(excess + condition_margin_), options_.max_condition_scale);
+  const ConditionLevels fitted{baseline_level_, condition_trigger_, condition_margin_};
+  return fitted.Scale(std::move(levels), options_.max_condition_scale);
 }
 
 void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
@@ -201,7 +171,7 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                                     TrackPrediction* continued, CommitPlan plan,
-                                    double condition_scale) const {
+                                    double condition_scale, double placement_scale) const {
   TrackAssessment a;
   const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
@@ -240,11 +210,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
     // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
     // over the alarm for the genuine messages after it. Changed conditions widen the slot as
-    // they widen the one-step gate: noisier sensors make a genuine sender look farther from its
-    // place, by at most the same factor in d2.
+    // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
+    // place), by the larger of the one-step condition scale and the placement distances' own.
     const double distance =
         a.trusted ? placement.Distance(schema, sender, step - first_step_, message, own) : -1;
-    a.placement = placement.Next(placement_, distance < 0 ? distance : distance / condition_scale);
+    a.placement_distance = distance;
+    const double scale = std::max(condition_scale, placement_scale);
+    a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
     a.displaced = placement.Displaced(a.placement);
     a.trusted = a.trusted && !a.displaced;
   }
@@ -812,17 +784,10 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
     }
   }
   if (logs.size() < 100 || levels.size() < 100) return;
-  {
-    const size_t k = static_cast<size_t>(ResidualWindow::kLevelQuantile * (logs.size() - 1) + 0.5);
-    std::nth_element(logs.begin(), logs.begin() + k, logs.end());
-    baseline_level_ = logs[k];
-  }
-  for (double& l : levels) l -= baseline_level_;
-  condition_trigger_ = std::max(0.0, ConformalQuantile(levels, 0.005));
-  const double center = Median(levels);
-  std::vector<double> deviations;
-  for (const double l : levels) deviations.push_back(std::abs(l - center));
-  condition_margin_ = 1.4826 * Median(deviations);
+  const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), std::move(levels));
+  baseline_level_ = fitted.reference;
+  condition_trigger_ = fitted.trigger;
+  condition_margin_ = fitted.margin;
 }
 
 size_t DynamicsModel::MemoryBytes() const {

@@ -110,6 +110,7 @@
 #include "models/link_sequence.h"
 #include "models/message_schema.h"
 #include "models/placement.h"
+#include "models/residual_window.h"
 
 namespace tif {
 
@@ -133,30 +134,6 @@ struct DynamicsOptions {
   double placement_share = defaults::kPlacementShare;  // [0, 1)
 };
 
-// The recent size of one link's residuals: the upper quartile of the log distances of its
-// last kWindow messages. A quantile, so that a compromise that hits a share of a link's
-// messages (bursts, independent corruption) barely moves it, while a change of conditions that
-// widens every residual moves it at once; the upper quartile rather than the median because
-// a change often widens some directions more than others (sensor noise grows, the process
-// noise does not), and the gate's false alarms come from the widest.
-class ResidualWindow {
- public:
-  static constexpr int kWindow = 48;
-  static constexpr double kLevelQuantile = 0.9;
-  static constexpr int kReady = 4;  // messages before the window has a level
-  // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
-  // condition (a compromise that hits every link at some rate would otherwise look like one).
-  void Add(double distance, double cap);
-  bool ready() const { return count_ >= kReady; }
-  // REQUIRES: ready().
-  double Level() const;
-  void Clear() { count_ = next_ = 0; }
-
- private:
-  double values_[kWindow] = {};
-  int count_ = 0;
-  int next_ = 0;
-};
 
 class DynamicsModel;
 
@@ -173,6 +150,9 @@ struct TrackAssessment {
   // displaced (then the message is not trusted, whatever its one-step distance).
   double placement = 0;
   bool displaced = false;
+  // The message's placement distance (PlacementEvidence::Distance, before any condition scale);
+  // -1 when it was not measured (no slot, or the one-step test did not trust the message).
+  double placement_distance = -1;
   bool trusted = true;
   bool recoverable = true;  // an estimate of the sender's state exists
   Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
@@ -212,7 +192,7 @@ class SenderTrack {
                          const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                          TrackPrediction* continued = nullptr,
                          CommitPlan plan = CommitPlan::kEither,
-                         double condition_scale = 1) const;
+                         double condition_scale = 1, double placement_scale = 1) const;
   // Where the sender is expected at `step` (> the track's step) without a message: the
   // prediction (an absent sender: a lost packet). REQUIRES: initialized().
   Eigen::VectorXd Predicted(const DynamicsModel& model, int64_t step) const;

@@ -97,11 +97,13 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
   // The alarm is a far tail of the sums: without kMinExceedances clean messages beyond it the
   // quantile is a guess (a few calibration flights, each with its own formation), and a guess
   // too low costs more false alarms than the one-step test's whole budget.
-  const std::vector<double> sums =
-      out.CalibrationSums(schema, calibration.empty() ? fit : calibration);
-  if (static_cast<double>(sums.size()) * alarm_share < kMinExceedances) return PlacementEvidence();
-  out.alarm_ = ConformalQuantile(sums, alarm_share);
+  CalibrationRun run = out.RunCalibration(schema, calibration.empty() ? fit : calibration);
+  if (static_cast<double>(run.sums.size()) * alarm_share < kMinExceedances) {
+    return PlacementEvidence();
+  }
+  out.alarm_ = ConformalQuantile(std::move(run.sums), alarm_share);
   if (!std::isfinite(out.alarm_)) return PlacementEvidence();
+  out.levels_ = ConditionLevels::Fit(std::move(run.logs), std::move(run.levels));
   return out;
 }
 
@@ -132,9 +134,9 @@ void PlacementEvidence::FitAgeScales(std::vector<std::pair<int64_t, double>> sam
   }
 }
 
-std::vector<double> PlacementEvidence::CalibrationSums(
+PlacementEvidence::CalibrationRun PlacementEvidence::RunCalibration(
     const MessageSchema& schema, const std::vector<LinkSequence>& calibration) const {
-  std::vector<double> sums;
+  CalibrationRun run;
   const double infinite_alarm = std::numeric_limits<double>::infinity();
   PlacementEvidence probe = *this;
   probe.alarm_ = infinite_alarm;  // the ceiling must not bind while the alarm is unknown
@@ -142,13 +144,19 @@ std::vector<double> PlacementEvidence::CalibrationSums(
   for (const LinkSequence& s : calibration) {
     if (FindSlot(s.sender) == nullptr) continue;
     double sum = 0;
+    ResidualWindow window;
     for (size_t i = 0; i < s.messages.size(); ++i) {
       const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-      sum = probe.Next(sum, Distance(schema, s.sender, s.steps[i] - s.steps[0], s.messages[i], own));
-      if (i > 0) sums.push_back(sum);
+      const double d = Distance(schema, s.sender, s.steps[i] - s.steps[0], s.messages[i], own);
+      sum = probe.Next(sum, d);
+      if (i > 0) run.sums.push_back(sum);
+      if (d < 0) continue;
+      window.Add(d, WindowCap());
+      run.logs.push_back(std::log(std::clamp(d, 1e-300, 1e300)));
+      if (window.ready()) run.levels.push_back(window.Level());
     }
   }
-  return sums;
+  return run;
 }
 
 const PlacementEvidence::Slot* PlacementEvidence::FindSlot(int sender) const {
@@ -188,6 +196,9 @@ size_t PlacementEvidence::MemoryBytes() const {
 void PlacementEvidence::Serialize(ByteWriter& w) const {
   w.F64(reference_);
   w.F64(alarm_);
+  w.F64(levels_.reference);
+  w.F64(levels_.trigger);
+  w.F64(levels_.margin);
   w.Vector(Eigen::Map<const Eigen::VectorXd>(age_scale_.data(),
                                              static_cast<Eigen::Index>(age_scale_.size())));
   w.U32(static_cast<uint32_t>(slots_.size()));
@@ -204,6 +215,15 @@ absl::StatusOr<PlacementEvidence> PlacementEvidence::Deserialize(ByteReader& r,
   PlacementEvidence out;
   auto reference = r.F64();
   auto alarm = r.F64();
+  auto level_reference = r.F64();
+  auto level_trigger = r.F64();
+  auto level_margin = r.F64();
+  if (!level_reference.ok() || !level_trigger.ok() || !level_margin.ok() ||
+      !std::isfinite(*level_reference) || !(*level_trigger >= 0) ||
+      !(*level_margin >= 0 && *level_margin < 100)) {
+    return r.Error("placement condition levels are truncated or out of range");
+  }
+  out.levels_ = ConditionLevels{*level_reference, *level_trigger, *level_margin};
   auto scales = r.Vector();
   auto count = r.U32();
   if (!reference.ok() || !alarm.ok() || !scales.ok() || !count.ok()) {

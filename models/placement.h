@@ -38,6 +38,7 @@
 #include "models/byte_io.h"
 #include "models/link_sequence.h"
 #include "models/message_schema.h"
+#include "models/residual_window.h"
 
 namespace tif {
 
@@ -70,6 +71,15 @@ class PlacementEvidence {
   double Equivalent(double sum, double threshold) const {
     return enabled() && alarm_ > 0 ? threshold * sum / alarm_ : threshold * (sum > 0 ? 2 : 0);
   }
+  // Changed conditions as the placement distances of one receiver's links show them (each
+  // link's ResidualWindow of its distances): noisier sensors widen every slot together, which
+  // the one-step condition scale may miss where the process noise dominates the one-step
+  // residuals. ConditionLevels::Scale: a minority of links cannot raise it.
+  double ConditionScale(std::vector<double> levels, double bound) const {
+    return levels_.Scale(std::move(levels), bound);
+  }
+  // Distances above this stay out of the windows (a lie or a fault, not a condition).
+  double WindowCap() const { return kCap * kCap * reference_; }
   double reference() const { return reference_; }
   double alarm() const { return alarm_; }
   size_t MemoryBytes() const;
@@ -90,14 +100,19 @@ class PlacementEvidence {
   double AgeScale(int64_t age) const;
   // Sets age_scale_ and reference_ from (age, unscaled distance) samples.
   void FitAgeScales(std::vector<std::pair<int64_t, double>> samples);
-  // The sums over `calibration` (every message but each sequence's first).
-  std::vector<double> CalibrationSums(const MessageSchema& schema,
-                                      const std::vector<LinkSequence>& calibration) const;
+  // The sums over `calibration` (every message but each sequence's first), and the log
+  // distances and window levels that set levels_.
+  struct CalibrationRun {
+    std::vector<double> sums, logs, levels;
+  };
+  CalibrationRun RunCalibration(const MessageSchema& schema,
+                                const std::vector<LinkSequence>& calibration) const;
 
   std::vector<Slot> slots_;  // sorted by sender
   std::vector<double> age_scale_;  // [age - 1]
   double reference_ = 0;           // k
   double alarm_ = std::numeric_limits<double>::infinity();
+  ConditionLevels levels_;
 };
 
 }  // namespace tif

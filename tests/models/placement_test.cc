@@ -9,6 +9,7 @@
 
 #include "gtest/gtest.h"
 #include "models/agent_filter.h"
+#include "models/residual_window.h"
 
 namespace tif {
 namespace {
@@ -59,9 +60,9 @@ Swarm FlyFormation(uint64_t seed) {
 using Lie = std::function<double(int k)>;
 
 Episode AsEpisode(const Swarm& s, uint64_t noise_seed, int onset = -1, const Lie& bias = {},
-                  double offset = 0) {
+                  double offset = 0, double sensor_noise = 0.01) {
   std::mt19937_64 rng(noise_seed);
-  std::normal_distribution<double> normal(0, 0.01);
+  std::normal_distribution<double> normal(0, sensor_noise);
   auto message = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& v) {
     Eigen::VectorXd m(4);
     m << p.x() + normal(rng), p.y() + normal(rng), v.x() + normal(rng), v.y() + normal(rng);
@@ -116,11 +117,11 @@ struct Outcome {
 };
 
 Outcome FlyAndFilter(const std::shared_ptr<const FilterModel>& model, int flights, int onset,
-            const Lie& bias, double offset = 0) {
+            const Lie& bias, double offset = 0, double sensor_noise = 0.01) {
   Outcome o;
   for (int i = 0; i < flights; ++i) {
     const Swarm swarm = FlyFormation(5000 + i);
-    const Episode e = AsEpisode(swarm, 900 + i, onset, bias, offset);
+    const Episode e = AsEpisode(swarm, 900 + i, onset, bias, offset, sensor_noise);
     AgentFilter filter(model);
     for (const Frame& f : e) {
       auto verdict = filter.Filter(f);
@@ -185,6 +186,32 @@ TEST(PlacementTest, AConsistentLieIsNotReacquiredAndItsRecoveryStaysNearTheSlot)
   EXPECT_EQ(o.late_lies_flagged, o.late_lies);
   // What the policy is shown instead stays near the sender's true place all along.
   EXPECT_LT(o.worst_recovery_error, 0.75);
+}
+
+TEST(PlacementTest, SlotsWideningTogetherRaiseThePlacementScaleAMinorityDoesNot) {
+  const auto model = FitFormation();
+  ASSERT_NE(model, nullptr);
+  const PlacementEvidence& placement = model->dynamics()->placement();
+  // Each link's window over the last 48 steps of a clean flight, its distances multiplied by
+  // `factor[sender - 1]` (9: sensor noise 3x on a slot the noise dominates).
+  const Episode e = AsEpisode(FlyFormation(4242), 4242);
+  auto scale = [&](const std::vector<double>& factor) {
+    std::vector<double> levels;
+    for (int k = 0; k < kSenders; ++k) {
+      ResidualWindow window;
+      for (int t = kSteps - ResidualWindow::kWindow; t < kSteps; ++t) {
+        const double d = placement.Distance(SwarmMessageSchema(), k + 1, t, e[t].messages[k],
+                                            e[t].own);
+        window.Add(factor[k] * d, placement.WindowCap());
+      }
+      levels.push_back(window.Level());
+    }
+    return placement.ConditionScale(levels, 25);
+  };
+  EXPECT_EQ(scale({1, 1, 1, 1}), 1.0);
+  EXPECT_GT(scale({9, 9, 9, 9}), 4.0);
+  EXPECT_LE(scale({9, 9, 9, 9}), 25.0);
+  EXPECT_EQ(scale({1, 9, 1, 1}), 1.0);  // one loud sender widens no slot
 }
 
 TEST(PlacementTest, TooFewCalibrationFlightsToPlaceTheAlarmLeaveItOff) {

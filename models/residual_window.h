@@ -1,0 +1,52 @@
+#ifndef TIF_MODELS_RESIDUAL_WINDOW_H_
+#define TIF_MODELS_RESIDUAL_WINDOW_H_
+
+#include <vector>
+
+namespace tif {
+
+// The recent size of one link's residuals: the upper quartile of the log distances of its
+// last kWindow messages. A quantile, so that a compromise that hits a share of a link's
+// messages (bursts, independent corruption) barely moves it, while a change of conditions that
+// widens every residual moves it at once; the upper quartile rather than the median because
+// a change often widens some directions more than others (sensor noise grows, the process
+// noise does not), and the gate's false alarms come from the widest.
+class ResidualWindow {
+ public:
+  static constexpr int kWindow = 48;
+  static constexpr double kLevelQuantile = 0.9;
+  static constexpr int kReady = 4;  // messages before the window has a level
+  // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
+  // condition (a compromise that hits every link at some rate would otherwise look like one).
+  void Add(double distance, double cap);
+  bool ready() const { return count_ >= kReady; }
+  // REQUIRES: ready().
+  double Level() const;
+  void Clear() { count_ = next_ = 0; }
+
+ private:
+  double values_[kWindow] = {};
+  int count_ = 0;
+  int next_ = 0;
+};
+
+// The levels of calibration windows against clean flight: `reference` is the kLevelQuantile
+// of the clean log distances, `trigger` how far above it a window's level went (its 99.5th
+// percentile), `margin` a robust spread of the windows' levels. Unset (trigger infinite: never
+// adapt) with fewer than 100 of either.
+struct ConditionLevels {
+  double reference = 0;
+  double trigger = 1e300;
+  double margin = 0;
+  static ConditionLevels Fit(std::vector<double> logs, std::vector<double> levels);
+  // The change of conditions the windows' `levels` of one receiver's links say: 1 while their
+  // median is within the trigger, else the ratio to the reference plus one margin (in the
+  // distances' units), at most `bound`. The k-th smallest with k = floor((n - 1) / 2): fewer
+  // than half of the links (a compromised minority) cannot push it above an honest link's level
+  // (two links: the smaller). Empty: 1.
+  double Scale(std::vector<double> levels, double bound) const;
+};
+
+}  // namespace tif
+
+#endif  // TIF_MODELS_RESIDUAL_WINDOW_H_
