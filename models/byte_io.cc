@@ -92,7 +92,8 @@ absl::StatusOr<Eigen::VectorXd> ByteReader::Vector() {
   if (*n > kMaxElements) return Error(absl::StrCat("vector length ", *n, " is implausible"));
   if (auto s = Need(*n * sizeof(double)); !s.ok()) return s;
   Eigen::VectorXd v(static_cast<Eigen::Index>(*n));
-  std::memcpy(v.data(), data_.data() + pos_, *n * sizeof(double));
+  // An empty vector has no storage: memcpy must not see its null pointer, even for 0 bytes.
+  if (*n > 0) std::memcpy(v.data(), data_.data() + pos_, *n * sizeof(double));
   pos_ += *n * sizeof(double);
   return v;
 }
@@ -108,7 +109,7 @@ absl::StatusOr<Eigen::MatrixXd> ByteReader::Matrix() {
   const uint64_t n = *rows * *cols;
   if (auto s = Need(n * sizeof(double)); !s.ok()) return s;
   Eigen::MatrixXd m(static_cast<Eigen::Index>(*rows), static_cast<Eigen::Index>(*cols));
-  std::memcpy(m.data(), data_.data() + pos_, n * sizeof(double));
+  if (n > 0) std::memcpy(m.data(), data_.data() + pos_, n * sizeof(double));
   pos_ += n * sizeof(double);
   return m;
 }
