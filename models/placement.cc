@@ -137,9 +137,6 @@ void PlacementEvidence::FitAgeScales(std::vector<std::pair<int64_t, double>> sam
 PlacementEvidence::CalibrationRun PlacementEvidence::RunCalibration(
     const MessageSchema& schema, const std::vector<LinkSequence>& calibration) const {
   CalibrationRun run;
-  const double infinite_alarm = std::numeric_limits<double>::infinity();
-  PlacementEvidence probe = *this;
-  probe.alarm_ = infinite_alarm;  // the ceiling must not bind while the alarm is unknown
   const Eigen::VectorXd no_own;
   for (const LinkSequence& s : calibration) {
     if (FindSlot(s.sender) == nullptr) continue;
@@ -148,7 +145,7 @@ PlacementEvidence::CalibrationRun PlacementEvidence::RunCalibration(
     for (size_t i = 0; i < s.messages.size(); ++i) {
       const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
       const double d = Distance(schema, s.sender, s.steps[i] - s.steps[0], s.messages[i], own);
-      sum = probe.Next(sum, d);
+      sum = Next(sum, d);  // the alarm is still unset (infinite): the ceiling does not bind
       if (i > 0) run.sums.push_back(sum);
       if (d < 0) continue;
       window.Add(d, WindowCap());
@@ -189,6 +186,7 @@ double PlacementEvidence::Next(double sum, double distance) const {
 
 size_t PlacementEvidence::MemoryBytes() const {
   size_t doubles = age_scale_.size();
+  // The mean, the covariance and its factorisation (the factor and D).
   for (const Slot& s : slots_) doubles += s.mean.size() + 2 * s.covariance.size() + s.mean.size();
   return sizeof(*this) + slots_.size() * sizeof(Slot) + sizeof(double) * doubles;
 }
