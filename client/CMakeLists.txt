@@ -1,4 +1,5 @@
 add_library(tif_client
+  adaptive_attack.cc
   baseline_filters.cc
   detection_metrics.cc
   evaluation.cc

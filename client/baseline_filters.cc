@@ -163,6 +163,19 @@ absl::Status KalmanFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
   return absl::OkStatus();
 }
 
+absl::StatusOr<ProbeFlags> KalmanFilter::Probe(int step, const std::vector<sim::Inbox>& inboxes) {
+  const auto tracks = tracks_;
+  std::vector<sim::Inbox> copy = inboxes;
+  const absl::Status filtered = Filter(step, copy);
+  tracks_ = tracks;
+  if (!filtered.ok()) return filtered;
+  ProbeFlags flags(copy.size());
+  for (size_t i = 0; i < copy.size(); ++i) {
+    for (const sim::ReceivedMessage& m : copy[i].messages) flags[i].push_back(m.flagged);
+  }
+  return flags;
+}
+
 namespace {
 
 // The message size every frame of `flights` flights of `baseline` has; INVALID_ARGUMENT when

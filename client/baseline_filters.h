@@ -37,6 +37,16 @@ class ResettableFilter : public sim::InboxFilter {
   virtual void Reset() = 0;
 };
 
+// Which messages of a step a filter would distrust, asked without committing anything: the
+// filter's state is the same after Probe as before it. The white-box adaptive attacker
+// (client/adaptive_attack.h) asks it before it sends.
+using ProbeFlags = std::vector<std::vector<bool>>;  // [receiver][sender]
+class TrustProbe {
+ public:
+  virtual ~TrustProbe() = default;
+  virtual absl::StatusOr<ProbeFlags> Probe(int step, const std::vector<sim::Inbox>& inboxes) = 0;
+};
+
 class OracleFilter final : public ResettableFilter {
  public:
   // With RecoveryMethod::kModel, `dynamics[i]` is receiver i's dynamics model (fitted on the
@@ -72,7 +82,7 @@ class MedianGateFilter final : public ResettableFilter {
   std::map<std::pair<int, int>, std::deque<Eigen::VectorXd>> windows_;
 };
 
-class KalmanFilter final : public ResettableFilter {
+class KalmanFilter final : public ResettableFilter, public TrustProbe {
  public:
   struct Options {
     double dt = 0.1;
@@ -91,6 +101,8 @@ class KalmanFilter final : public ResettableFilter {
   explicit KalmanFilter(const Options& options) : options_(options) {}
   absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override;
   void Reset() override { tracks_.clear(); }
+  // Filters a copy of the inboxes on a copy of the tracks.
+  absl::StatusOr<ProbeFlags> Probe(int step, const std::vector<sim::Inbox>& inboxes) override;
 
  private:
   struct Track {

@@ -1,7 +1,9 @@
 #include "client/evaluation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
+#include <memory>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -187,7 +189,14 @@ absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
     on_this_swarm.dt = config_.dt;
     channel = std::make_unique<sim::CompromisedChannel>(on_this_swarm);
   }
-  auto env = sim::SwarmEnv::Create(config_, std::move(channel));
+  return Fly(arm, config_, std::move(channel), filter, nullptr, nullptr);
+}
+
+absl::StatusOr<ArmResult> Evaluator::Fly(const std::string& arm, const sim::SwarmConfig& config,
+                                         std::unique_ptr<sim::Channel> channel,
+                                         ResettableFilter* filter, AdaptiveAttacker* attacker,
+                                         const std::function<void(int flight)>& after_flight) {
+  auto env = sim::SwarmEnv::Create(config, std::move(channel));
   if (!env.ok()) return env.status();
   ArmResult result;
   result.arm = arm;
@@ -195,15 +204,23 @@ absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
   result.min_separation = std::numeric_limits<double>::infinity();
   DetectionTally tally;
   CountingFilter counting(filter, &tally);
-  if (filter != nullptr) (*env)->set_inbox_filter(&counting);
-  std::vector<Eigen::VectorXd> actions(config_.num_agents);
+  sim::InboxFilter* filtered = filter != nullptr ? &counting : nullptr;
+  // The attacker lies first and hands its inboxes on to the filter under test.
+  if (attacker != nullptr) {
+    attacker->set_filter(filtered);
+    filtered = attacker;
+  }
+  if (filtered != nullptr) (*env)->set_inbox_filter(filtered);
+  std::vector<Eigen::VectorXd> actions(config.num_agents);
   for (int e = 0; e < options_.episodes; ++e) {
     if (filter != nullptr) filter->Reset();
+    // Paired: every arm's attacker draws the same sender, start and direction for flight e.
+    if (attacker != nullptr) attacker->StartFlight(options_.first_seed + e);
     auto obs = (*env)->Reset(options_.first_seed + e);
     if (!obs.ok()) return obs.status();
-    sim::EpisodeMetricsAccumulator acc(config_);
-    for (int t = 0; t < config_.max_steps; ++t) {
-      for (int i = 0; i < config_.num_agents; ++i) actions[i] = policy_->Act(i, (*obs)[i]);
+    sim::EpisodeMetricsAccumulator acc(config);
+    for (int t = 0; t < config.max_steps; ++t) {
+      for (int i = 0; i < config.num_agents; ++i) actions[i] = policy_->Act(i, (*obs)[i]);
       auto step = (*env)->Step(actions);
       if (!step.ok()) return step.status();
       acc.Observe(**env, *step);
@@ -215,6 +232,7 @@ absl::StatusOr<ArmResult> Evaluator::RunArm(const std::string& arm,
     result.steady_formation_error += m.steady_formation_error / options_.episodes;
     result.min_separation = std::min(result.min_separation, m.min_separation);
     result.collisions += m.collisions;
+    if (after_flight) after_flight(e);
   }
   result.episodes = options_.episodes;
   if (filter != nullptr) result.detection = tally.Finish();
@@ -278,6 +296,84 @@ absl::StatusOr<ScenarioResult> Evaluator::Run(const ScenarioSpec& spec) {
   if (!tif_clean.ok()) return tif_clean.status();
   result.arms = {*clean, *none, *tif, *oracle, *gate, *kalman, *tif_clean, *kalman_clean};
   return result;
+}
+
+const AdaptiveArmResult* AdaptiveResults::Arm(const std::string& name) const {
+  for (const auto& a : arms) {
+    if (a.arm == name) return &a;
+  }
+  return nullptr;
+}
+
+absl::StatusOr<AdaptiveArmResult> Evaluator::RunAdaptiveArm(const std::string& arm,
+                                                            const sim::SwarmConfig& config,
+                                                            const AdaptiveAttackOptions& attack,
+                                                            ResettableFilter* filter,
+                                                            TrustProbe* probe) {
+  const std::vector<double>& times = AdaptiveReportTimes();
+  AdaptiveArmResult out;
+  out.arm = arm;
+  out.mean_displacement.assign(times.size(), std::numeric_limits<double>::quiet_NaN());
+  out.max_displacement = out.mean_displacement;
+  std::unique_ptr<AdaptiveAttacker> attacker;
+  if (arm != "clean") {
+    attacker = std::make_unique<AdaptiveAttacker>(attack, config.num_agents, config.spatial_dims,
+                                                  config.dt, probe);
+  }
+  std::vector<std::vector<double>> seen(times.size());
+  auto after_flight = [&](int) {
+    if (attacker == nullptr) return;
+    for (size_t k = 0; k < times.size(); ++k) {
+      if (auto d = attacker->DisplacementAfter(times[k])) seen[k].push_back(*d);
+    }
+  };
+  auto flights = Fly(arm, config, nullptr, filter, attacker.get(), after_flight);
+  if (!flights.ok()) return flights.status();
+  out.flights = *std::move(flights);
+  for (size_t k = 0; k < times.size(); ++k) {
+    if (seen[k].empty()) continue;
+    double sum = 0;
+    for (double d : seen[k]) sum += d;
+    out.mean_displacement[k] = sum / seen[k].size();
+    out.max_displacement[k] = *std::max_element(seen[k].begin(), seen[k].end());
+  }
+  if (attacker != nullptr) out.probes = attacker->probes_sent();
+  return out;
+}
+
+absl::StatusOr<AdaptiveResults> Evaluator::RunAdaptive(const AdaptiveAttackOptions& attack) {
+  if (auto s = ValidateAdaptiveAttack(attack); !s.ok()) return s;
+  AdaptiveResults results;
+  results.attack = attack;
+  results.num_agents = config_.num_agents;
+  results.spatial_dims = config_.spatial_dims;
+  results.dt = config_.dt;
+  // Long enough for 20 s of lying after the latest start; the clean arm flies the same length.
+  sim::SwarmConfig config = config_;
+  const double longest = AdaptiveReportTimes().back();
+  config.max_steps = std::max(
+      config_.max_steps, attack.last_step + static_cast<int>(std::ceil(longest / config_.dt)) + 1);
+  results.steps = config.max_steps;
+  auto swarm = EnsureFitted(ScenarioSpec{});
+  if (!swarm.ok()) return swarm.status();
+  auto gate = KalmanGate();
+  if (!gate.ok()) return gate.status();
+  ServiceFilter tif(client_, *swarm);
+  KalmanFilter kalman(gate->options);
+  const struct {
+    const char* arm;
+    ResettableFilter* filter;
+    TrustProbe* probe;
+  } arms[] = {{"clean", nullptr, nullptr},
+              {"no_filter", nullptr, nullptr},
+              {"tif", &tif, &tif},
+              {"kalman", &kalman, &kalman}};
+  for (const auto& a : arms) {
+    auto arm = RunAdaptiveArm(a.arm, config, attack, a.filter, a.probe);
+    if (!arm.ok()) return arm.status();
+    results.arms.push_back(*std::move(arm));
+  }
+  return results;
 }
 
 }  // namespace tif::client

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "client/adaptive_attack.h"
 #include "client/baseline_filters.h"
 #include "client/detection_metrics.h"
 #include "client/trust_client.h"
@@ -66,6 +67,34 @@ inline const std::vector<std::string>& ArmNames() {
   return names;
 }
 
+// The white-box adaptive attacker's study (client/adaptive_attack.h): how far the lie got from
+// the truth, per arm, and the formation error it caused, on flights long enough for the lie to
+// run 20 s whenever it starts.
+inline const std::vector<double>& AdaptiveReportTimes() {
+  static const std::vector<double> seconds = {5.0, 10.0, 20.0};
+  return seconds;
+}
+
+struct AdaptiveArmResult {
+  std::string arm;  // clean (no attack, no filter), no_filter, tif, kalman
+  ArmResult flights;
+  // Mean over flights of the lie's distance from the truth AdaptiveReportTimes()[k] seconds
+  // into the takeover, and the largest (NaN for the clean arm).
+  std::vector<double> mean_displacement;
+  std::vector<double> max_displacement;
+  int64_t probes = 0;  // TrustProbe calls, all flights
+};
+
+struct AdaptiveResults {
+  AdaptiveAttackOptions attack;
+  int num_agents = 0;
+  int spatial_dims = 0;
+  double dt = 0;
+  int steps = 0;  // per flight
+  std::vector<AdaptiveArmResult> arms;
+  const AdaptiveArmResult* Arm(const std::string& name) const;
+};
+
 struct EvaluationOptions {
   int baseline_episodes = 100;
   uint64_t baseline_seed = 200000;
@@ -103,6 +132,10 @@ class Evaluator {
   }
   // Tunes the Kalman gate on the baseline (once; records the baseline if needed).
   absl::StatusOr<KalmanCalibration> KalmanGate();
+  // The adaptive attacker against no filter, the default detector (fitted and calibrated as in
+  // Run) and the tuned Kalman gate, on options().episodes paired flights, beside clean flights
+  // of the same length. INVALID_ARGUMENT for options ValidateAdaptiveAttack refuses.
+  absl::StatusOr<AdaptiveResults> RunAdaptive(const AdaptiveAttackOptions& attack);
 
  private:
   absl::StatusOr<std::string> EnsureFitted(const ScenarioSpec& spec);
@@ -112,6 +145,16 @@ class Evaluator {
   absl::StatusOr<std::vector<std::shared_ptr<const DynamicsModel>>> OracleDynamics();
   absl::StatusOr<ArmResult> RunArm(const std::string& arm, const sim::CompromiseSpec* compromise,
                                    ResettableFilter* filter);
+  // Flies options_.episodes flights of `config` (seeds from first_seed) with `filter` (may be
+  // null) between the channel and the policy, and `attacker` (may be null) before the filter.
+  absl::StatusOr<ArmResult> Fly(const std::string& arm, const sim::SwarmConfig& config,
+                                std::unique_ptr<sim::Channel> channel, ResettableFilter* filter,
+                                AdaptiveAttacker* attacker,
+                                const std::function<void(int flight)>& after_flight);
+  absl::StatusOr<AdaptiveArmResult> RunAdaptiveArm(const std::string& arm,
+                                                   const sim::SwarmConfig& config,
+                                                   const AdaptiveAttackOptions& attack,
+                                                   ResettableFilter* filter, TrustProbe* probe);
 
   sim::SwarmConfig config_;
   const sim::MappoPolicy* policy_;

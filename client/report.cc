@@ -610,4 +610,47 @@ absl::Status WriteReport(const std::string& dir, const EvaluationResults& run) {
   return absl::OkStatus();
 }
 
+std::string AdaptiveTable(const AdaptiveResults& results) {
+  const AdaptiveArmResult* clean = results.Arm("clean");
+  const double clean_error = clean != nullptr ? clean->flights.mean_formation_error : 0;
+  std::string out = absl::StrFormat(
+      "White-box adaptive attacker: %d drones in %dD, %d flights of %d steps (dt %g s), takeover "
+      "from a step in [%d, %d), at most %g m/s faster than the truth, %d probes a step\n\n",
+      results.num_agents, results.spatial_dims,
+      results.arms.empty() ? 0 : results.arms[0].flights.episodes, results.steps, results.dt,
+      results.attack.first_step, results.attack.last_step, results.attack.max_rate,
+      results.attack.probes);
+  out += "| arm | lie after 5 s, m (worst) | after 10 s | after 20 s | formation error, m | x clean "
+         "| lie flagged | false alarms |\n|---|---|---|---|---|---|---|---|\n";
+  for (const AdaptiveArmResult& a : results.arms) {
+    std::string row = absl::StrCat("| ", a.arm);
+    for (size_t k = 0; k < a.mean_displacement.size(); ++k) {
+      row += std::isnan(a.mean_displacement[k])
+                 ? " | -"
+                 : absl::StrFormat(" | %.2f (%.2f)", a.mean_displacement[k],
+                                   a.max_displacement[k]);
+    }
+    const DetectionCounts& d = a.flights.detection;
+    row += absl::StrFormat(" | %.3f | %.2f", a.flights.mean_formation_error,
+                           clean_error > 0 ? a.flights.mean_formation_error / clean_error : 0.0);
+    row += a.flights.has_detection
+               ? absl::StrFormat(" | %.1f%% | %.2f%% |", 100 * d.recall(),
+                                 100 * d.false_positive_rate())
+               : std::string(" | - | - |");
+    out += row + "\n";
+  }
+  return out;
+}
+
+absl::Status WriteAdaptiveReport(const std::string& dir, const AdaptiveResults& results,
+                                 const std::string& command_line) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return absl::UnavailableError(absl::StrCat("cannot create ", dir, ": ", ec.message()));
+  const std::string md = absl::StrCat("# The white-box adaptive attacker\n\n", AdaptiveTable(results),
+                                      "\nRepeat: `", command_line, "`\n");
+  if (auto s = WriteFileAtomically(dir + "/adaptive.md", md); !s.ok()) return s;
+  return WriteFileAtomically(dir + "/adaptive.json", AdaptiveResultsToJson(results, command_line));
+}
+
 }  // namespace tif::client

@@ -33,6 +33,15 @@ std::string CompareTable(const std::vector<EvaluationResults>& runs);
 // fig3_f1_by_configuration.svg there. A shard's report covers only its slice.
 absl::Status WriteReport(const std::string& dir, const EvaluationResults& results);
 
+// The adaptive attacker's study (Evaluator::RunAdaptive): per arm, the lie's distance from the
+// truth 5, 10 and 20 s into the takeover (mean and worst flight), the formation error and its
+// ratio to clean flights, and detection.
+std::string AdaptiveTable(const AdaptiveResults& results);
+// Creates `dir` and writes adaptive.md (the table, with `command_line` to repeat the run) and
+// adaptive.json (the same figures, per arm).
+absl::Status WriteAdaptiveReport(const std::string& dir, const AdaptiveResults& results,
+                                 const std::string& command_line);
+
 }  // namespace tif::client
 
 #endif  // TIF_CLIENT_REPORT_H_

@@ -1,6 +1,7 @@
 #include "client/results_io.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <set>
 #include <type_traits>
@@ -15,6 +16,20 @@ using nlohmann::json;
 
 constexpr char kFormat[] = "tif-evaluation-results/1";
 
+json DetectionToJson(const DetectionCounts& d) {
+  return {{"true_positives", d.true_positives},
+          {"false_positives", d.false_positives},
+          {"true_negatives", d.true_negatives},
+          {"false_negatives", d.false_negatives},
+          {"longest_false_alarm_run", d.longest_false_alarm_run},
+          {"false_alarm_runs", d.false_alarm_runs},
+          {"precision", d.precision()},
+          {"recall", d.recall()},
+          {"f1", d.f1()},
+          {"accuracy", d.accuracy()},
+          {"false_positive_rate", d.false_positive_rate()}};
+}
+
 json ArmToJson(const ScenarioResult& r, const ArmResult& a) {
   json j = {{"arm", a.arm},
             {"episodes", a.episodes},
@@ -24,20 +39,7 @@ json ArmToJson(const ScenarioResult& r, const ArmResult& a) {
             {"collisions", a.collisions},
             {"improvement_percent", r.ImprovementPercent(a.arm)},
             {"episode_errors", a.episode_errors}};
-  if (a.has_detection) {
-    const DetectionCounts& d = a.detection;
-    j["detection"] = {{"true_positives", d.true_positives},
-                      {"false_positives", d.false_positives},
-                      {"true_negatives", d.true_negatives},
-                      {"false_negatives", d.false_negatives},
-                      {"longest_false_alarm_run", d.longest_false_alarm_run},
-                      {"false_alarm_runs", d.false_alarm_runs},
-                      {"precision", d.precision()},
-                      {"recall", d.recall()},
-                      {"f1", d.f1()},
-                      {"accuracy", d.accuracy()},
-                      {"false_positive_rate", d.false_positive_rate()}};
-  }
+  if (a.has_detection) j["detection"] = DetectionToJson(a.detection);
   return j;
 }
 
@@ -289,6 +291,41 @@ absl::StatusOr<EvaluationResults> MergeShards(const std::vector<EvaluationResult
     merged.scenarios.push_back(*it->second);
   }
   return merged;
+}
+
+std::string AdaptiveResultsToJson(const AdaptiveResults& results, const std::string& command_line) {
+  json arms = json::array();
+  for (const AdaptiveArmResult& a : results.arms) {
+    json after = json::object();
+    for (size_t k = 0; k < AdaptiveReportTimes().size(); ++k) {
+      const std::string key = absl::StrCat(AdaptiveReportTimes()[k], "s");
+      after[key] = std::isnan(a.mean_displacement[k])
+                       ? json(nullptr)
+                       : json{{"mean_m", a.mean_displacement[k]}, {"max_m", a.max_displacement[k]}};
+    }
+    json j = {{"arm", a.arm},
+              {"flights", a.flights.episodes},
+              {"mean_formation_error", a.flights.mean_formation_error},
+              {"episode_errors", a.flights.episode_errors},
+              {"lie_after", after},
+              {"probes", a.probes}};
+    if (a.flights.has_detection) j["detection"] = DetectionToJson(a.flights.detection);
+    arms.push_back(std::move(j));
+  }
+  const AdaptiveAttackOptions& o = results.attack;
+  const json out = {{"format", "tif-adaptive-attack/1"},
+                    {"command_line", command_line},
+                    {"num_agents", results.num_agents},
+                    {"spatial_dims", results.spatial_dims},
+                    {"dt", results.dt},
+                    {"steps", results.steps},
+                    {"attack",
+                     {{"max_rate", o.max_rate},
+                      {"probes", o.probes},
+                      {"first_step", o.first_step},
+                      {"last_step", o.last_step}}},
+                    {"arms", arms}};
+  return out.dump(2) + "\n";
 }
 
 }  // namespace tif::client

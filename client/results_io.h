@@ -37,6 +37,10 @@ absl::StatusOr<EvaluationResults> ResultsFromJson(const std::string& text,
 // missing or repeated, or a scenario is missing.
 absl::StatusOr<EvaluationResults> MergeShards(const std::vector<EvaluationResults>& shards);
 
+// The adaptive attacker's study as JSON (adaptive.json): its settings, and per arm the
+// displacements (null where no flight lasted that long), formation error and detection counts.
+std::string AdaptiveResultsToJson(const AdaptiveResults& results, const std::string& command_line);
+
 }  // namespace tif::client
 
 #endif  // TIF_CLIENT_RESULTS_IO_H_

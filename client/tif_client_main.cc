@@ -72,6 +72,14 @@ ABSL_FLAG(int, takeover_first, 30, "takeover process: earliest step a takeover s
 ABSL_FLAG(int, takeover_last, 120, "takeover process: the takeover starts before this step");
 ABSL_FLAG(int, takeover_senders, 1,
           "takeover process: senders taken over at once (fewer than half the swarm)");
+ABSL_FLAG(bool, adaptive, false,
+          "run the white-box adaptive attacker's study instead of the grid (report: "
+          "adaptive.md): one taken-over sender, from a step in [--takeover_first, "
+          "--takeover_last), lying as far as the filter still trusts, against no filter, TIF "
+          "and the Kalman gate, --episodes flights");
+ABSL_FLAG(double, adaptive_max_rate, 2.0,
+          "adaptive attacker: the fastest its lie may run away from the truth, m/s");
+ABSL_FLAG(int, adaptive_probes, 8, "adaptive attacker: trust probes per step");
 ABSL_FLAG(std::string, detectors, "dynamics",
           "detector kinds: dynamics (the default), lof, iforest, autoencoder");
 ABSL_FLAG(std::string, configurations, "comprehensive",
@@ -293,6 +301,67 @@ void PrintProgress(const ScenarioResult& r, size_t done, size_t total, int episo
   std::fflush(stdout);
 }
 
+// The adaptive attacker's study (--adaptive) on the fitted default detector.
+int Adaptive(Evaluator& evaluator, const sim::CompromiseSpec& takeover,
+             const EvaluationOptions& options, const std::string& out) {
+  AdaptiveAttackOptions attack;
+  attack.max_rate = absl::GetFlag(FLAGS_adaptive_max_rate);
+  attack.probes = absl::GetFlag(FLAGS_adaptive_probes);
+  attack.first_step = takeover.takeover_first;
+  attack.last_step = takeover.takeover_last;
+  if (auto s = ValidateAdaptiveAttack(attack); !s.ok()) return Fail(s);
+  std::printf("tif-client: adaptive attacker, %d flights per arm (clean, no filter, TIF, Kalman "
+              "gate)...\n", options.episodes);
+  std::fflush(stdout);
+  auto results = evaluator.RunAdaptive(attack);
+  if (!results.ok()) return Fail(results.status());
+  const std::string command = absl::StrFormat(
+      "tif-client --adaptive --policy %s%s --episodes %d --baseline_episodes %d --first_seed %d "
+      "--baseline_seed %d --calibration_episodes %d --takeover_first %d --takeover_last %d "
+      "--adaptive_max_rate %g --adaptive_probes %d%s",
+      absl::GetFlag(FLAGS_policy), absl::GetFlag(FLAGS_realism) ? " --realism" : "",
+      options.episodes, options.baseline_episodes, options.first_seed, options.baseline_seed,
+      options.calibration_episodes, attack.first_step, attack.last_step, attack.max_rate,
+      attack.probes, KalmanFlags(options));
+  if (auto s = WriteAdaptiveReport(out, *results, command); !s.ok()) return Fail(s);
+  std::printf("\n%s\ntif-client: report in %s/adaptive.md (%s/adaptive.json)\n",
+              AdaptiveTable(*results).c_str(), out.c_str(), out.c_str());
+  return 0;
+}
+
+// The grid (or this shard's slice of it), exported and reported as each scenario lands.
+int Grid(Evaluator& evaluator, const std::vector<ScenarioSpec>& grid, Shard shard,
+         const GridOptions& grid_options, const EvaluationOptions& options,
+         const std::string& out) {
+  auto exporter = EvaluationExporter::Create(absl::GetFlag(FLAGS_metrics_address),
+                                             absl::GetFlag(FLAGS_pushgateway));
+  if (!exporter.ok()) return Fail(exporter.status());
+  if ((*exporter)->port() > 0) {
+    std::printf("tif-client: metrics on port %d/metrics\n", (*exporter)->port());
+  }
+  if (shard.count > 1) {
+    std::printf("tif-client: shard %d/%d of a grid of %zu scenarios\n", shard.index,
+                shard.count, grid.size());
+  }
+  const auto started = std::chrono::steady_clock::now();
+  auto on_done = [&](const ScenarioResult& r, size_t done, size_t total) {
+    if (auto s = (*exporter)->Publish(r); !s.ok()) {
+      std::fprintf(stderr, "tif-client: %s (the run goes on)\n", s.ToString().c_str());
+    }
+    PrintProgress(r, done, total, options.episodes,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+  };
+  auto run = RunGrid(evaluator, grid, shard, RepeatCommand(grid_options, options), on_done);
+  if (!run.ok()) return Fail(run.status());
+  if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
+  std::printf("\n%s\nThe Kalman gate: %s\n%s\ntif-client: report in %s/report.md (CSV: "
+              "%s/scenarios.csv, figures: %s/fig*.svg)\n",
+              TargetsTable(run->scenarios).c_str(), KalmanGateSection(*run).c_str(),
+              HeadlineTable(run->scenarios).c_str(),
+              out.c_str(), out.c_str(), out.c_str());
+  return 0;
+}
+
 int Main() {
   const std::string out = absl::GetFlag(FLAGS_out);
   if (!absl::GetFlag(FLAGS_merge).empty()) return Merge(absl::GetFlag(FLAGS_merge), out);
@@ -325,33 +394,11 @@ int Main() {
   std::fflush(stdout);
   if (auto s = evaluator.RecordBaseline(); !s.ok()) return Fail(s);
 
-  auto exporter = EvaluationExporter::Create(absl::GetFlag(FLAGS_metrics_address),
-                                             absl::GetFlag(FLAGS_pushgateway));
-  if (!exporter.ok()) return Fail(exporter.status());
-  if ((*exporter)->port() > 0) {
-    std::printf("tif-client: metrics on port %d/metrics\n", (*exporter)->port());
+  if (absl::GetFlag(FLAGS_adaptive)) {
+    return Adaptive(evaluator, grid_options.compromise, options, out);
   }
-  if (shard->count > 1) {
-    std::printf("tif-client: shard %d/%d of a grid of %zu scenarios\n", shard->index,
-                shard->count, grid->size());
-  }
-  const auto started = std::chrono::steady_clock::now();
-  auto on_done = [&](const ScenarioResult& r, size_t done, size_t total) {
-    if (auto s = (*exporter)->Publish(r); !s.ok()) {
-      std::fprintf(stderr, "tif-client: %s (the run goes on)\n", s.ToString().c_str());
-    }
-    PrintProgress(r, done, total, options.episodes,
-                  std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
-  };
-  auto run = RunGrid(evaluator, *grid, *shard, RepeatCommand(grid_options, options), on_done);
-  if (!run.ok()) return Fail(run.status());
-  if (auto s = WriteReport(out, *run); !s.ok()) return Fail(s);
-  std::printf("\n%s\nThe Kalman gate: %s\n%s\ntif-client: report in %s/report.md (CSV: "
-              "%s/scenarios.csv, figures: %s/fig*.svg)\n",
-              TargetsTable(run->scenarios).c_str(), KalmanGateSection(*run).c_str(),
-              HeadlineTable(run->scenarios).c_str(),
-              out.c_str(), out.c_str(), out.c_str());
-  return 0;
+
+  return Grid(evaluator, *grid, *shard, grid_options, options, out);
 }
 
 }  // namespace

@@ -148,18 +148,22 @@ absl::Status TrustClient::Stream::Close() {
   return FromGrpc(stream_->Finish());
 }
 
-absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
-  if (step == 0) stream_.reset();  // one stream per episode
+tif::v1::StreamFilterRequest ServiceFilter::StepRequest(
+    int step, const std::vector<sim::Inbox>& inboxes) const {
   tif::v1::StreamFilterRequest request;
   request.set_swarm(swarm_);
   request.set_reset(step == 0);
-  const int n = static_cast<int>(inboxes.size());
-  for (int i = 0; i < n; ++i) {
+  for (int i = 0; i < static_cast<int>(inboxes.size()); ++i) {
     auto* af = request.add_frames();
     af->set_agent(absl::StrCat("drone_", i));
     *af->mutable_frame() = FrameToProto(sim::FrameFromInbox(step, i, inboxes[i]));
   }
-  tif::v1::StreamFilterResponse response_value;
+  return request;
+}
+
+absl::StatusOr<tif::v1::StreamFilterResponse> ServiceFilter::Send(
+    const tif::v1::StreamFilterRequest& request) {
+  tif::v1::StreamFilterResponse response;
   absl::Status sent = client_->WithRetries(absl::StrCat("filter stream of ", swarm_), [&] {
     if (stream_ == nullptr) stream_ = client_->OpenStream(swarm_);
     auto r = stream_->Step(request);
@@ -167,18 +171,45 @@ absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
       stream_.reset();  // a failed stream is finished; the next attempt opens a new one
       return r.status();
     }
-    response_value = *std::move(r);
+    response = *std::move(r);
     return absl::OkStatus();
   });
   if (!sent.ok()) return sent;
-  const tif::v1::StreamFilterResponse* response = &response_value;
-  if (response->results_size() != n) {
-    return absl::InternalError(absl::StrCat("the service answered for ", response->results_size(),
-                                            " agents, ", n, " were sent"));
+  if (response.results_size() != request.frames_size()) {
+    return absl::InternalError(absl::StrCat("the service answered for ", response.results_size(),
+                                            " agents, ", request.frames_size(), " were sent"));
   }
-  if (step == 0) last_shown_.clear();
+  return response;
+}
+
+absl::StatusOr<ProbeFlags> ServiceFilter::Probe(int step, const std::vector<sim::Inbox>& inboxes) {
+  tif::v1::StreamFilterRequest request = StepRequest(step, inboxes);
+  request.set_reset(false);  // a probe never starts an episode
+  request.set_score_only(true);
+  auto response = Send(request);
+  if (!response.ok()) return response.status();
+  const int n = static_cast<int>(inboxes.size());
+  ProbeFlags flags(n, std::vector<bool>(n, false));
   for (int i = 0; i < n; ++i) {
     for (const auto& v : response->results(i).verdicts()) {
+      if (v.sender() < 0 || v.sender() >= n) {
+        return absl::InternalError("the service returned a verdict for an unknown sender");
+      }
+      flags[i][v.sender()] = !v.trusted();
+    }
+  }
+  return flags;
+}
+
+absl::Status ServiceFilter::Filter(int step, std::vector<sim::Inbox>& inboxes) {
+  if (step == 0) stream_.reset();  // one stream per episode
+  const int n = static_cast<int>(inboxes.size());
+  auto sent = Send(StepRequest(step, inboxes));
+  if (!sent.ok()) return sent.status();
+  const tif::v1::StreamFilterResponse& response = *sent;
+  if (step == 0) last_shown_.clear();
+  for (int i = 0; i < n; ++i) {
+    for (const auto& v : response.results(i).verdicts()) {
       const int size = static_cast<int>(inboxes[i].messages[0].payload.size());
       if (v.sender() < 0 || v.sender() >= n || (v.withheld() ? v.values_size() != 0
                                                              : v.values_size() != size)) {

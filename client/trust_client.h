@@ -101,7 +101,7 @@ class TrustClient {
 // what it was shown for that sender the step before; at a sender's first step there is nothing
 // before, and the received message stays. kPassReceived keeps the received message (the paper's
 // protocol: an unrecoverable message passes).
-class ServiceFilter final : public ResettableFilter {
+class ServiceFilter final : public ResettableFilter, public TrustProbe {
  public:
   enum class Withheld { kHoldLastShown, kPassReceived };
   ServiceFilter(TrustClient* client, std::string swarm,
@@ -109,8 +109,15 @@ class ServiceFilter final : public ResettableFilter {
       : client_(client), swarm_(std::move(swarm)), withheld_(withheld) {}
   absl::Status Filter(int step, std::vector<sim::Inbox>& inboxes) override;
   void Reset() override { stream_.reset(); }
+  // A score-only request on the episode's stream (Score semantics: nothing is committed).
+  absl::StatusOr<ProbeFlags> Probe(int step, const std::vector<sim::Inbox>& inboxes) override;
 
  private:
+  // The swarm step as one request: every drone's frame.
+  tif::v1::StreamFilterRequest StepRequest(int step, const std::vector<sim::Inbox>& inboxes) const;
+  // Sends `request` on the episode's stream, reopening it on failure (with retries).
+  absl::StatusOr<tif::v1::StreamFilterResponse> Send(const tif::v1::StreamFilterRequest& request);
+
   TrustClient* client_;
   std::string swarm_;
   Withheld withheld_;

@@ -37,7 +37,8 @@ target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FIL
 add_dependencies(integration_test tif-server)
 
 tif_test(client_test
-  SOURCES client/evaluation_test.cc client/grid_test.cc client/kalman_calibration_test.cc
+  SOURCES client/adaptive_attack_test.cc client/evaluation_test.cc client/grid_test.cc
+          client/kalman_calibration_test.cc
   LIBS tif_client tif_embedded_server)
 
 add_test(NAME deployment_check
