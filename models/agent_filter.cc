@@ -223,13 +223,19 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
 
 namespace {
 
-// Each sender's messages in one episode as one link sequence (with the receiver's own state).
-void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
+// Each sender's messages in one episode as one link sequence (with the receiver's own state);
+// `flight` numbers the episode.
+void AppendLinks(const Episode& episode, int flight, std::vector<LinkSequence>& out) {
   if (episode.empty()) return;
   const size_t first = out.size();
   std::map<int, size_t> index;
+  const auto start = [&](int sender) {
+    LinkSequence& s = out.emplace_back();
+    s.sender = sender;
+    s.flight = flight;
+  };
   for (size_t k = 0; k < episode.front().senders.size(); ++k) {
-    out.emplace_back().sender = episode.front().senders[k];
+    start(episode.front().senders[k]);
     index[episode.front().senders[k]] = first + k;
   }
   for (const Frame& frame : episode) {
@@ -237,7 +243,7 @@ void AppendLinks(const Episode& episode, std::vector<LinkSequence>& out) {
       auto it = index.find(frame.senders[k]);
       if (it == index.end()) {  // a sender that joined later gets a sequence of its own
         it = index.emplace(frame.senders[k], out.size()).first;
-        out.emplace_back().sender = frame.senders[k];
+        start(frame.senders[k]);
       }
       LinkSequence& s = out[it->second];
       s.steps.push_back(frame.step);
@@ -266,10 +272,12 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
   const int episodes = static_cast<int>(baseline.size());
   for (int e = 0; e < episodes; ++e) {
     const bool is_held = e >= episodes - held_out;
-    AppendLinks(baseline[e], is_held ? held : fit);
+    AppendLinks(baseline[e], e, is_held ? held : fit);
     if (!is_held && has_own) fit.push_back(OwnSequence(baseline[e]));
   }
-  for (const Episode& e : calibration) AppendLinks(e, held);
+  for (size_t c = 0; c < calibration.size(); ++c) {
+    AppendLinks(calibration[c], episodes + static_cast<int>(c), held);
+  }
   DynamicsOptions options;
   options.false_alarm_budget = spec.detector.false_alarm_budget;
   options.max_condition_scale = spec.detector.max_condition_scale;

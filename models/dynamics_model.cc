@@ -761,13 +761,18 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
 
 void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
-  // over its flight: the reference is the upper quartile of the log distances, the trigger the 99.5th
-  // percentile of the windows' levels above it. A lower median over several links rarely
-  // reaches what one link's window reaches, so in baseline conditions the scale stays 1.
-  std::vector<double> logs, levels;
+  // over its flight, and the receiver's own. In service the scale reads the Statistic of all of
+  // a receiver's windows at each step, so the trigger is set on that same statistic, step by
+  // step over each calibration flight. The links of one flight move together (the whole swarm
+  // turns, speeds up) and so does their median: a trigger set on single windows, which wander
+  // much more than the median does, let a change that every link shows pass unadapted.
+  std::vector<double> logs;
+  std::map<int, std::map<int64_t, std::vector<double>>> flights;  // flight -> step -> levels
+  std::map<int, std::map<int64_t, const Eigen::VectorXd*>> own_states;
+  int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
   const Eigen::VectorXd no_own;
-  for (const LinkSequence* sequence : calibration) {
-    const LinkSequence& s = *sequence;
+  const auto run = [&](const LinkSequence& s, std::map<int64_t, std::vector<double>>& at,
+                       bool keep_logs) {
     SenderTrack track;
     ResidualWindow window;
     for (size_t i = 0; i < s.messages.size(); ++i) {
@@ -776,11 +781,44 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
       const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], own,
                                              nullptr, CommitPlan::kAsAssessed);
       if (!first) {
+        // The level the scale reads at this step is the window's before this message.
+        if (window.ready()) at[s.steps[i]].push_back(window.Level());
         window.Add(a.distance, WindowCap(1));
-        logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
-        if (window.ready()) levels.push_back(window.Level());
+        if (keep_logs) logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
       }
       track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
+    }
+  };
+  for (const LinkSequence* sequence : calibration) {
+    const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
+    run(*sequence, flights[flight], true);
+    for (size_t i = 0; i < sequence->messages.size(); ++i) {
+      if (i < sequence->own.size() && sequence->own[i] != nullptr &&
+          sequence->own[i]->size() > 0) {
+        own_states[flight].emplace(sequence->steps[i], sequence->own[i]);
+      }
+    }
+  }
+  // The receiver's own states, as its own track sees them in service (no context of its own).
+  for (const auto& [flight, states] : own_states) {
+    LinkSequence own;
+    for (const auto& [step, state] : states) {
+      own.steps.push_back(step);
+      own.messages.push_back(*state);
+    }
+    run(own, flights[flight], false);
+  }
+  // With one link of the receiver's compromised (its level as high as it likes) the statistic
+  // is that of the others: the trigger is set on it, so that one compromised sender makes the
+  // gates widen no more often than the budget of the trigger says (a larger minority cannot
+  // lift the statistic above an honest link's level either).
+  std::vector<double> levels;
+  for (const auto& [flight, steps] : flights) {
+    for (auto [step, at] : steps) {
+      if (at.size() >= 2) {
+        at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
+      }
+      levels.push_back(ConditionLevels::Statistic(std::move(at)));
     }
   }
   if (logs.size() < 100 || levels.size() < 100) return;

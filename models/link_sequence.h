@@ -14,6 +14,8 @@ namespace tif {
 // 63 times); they must outlive the fit that reads them. Empty, or null entries, when there is none.
 struct LinkSequence {
   int sender = -1;  // -1: the receiver's own states (no context)
+  // Which flight it is from (links of one flight are heard together, as in service); -1: unknown.
+  int flight = -1;
   std::vector<int64_t> steps;
   std::vector<Eigen::VectorXd> messages;
   std::vector<const Eigen::VectorXd*> own;

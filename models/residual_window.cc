@@ -41,11 +41,15 @@ ConditionLevels ConditionLevels::Fit(std::vector<double> logs, std::vector<doubl
   return out;
 }
 
-double ConditionLevels::Scale(std::vector<double> levels, double bound) const {
-  if (levels.empty() || !(bound > 1)) return 1;
+double ConditionLevels::Statistic(std::vector<double> levels) {
   const size_t k = (levels.size() - 1) / 2;
   std::nth_element(levels.begin(), levels.begin() + k, levels.end());
-  const double excess = levels[k] - reference;
+  return levels[k];
+}
+
+double ConditionLevels::Scale(std::vector<double> levels, double bound) const {
+  if (levels.empty() || !(bound > 1)) return 1;
+  const double excess = Statistic(std::move(levels)) - reference;
   if (!(excess > trigger)) return 1;
   // Plus one spread of a window's level: the false alarms grow much faster when the scale
   // falls short than they fall when it overshoots.

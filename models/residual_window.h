@@ -13,7 +13,7 @@ namespace tif {
 // noise does not), and the gate's false alarms come from the widest.
 class ResidualWindow {
  public:
-  static constexpr int kWindow = 48;
+  static constexpr int kWindow = 96;
   static constexpr double kLevelQuantile = 0.9;
   static constexpr int kReady = 4;  // messages before the window has a level
   // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
@@ -31,19 +31,23 @@ class ResidualWindow {
 };
 
 // The levels of calibration windows against clean flight: `reference` is the kLevelQuantile
-// of the clean log distances, `trigger` how far above it a window's level went (its 99.5th
-// percentile), `margin` a robust spread of the windows' levels. Unset (trigger infinite: never
-// adapt) with fewer than 100 of either.
+// of the clean log distances, `trigger` how far above it the `levels` went (their 99.5th
+// percentile), `margin` a robust spread of the levels. Unset (trigger infinite: never adapt)
+// with fewer than 100 of either. `levels` are what Scale will read: the Statistic of a
+// receiver's windows at each step of its calibration flights (or single windows' levels, where
+// the links' flights are unknown).
 struct ConditionLevels {
+  // What the scale reads from the levels of one receiver's windows: the k-th smallest with
+  // k = floor((n - 1) / 2), so that fewer than half of the links (a compromised minority)
+  // cannot push it above an honest link's level (two links: the smaller). REQUIRES: non-empty.
+  static double Statistic(std::vector<double> levels);
   double reference = 0;
   double trigger = 1e300;
   double margin = 0;
   static ConditionLevels Fit(std::vector<double> logs, std::vector<double> levels);
   // The change of conditions the windows' `levels` of one receiver's links say: 1 while their
-  // median is within the trigger, else the ratio to the reference plus one margin (in the
-  // distances' units), at most `bound`. The k-th smallest with k = floor((n - 1) / 2): fewer
-  // than half of the links (a compromised minority) cannot push it above an honest link's level
-  // (two links: the smaller). Empty: 1.
+  // Statistic is within the trigger, else the ratio to the reference plus one margin (in the
+  // distances' units), at most `bound`. Empty: 1.
   double Scale(std::vector<double> levels, double bound) const;
 };
 

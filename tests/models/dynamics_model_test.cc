@@ -420,6 +420,7 @@ struct FlightCounts {
   int flagged = 0, total = 0;  // of the messages after `settle` steps
   int flagged_of[6] = {};      // by sender
   double largest_scale = 1;
+  int steps = 0, widened = 0;  // steps, and those with a condition scale above 1
 };
 
 FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
@@ -432,6 +433,8 @@ FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
       EXPECT_TRUE(v.ok()) << v.status();
       if (!v.ok()) return c;
       c.largest_scale = std::max(c.largest_scale, v->condition_scale);
+      ++c.steps;
+      c.widened += v->condition_scale > 1 ? 1 : 0;
       if (f.step < settle) continue;
       for (const MessageVerdict& m : v->messages) {
         ++c.total;
@@ -476,7 +479,9 @@ TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {
   std::vector<Episode> flights;
   for (int i = 0; i < 5; ++i) flights.push_back(NoisySwarm(9200 + i, 0.02, 3, 0.2));
   const FlightCounts c = FilterFlights(*model, flights, 0);
-  EXPECT_EQ(c.largest_scale, 1.0);
+  // The trigger is the 99.5th percentile of the statistic on clean flights: in baseline
+  // conditions it widens at about that share of the steps, and the loud sender adds none.
+  EXPECT_LT(c.widened, 0.02 * c.steps) << c.widened << " of " << c.steps;
   // It stays flagged: its own loudness does not widen its own gate.
   EXPECT_GT(c.flagged_of[3], 0.5 * 5 * 199);
 }
