@@ -266,7 +266,7 @@ struct HttpServer::Loop {
       return Send(req, ErrorResponse(absl::InvalidArgumentError("the request URI does not parse")),
                   true);
     }
-    (*loop->handler)(request, ResponderFor(loop, req));
+    (*loop->handler)(std::move(request), ResponderFor(loop, req));
   }
 
   // evhttp's bufferevent for a new connection, with the framing parser on its input.
@@ -379,8 +379,9 @@ struct HttpServer::Loop {
 
 HttpServer::HttpServer(HttpServerOptions options, HttpHandler handler)
     : options_(std::move(options)), handler_(std::move(handler)) {
-  // Answers come from the fit pool's threads: libevent must lock its structures. A client that
-  // goes away mid-answer must be an error on the write, not SIGPIPE for the process.
+  // Answers come from other threads (REST workers, the fit pool): libevent must lock its
+  // structures. A client that goes away mid-answer must be an error on the write, not SIGPIPE
+  // for the process.
   static std::once_flag threads;
   std::call_once(threads, [] {
     evthread_use_pthreads();

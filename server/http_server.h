@@ -15,8 +15,11 @@
 // read and dropped for a moment so that it reads the answer rather than a reset. evhttp's own
 // error pages (HTML) are never sent.
 //
-// Handlers run on the loop thread and must not block: a handler with slow work (a fit) hands it
-// to another thread and answers through its responder from there, later.
+// Handlers run on the loop thread and must not block: a handler with slow work hands the request
+// (its own, moved in) to another thread and answers through its responder from there, later.
+// The request stays valid until it is answered: evhttp reads nothing more from a connection
+// while its request waits for an answer, so a client that goes away is noticed only when the
+// answer is written, and then the answer is dropped.
 #ifndef TIF_SERVER_HTTP_SERVER_H_
 #define TIF_SERVER_HTTP_SERVER_H_
 
@@ -56,7 +59,9 @@ struct HttpResponse {
 // Answers one request. Call it exactly once, from any thread; an answer to a client that has
 // gone (or to a server that has stopped) is dropped.
 using HttpResponder = std::function<void(HttpResponse)>;
-using HttpHandler = std::function<void(const HttpRequest&, HttpResponder)>;
+// Gets the request by value, so that a handler can move it (a body of megabytes) to the thread
+// that answers it.
+using HttpHandler = std::function<void(HttpRequest, HttpResponder)>;
 
 struct HttpServerOptions {
   size_t max_body_bytes = 64u << 20;

@@ -133,6 +133,7 @@ struct RestServer::RouteEntry {
   std::string method;
   std::regex pattern;
   RouteHandler handle;
+  bool on_loop = false;  // quick and lock-free: answered on the event loop
 };
 
 namespace {
@@ -185,19 +186,21 @@ RestServer::RestServer(ServiceCore* service, RestOptions options)
   http.tls_key_file = options_.tls_key_file;
   http.tls_client_ca_file = options_.tls_client_ca_file;
   http_ = std::make_unique<HttpServer>(
-      http, [this](const HttpRequest& req, HttpResponder respond) { Dispatch(req, respond); });
+      http, [this](HttpRequest req, HttpResponder respond) { Dispatch(std::move(req), respond); });
   AddRoutes();
 }
 
 RestServer::~RestServer() { Stop(); }
 
-void RestServer::Dispatch(const HttpRequest& req, HttpResponder& answer) const {
+void RestServer::Dispatch(HttpRequest req, HttpResponder& answer) const {
   const RouteEntry* route = nullptr;
-  std::smatch match;
+  PathIds ids;
   if (req.path.size() <= 8192) {
+    std::smatch match;
     for (const auto& r : routes_) {
       if (r.method == req.method && std::regex_match(req.path, match, r.pattern)) {
         route = &r;
+        for (size_t i = 1; i < match.size(); ++i) ids.push_back(match[i].str());
         break;
       }
     }
@@ -216,9 +219,31 @@ void RestServer::Dispatch(const HttpRequest& req, HttpResponder& answer) const {
   if (req.path.size() > 8192) {
     return respond(ErrorResponse(absl::InvalidArgumentError("the request path is too long"), 414));
   }
-  if (route != nullptr) return route->handle(req, match, respond);
-  respond(Reply(absl::NotFoundError(absl::StrCat("no route for ", req.method, " ", req.path)),
-                nullptr));
+  if (route == nullptr) {
+    return respond(Reply(absl::NotFoundError(absl::StrCat("no route for ", req.method, " ",
+                                                          req.path)),
+                         nullptr));
+  }
+  if (route->on_loop) return route->handle(req, ids, respond);
+  Offload(*route, std::move(req), std::move(ids), std::move(respond));
+}
+
+void RestServer::Offload(const RouteEntry& route, HttpRequest req, PathIds ids,
+                         HttpResponder respond) const {
+  // The task owns the request; the route lives as long as the server, which waits for running
+  // work before it goes (Stop).
+  auto task = [this, &route, req = std::move(req), ids = std::move(ids), respond]() mutable {
+    if (stopping_.load()) return;  // nobody would read the answer
+    if (options_.before_work) options_.before_work(route.name);
+    route.handle(req, ids, respond);
+  };
+  if (!workers_->Submit(std::move(task))) {
+    respond(ErrorResponse(rpc::WithRetryInfo(
+        absl::ResourceExhaustedError(absl::StrCat(
+            "too many REST requests are waiting for this server's workers (",
+            options_.max_queued_work, "); retry later")),
+        absl::Milliseconds(100))));
+  }
 }
 
 template <typename Request, typename Call>
@@ -226,49 +251,50 @@ void RestServer::AddAgentCall(const std::string& verb, Call call) {
   routes_.push_back(
       {"POST /v1/swarms/{swarm}/agents/{agent}" + verb, "POST",
        std::regex(R"(/v1/swarms/([^/:]+)/agents/([^/:]+))" + verb),
-       [this, call](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+       [this, call](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
          CallContext context = CallOf(req);
-         if (auto s = service_->Admit(context, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+         if (auto s = service_->Admit(context, m[0]); !s.ok()) return respond(Reply(s, nullptr));
          if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
          Request r;
          absl::Status s = ParseJson(req.body, &r);
-         if (s.ok()) s = BindTarget(r, m[1], m[2]);
+         if (s.ok()) s = BindTarget(r, m[0], m[1]);
          if (!s.ok()) return respond(Reply(s, nullptr));
          respond(call(*service_, context, r));
        }});
 }
 
 void RestServer::AddRoute(std::string method, const std::string& pattern,
-                          const std::string& name, RouteHandler handle) {
-  routes_.push_back(
-      {method + " " + name, std::move(method), std::regex(pattern), std::move(handle)});
+                          const std::string& name, RouteHandler handle, bool on_loop) {
+  routes_.push_back({method + " " + name, std::move(method), std::regex(pattern),
+                     std::move(handle), on_loop});
 }
 
 void RestServer::AddRoutes() {
   AddAgentRoutes();
   AddListRoutes();
   AddRoute("POST", R"(/v1/swarms/([^/:]+):streamStep)", "/v1/swarms/{swarm}:streamStep",
-           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
              CallContext call = CallOf(req);
-             if (auto s = service_->Admit(call, m[1]); !s.ok()) return respond(Reply(s, nullptr));
+             if (auto s = service_->Admit(call, m[0]); !s.ok()) return respond(Reply(s, nullptr));
              if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
              tif::v1::StreamFilterRequest r;
              absl::Status s = ParseJson(req.body, &r);
-             if (s.ok() && !r.swarm().empty() && r.swarm() != m[1].str()) {
+             if (s.ok() && !r.swarm().empty() && r.swarm() != m[0]) {
                s = rpc::InvalidField("swarm", "the body names another swarm than the path");
              }
              if (!s.ok()) return respond(Reply(s, nullptr));
-             r.set_swarm(m[1]);
+             r.set_swarm(m[0]);
              respond(Reply(service_->StreamStep(call, r)));
            });
   AddRoute("GET", "/healthz", "/healthz",
-           [this](const HttpRequest&, const std::smatch&, HttpResponder& respond) {
+           [this](const HttpRequest&, const PathIds&, HttpResponder& respond) {
              const bool serving = serving_.load();
              HttpResponse res;
              res.status = serving ? 200 : 503;
              res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
              respond(std::move(res));
-           });
+           },
+           /*on_loop=*/true);
 }
 
 // The routes on one agent: fit, score, filter, reset, get and delete.
@@ -276,21 +302,22 @@ void RestServer::AddAgentRoutes() {
   const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
   const std::string agent_name = "/v1/swarms/{swarm}/agents/{agent}";
   AddRoute("POST", agent_path + ":fit", agent_name + ":fit",
-           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
-             const std::string swarm = m[1], agent = m[2];
+           [this](HttpRequest& req, const PathIds& m, HttpResponder& respond) {
+             const std::string swarm = m[0], agent = m[1];
              CallContext call = CallOf(req);
              if (auto s = service_->Admit(call, swarm); !s.ok()) return respond(Reply(s, nullptr));
              if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
              // Under the fit pool's queue limit and the client's quota; the answer comes from
-             // the pool.
-             auto body = std::make_shared<std::string>(req.body);
+             // the pool, whose fits may outlast this server (not the service).
+             auto body = std::make_shared<std::string>(std::move(req.body));
              const absl::Status queued = service_->RunFit(
-                 call, [this, body, swarm, agent, respond](CallContext& call) {
-                   HttpResponse res = FitBatchAnswer(*service_, call, *body, swarm, agent);
+                 call, [service = service_, body, swarm, agent, respond](CallContext& call) {
+                   HttpResponse res = FitBatchAnswer(*service, call, *body, swarm, agent);
                    return std::function<void()>([respond, res] { respond(res); });
                  });
              if (!queued.ok()) respond(Reply(queued, nullptr));
-           });
+           },
+           /*on_loop=*/true);
   AddAgentCall<tif::v1::ScoreRequest>(
       ":score", [](ServiceCore& service, CallContext& call, const tif::v1::ScoreRequest& r) {
         return Reply(service.Score(call, r));
@@ -304,19 +331,19 @@ void RestServer::AddAgentRoutes() {
         return Reply(service.ResetAgent(call, r), nullptr);
       });
   AddRoute("GET", agent_path, agent_name,
-           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
              CallContext call = CallOf(req);
              tif::v1::GetDetectorRequest r;
-             r.set_swarm(m[1]);
-             r.set_agent(m[2]);
+             r.set_swarm(m[0]);
+             r.set_agent(m[1]);
              respond(Reply(service_->GetDetector(call, r)));
            });
   AddRoute("DELETE", agent_path, agent_name,
-           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
              CallContext call = CallOf(req);
              tif::v1::DeleteDetectorRequest r;
-             r.set_swarm(m[1]);
-             r.set_agent(m[2]);
+             r.set_swarm(m[0]);
+             r.set_agent(m[1]);
              respond(Reply(service_->DeleteAndCommit(call, r), nullptr));
            });
 }
@@ -324,15 +351,15 @@ void RestServer::AddAgentRoutes() {
 // The listings: one swarm's agents, and every swarm's (the operator's).
 void RestServer::AddListRoutes() {
   AddRoute("GET", R"(/v1/swarms/([^/:]+)/agents)", "/v1/swarms/{swarm}/agents",
-           [this](const HttpRequest& req, const std::smatch& m, HttpResponder& respond) {
+           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
              tif::v1::ListDetectorsRequest r;
-             r.set_swarm(m[1]);
+             r.set_swarm(m[0]);
              if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
              CallContext call = CallOf(req);
              respond(Reply(service_->ListDetectors(call, r)));
            });
   AddRoute("GET", "/v1/detectors", "/v1/detectors",
-           [this](const HttpRequest& req, const std::smatch&, HttpResponder& respond) {
+           [this](const HttpRequest& req, const PathIds&, HttpResponder& respond) {
              tif::v1::ListDetectorsRequest r;
              std::string value;
              if (req.QueryParam("swarm", value)) r.set_swarm(value);
@@ -344,13 +371,21 @@ void RestServer::AddListRoutes() {
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
+  if (workers_ == nullptr) {
+    workers_ = std::make_unique<WorkPool>(options_.work_threads, options_.max_queued_work);
+  }
+  stopping_ = false;
   auto bound = http_->Start(host, port);
   if (!bound.ok()) return absl::UnavailableError(absl::StrCat(bound.status().message(), " (REST)"));
   return bound;
 }
 
 void RestServer::Stop() {
+  stopping_ = true;
+  // The loop first: once it has stopped, nothing is queued any more and every answer is
+  // dropped; then the work already running finishes, before the service may go.
   if (http_) http_->Stop();
+  workers_.reset();
 }
 
 }  // namespace tif::server

@@ -21,6 +21,12 @@
 // 413 on its Content-Length, before it is read. Errors, the HTTP layer's included, are
 // {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]} (server/http_error.h) with
 // the HTTP status mapped from the code (or one the codes cannot express: 413, 414, 415, 431).
+// Threads: the event loop matches routes and answers /healthz (and what no route matches), and
+// nothing else: every route that calls the core (its JSON parsing, the core's work, which may
+// wait for an agent's lock or the disk, and the JSON answer) runs on the server's workers, a fit
+// on the core's fit pool, so a whole-swarm step never delays another connection or the health
+// check. A request that finds the workers' queue full is answered at once: 429
+// RESOURCE_EXHAUSTED with RetryInfo.
 #ifndef TIF_SERVER_REST_SERVICE_H_
 #define TIF_SERVER_REST_SERVICE_H_
 
@@ -34,6 +40,7 @@
 #include "absl/status/statusor.h"
 #include "server/http_server.h"
 #include "server/service_core.h"
+#include "server/work_pool.h"
 
 namespace tif::server {
 
@@ -47,6 +54,16 @@ struct RestOptions {
   std::string tls_cert_file;
   std::string tls_key_file;
   std::string tls_client_ca_file;
+  // Threads that run the routes calling the service core (all but /healthz; fits run on the
+  // core's fit pool), so that the event loop only reads and writes: a whole-swarm step, a
+  // listing or a delete that waits for a lock or the disk never delays another connection.
+  int work_threads = 4;
+  // Requests waiting for a worker; one more is answered at once with 429 RESOURCE_EXHAUSTED
+  // (RetryInfo) instead of queueing without bound.
+  int max_queued_work = 256;
+  // Called on the worker with the route's name just before its work runs (tests: a hook that
+  // blocks makes work in flight observable). Empty: nothing is called.
+  std::function<void(const std::string& route)> before_work;
 };
 
 class RestServer {
@@ -58,18 +75,27 @@ class RestServer {
   // Binds and serves on its own event-loop thread (server/http_server.h); returns the bound port
   // (port 0 picks a free one). UNAVAILABLE when the port is taken or the TLS files do not load.
   absl::StatusOr<int> Start(const std::string& host, int port);
+  // Closes every connection (answers still being computed are dropped), then waits for the
+  // work already running: once it returns, no thread of the server uses the service. Work
+  // still queued is dropped unrun.
   void Stop();
   void set_serving(bool serving) { serving_ = serving; }
 
  private:
   struct RouteEntry;
-  using RouteHandler = std::function<void(const HttpRequest&, const std::smatch&, HttpResponder&)>;
+  // The path's ids (the route pattern's groups, in order).
+  using PathIds = std::vector<std::string>;
+  // May take the request's body (a fit's, handed to the fit pool).
+  using RouteHandler = std::function<void(HttpRequest&, const PathIds&, HttpResponder&)>;
   void AddRoutes();
   void AddAgentRoutes();
   void AddListRoutes();
   void AddRoute(std::string method, const std::string& pattern, const std::string& name,
-                RouteHandler handle);
-  void Dispatch(const HttpRequest& req, HttpResponder& respond) const;
+                RouteHandler handle, bool on_loop = false);
+  void Dispatch(HttpRequest req, HttpResponder& respond) const;
+  // Queues `route`'s work on the workers, or answers 429 at once when their queue is full.
+  void Offload(const RouteEntry& route, HttpRequest req, PathIds ids,
+               HttpResponder respond) const;
   // A route whose body is `Request` naming one agent, answered by `call` on the core.
   template <typename Request, typename Call>
   void AddAgentCall(const std::string& verb, Call call);
@@ -78,6 +104,8 @@ class RestServer {
   RestOptions options_;
   std::vector<RouteEntry> routes_;
   std::atomic<bool> serving_{false};
+  std::atomic<bool> stopping_{false};  // queued work is dropped unrun
+  std::unique_ptr<WorkPool> workers_;  // while started
   std::unique_ptr<HttpServer> http_;  // last: stopped before the routes it calls go
 };
 
