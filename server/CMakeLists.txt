@@ -20,7 +20,8 @@ target_link_libraries(tif_server_core PUBLIC tif_models tif_proto tif_proto_conv
 add_library(tif_grpc_adapter grpc_service.cc tls.cc call_tracker.cc)
 target_link_libraries(tif_grpc_adapter PUBLIC tif_server_core gRPC::grpc++ PRIVATE tif_common)
 
-add_library(tif_rest_adapter http_server.cc http_framing.cc http_error.cc rest_service.cc)
+add_library(tif_rest_adapter http_server.cc http_framing.cc http_error.cc rest_routes.cc
+  rest_service.cc)
 target_link_libraries(tif_rest_adapter PUBLIC tif_server_core protobuf::libprotobuf
   PRIVATE PkgConfig::LIBEVENT OpenSSL::SSL)
 

@@ -9,9 +9,11 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
 #include "proto/rpc_status.h"
 #include "server/http_error.h"
+#include "server/rest_routes.h"
 
 namespace tif::server {
 namespace {
@@ -247,130 +249,141 @@ void RestServer::Offload(const RouteEntry& route, HttpRequest req, PathIds ids,
 }
 
 template <typename Request, typename Call>
-void RestServer::AddAgentCall(const std::string& verb, Call call) {
-  routes_.push_back(
-      {"POST /v1/swarms/{swarm}/agents/{agent}" + verb, "POST",
-       std::regex(R"(/v1/swarms/([^/:]+)/agents/([^/:]+))" + verb),
-       [this, call](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-         CallContext context = CallOf(req);
-         if (auto s = service_->Admit(context, m[0]); !s.ok()) return respond(Reply(s, nullptr));
-         if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
-         Request r;
-         absl::Status s = ParseJson(req.body, &r);
-         if (s.ok()) s = BindTarget(r, m[0], m[1]);
-         if (!s.ok()) return respond(Reply(s, nullptr));
-         respond(call(*service_, context, r));
-       }});
+RestServer::Handler RestServer::AgentCall(Call call) const {
+  return {[this, call](const HttpRequest& req, const PathIds& ids, HttpResponder& respond) {
+    CallContext context = CallOf(req);
+    if (auto s = service_->Admit(context, ids[0]); !s.ok()) return respond(Reply(s, nullptr));
+    if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
+    Request r;
+    absl::Status s = ParseJson(req.body, &r);
+    if (s.ok()) s = BindTarget(r, ids[0], ids[1]);
+    if (!s.ok()) return respond(Reply(s, nullptr));
+    respond(call(*service_, context, r));
+  }};
 }
 
-void RestServer::AddRoute(std::string method, const std::string& pattern,
-                          const std::string& name, RouteHandler handle, bool on_loop) {
-  routes_.push_back({method + " " + name, std::move(method), std::regex(pattern),
-                     std::move(handle), on_loop});
-}
-
+// The proto's routes (and the REST-only ones) with the handlers of the methods they name.
 void RestServer::AddRoutes() {
-  AddAgentRoutes();
-  AddListRoutes();
-  AddRoute("POST", R"(/v1/swarms/([^/:]+):streamStep)", "/v1/swarms/{swarm}:streamStep",
-           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-             CallContext call = CallOf(req);
-             if (auto s = service_->Admit(call, m[0]); !s.ok()) return respond(Reply(s, nullptr));
-             if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
-             tif::v1::StreamFilterRequest r;
-             absl::Status s = ParseJson(req.body, &r);
-             if (s.ok() && !r.swarm().empty() && r.swarm() != m[0]) {
-               s = rpc::InvalidField("swarm", "the body names another swarm than the path");
-             }
-             if (!s.ok()) return respond(Reply(s, nullptr));
-             r.set_swarm(m[0]);
-             respond(Reply(service_->StreamStep(call, r)));
-           });
-  AddRoute("GET", "/healthz", "/healthz",
-           [this](const HttpRequest&, const PathIds&, HttpResponder& respond) {
-             const bool serving = serving_.load();
-             HttpResponse res;
-             res.status = serving ? 200 : 503;
-             res.body = serving ? R"({"status":"SERVING"})" : R"({"status":"NOT_SERVING"})";
-             respond(std::move(res));
-           },
-           /*on_loop=*/true);
+  const std::map<std::string, Handler> handlers = Handlers();
+  for (const auto& [rpc, handler] : handlers) handled_.insert(rpc);
+  auto routes = TrustServiceRoutes();
+  if (!routes.ok()) {
+    route_problems_.push_back(std::string(routes.status().message()));
+    return;
+  }
+  route_problems_ = RouteMismatches(*routes, handled_);
+  for (const RestRoute& route : *routes) {
+    const auto it = handlers.find(route.rpc);
+    if (it == handlers.end()) continue;
+    routes_.push_back({route.name, route.http_method, std::regex(route.pattern),
+                       it->second.handle, it->second.on_loop});
+  }
 }
 
-// The routes on one agent: fit, score, filter, reset, get and delete.
-void RestServer::AddAgentRoutes() {
-  const std::string agent_path = R"(/v1/swarms/([^/:]+)/agents/([^/:]+))";
-  const std::string agent_name = "/v1/swarms/{swarm}/agents/{agent}";
-  AddRoute("POST", agent_path + ":fit", agent_name + ":fit",
-           [this](HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-             const std::string swarm = m[0], agent = m[1];
-             CallContext call = CallOf(req);
-             if (auto s = service_->Admit(call, swarm); !s.ok()) return respond(Reply(s, nullptr));
-             if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
-             // Under the fit pool's queue limit and the client's quota; the answer comes from
-             // the pool, whose fits may outlast this server (not the service).
-             auto body = std::make_shared<std::string>(std::move(req.body));
-             const absl::Status queued = service_->RunFit(
-                 call, [service = service_, body, swarm, agent, respond](CallContext& call) {
-                   HttpResponse res = FitBatchAnswer(*service, call, *body, swarm, agent);
-                   return std::function<void()>([respond, res] { respond(res); });
-                 });
-             if (!queued.ok()) respond(Reply(queued, nullptr));
-           },
-           /*on_loop=*/true);
-  AddAgentCall<tif::v1::ScoreRequest>(
-      ":score", [](ServiceCore& service, CallContext& call, const tif::v1::ScoreRequest& r) {
+// The handlers, by the method (or REST-only route) each serves; their paths come from the
+// proto. The ids are the path's, in order: the swarm, then the agent.
+std::map<std::string, RestServer::Handler> RestServer::Handlers() const {
+  std::map<std::string, Handler> handlers = ResourceHandlers();
+  handlers["Score"] = AgentCall<tif::v1::ScoreRequest>(
+      [](ServiceCore& service, CallContext& call, const tif::v1::ScoreRequest& r) {
         return Reply(service.Score(call, r));
       });
-  AddAgentCall<tif::v1::FilterRequest>(
-      ":filter", [](ServiceCore& service, CallContext& call, const tif::v1::FilterRequest& r) {
+  handlers["Filter"] = AgentCall<tif::v1::FilterRequest>(
+      [](ServiceCore& service, CallContext& call, const tif::v1::FilterRequest& r) {
         return Reply(service.Filter(call, r));
       });
-  AddAgentCall<tif::v1::ResetAgentRequest>(
-      ":reset", [](ServiceCore& service, CallContext& call, const tif::v1::ResetAgentRequest& r) {
+  handlers["ResetAgent"] = AgentCall<tif::v1::ResetAgentRequest>(
+      [](ServiceCore& service, CallContext& call, const tif::v1::ResetAgentRequest& r) {
         return Reply(service.ResetAgent(call, r), nullptr);
       });
-  AddRoute("GET", agent_path, agent_name,
-           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-             CallContext call = CallOf(req);
-             tif::v1::GetDetectorRequest r;
-             r.set_swarm(m[0]);
-             r.set_agent(m[1]);
-             respond(Reply(service_->GetDetector(call, r)));
-           });
-  AddRoute("DELETE", agent_path, agent_name,
-           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-             CallContext call = CallOf(req);
-             tif::v1::DeleteDetectorRequest r;
-             r.set_swarm(m[0]);
-             r.set_agent(m[1]);
-             respond(Reply(service_->DeleteAndCommit(call, r), nullptr));
-           });
+  handlers["StreamFilter"] = {[this](const HttpRequest& req, const PathIds& ids,
+                                     HttpResponder& respond) {
+    CallContext call = CallOf(req);
+    if (auto s = service_->Admit(call, ids[0]); !s.ok()) return respond(Reply(s, nullptr));
+    if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
+    tif::v1::StreamFilterRequest r;
+    absl::Status s = ParseJson(req.body, &r);
+    if (s.ok() && !r.swarm().empty() && r.swarm() != ids[0]) {
+      s = rpc::InvalidField("swarm", "the body names another swarm than the path");
+    }
+    if (!s.ok()) return respond(Reply(s, nullptr));
+    r.set_swarm(ids[0]);
+    respond(Reply(service_->StreamStep(call, r)));
+  }};
+  handlers["FitBatch"] = FitHandler();
+  handlers["Health"] = {[this](const HttpRequest&, const PathIds&, HttpResponder& respond) {
+                          const bool serving = serving_.load();
+                          HttpResponse res;
+                          res.status = serving ? 200 : 503;
+                          res.body = serving ? R"({"status":"SERVING"})"
+                                             : R"({"status":"NOT_SERVING"})";
+                          respond(std::move(res));
+                        },
+                        /*on_loop=*/true};
+  return handlers;
 }
 
-// The listings: one swarm's agents, and every swarm's (the operator's).
-void RestServer::AddListRoutes() {
-  AddRoute("GET", R"(/v1/swarms/([^/:]+)/agents)", "/v1/swarms/{swarm}/agents",
-           [this](const HttpRequest& req, const PathIds& m, HttpResponder& respond) {
-             tif::v1::ListDetectorsRequest r;
-             r.set_swarm(m[0]);
-             if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
-             CallContext call = CallOf(req);
-             respond(Reply(service_->ListDetectors(call, r)));
-           });
-  AddRoute("GET", "/v1/detectors", "/v1/detectors",
-           [this](const HttpRequest& req, const PathIds&, HttpResponder& respond) {
-             tif::v1::ListDetectorsRequest r;
-             std::string value;
-             if (req.QueryParam("swarm", value)) r.set_swarm(value);
-             if (req.QueryParam("parent", value)) r.set_parent(value);
-             if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
-             CallContext call = CallOf(req);
-             respond(Reply(service_->ListDetectors(call, r)));
-           });
+// The detectors as resources: get, delete, and the listings (one swarm's agents from the
+// path, or every swarm's, the operator's, from the query).
+std::map<std::string, RestServer::Handler> RestServer::ResourceHandlers() const {
+  std::map<std::string, Handler> handlers;
+  handlers["GetDetector"] = {[this](const HttpRequest& req, const PathIds& ids,
+                                    HttpResponder& respond) {
+    CallContext call = CallOf(req);
+    tif::v1::GetDetectorRequest r;
+    r.set_swarm(ids[0]);
+    r.set_agent(ids[1]);
+    respond(Reply(service_->GetDetector(call, r)));
+  }};
+  handlers["DeleteDetector"] = {[this](const HttpRequest& req, const PathIds& ids,
+                                       HttpResponder& respond) {
+    CallContext call = CallOf(req);
+    tif::v1::DeleteDetectorRequest r;
+    r.set_swarm(ids[0]);
+    r.set_agent(ids[1]);
+    respond(Reply(service_->DeleteAndCommit(call, r), nullptr));
+  }};
+  handlers["ListDetectors"] = {[this](const HttpRequest& req, const PathIds& ids,
+                                      HttpResponder& respond) {
+    tif::v1::ListDetectorsRequest r;
+    std::string value;
+    if (!ids.empty()) {
+      r.set_swarm(ids[0]);
+    } else {
+      if (req.QueryParam("swarm", value)) r.set_swarm(value);
+      if (req.QueryParam("parent", value)) r.set_parent(value);
+    }
+    if (auto s = PageQuery(req, r); !s.ok()) return respond(Reply(s, nullptr));
+    CallContext call = CallOf(req);
+    respond(Reply(service_->ListDetectors(call, r)));
+  }};
+  return handlers;
+}
+
+// A fit from one body, on the core's fit pool under its queue limit and the client's quota;
+// the answer comes from the pool, whose fits may outlast this server (not the service).
+RestServer::Handler RestServer::FitHandler() const {
+  return {[this](HttpRequest& req, const PathIds& ids, HttpResponder& respond) {
+            const std::string swarm = ids[0], agent = ids[1];
+            CallContext call = CallOf(req);
+            if (auto s = service_->Admit(call, swarm); !s.ok()) return respond(Reply(s, nullptr));
+            if (auto s = CheckJsonBody(req); !s.ok()) return respond(UnsupportedMediaType(s));
+            auto body = std::make_shared<std::string>(std::move(req.body));
+            const absl::Status queued = service_->RunFit(
+                call, [service = service_, body, swarm, agent, respond](CallContext& call) {
+                  HttpResponse res = FitBatchAnswer(*service, call, *body, swarm, agent);
+                  return std::function<void()>([respond, res] { respond(res); });
+                });
+            if (!queued.ok()) respond(Reply(queued, nullptr));
+          },
+          /*on_loop=*/true};
 }
 
 absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
+  if (!route_problems_.empty()) {
+    return absl::InternalError(absl::StrCat("the REST routes and their handlers do not match: ",
+                                            absl::StrJoin(route_problems_, "; ")));
+  }
   if (workers_ == nullptr) {
     workers_ = std::make_unique<WorkPool>(options_.work_threads, options_.max_queued_work);
   }

@@ -1,16 +1,11 @@
 // REST/JSON next to gRPC, calling the same service core (server/service_core.h: the same auth,
 // quota, fit pool and fit-and-persist path) and knowing nothing of gRPC, with the protobuf JSON
-// mapping and strict parsing (unknown fields are errors). Routes:
-//   POST   /v1/swarms/{swarm}/agents/{agent}:fit      FitBatch        -> Detector
-//   POST   /v1/swarms/{swarm}/agents/{agent}:score    ScoreRequest    -> ScoreResponse
-//   POST   /v1/swarms/{swarm}/agents/{agent}:filter   FilterRequest   -> FilterResponse
-//   POST   /v1/swarms/{swarm}/agents/{agent}:reset    {}              -> {}
-//   GET    /v1/swarms/{swarm}/agents/{agent}                          -> Detector
-//   DELETE /v1/swarms/{swarm}/agents/{agent}                          -> {}
-//   GET    /v1/swarms/{swarm}/agents                                  -> ListDetectorsResponse
-//   GET    /v1/detectors                                              -> ListDetectorsResponse
-//   POST   /v1/swarms/{swarm}:streamStep              StreamFilterRequest -> StreamFilterResponse
-//   GET    /healthz                                   200 SERVING / 503 NOT_SERVING
+// mapping and strict parsing (unknown fields are errors). The routes are the service's
+// google.api.http options in proto/tif/v1/trust_service.proto, read at construction
+// (server/rest_routes.h), each served by the handler of the method it names, plus two the proto
+// cannot declare: POST /v1/swarms/{swarm}/agents/{agent}:fit with a FitBatch body, and
+// GET /healthz (200 SERVING / 503 NOT_SERVING). A route without a handler, or a handler without
+// a route, keeps the server from starting.
 // Authentication is the core's, with the "Authorization: Bearer" header; a route that names a
 // swarm in its path has the core authorize it before the body is parsed.
 // The path names the swarm and agent; a body that names different ones is a 400. Bodies are
@@ -32,8 +27,10 @@
 
 #include <atomic>
 #include <functional>
+#include <map>
 #include <memory>
 #include <regex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -81,28 +78,39 @@ class RestServer {
   void Stop();
   void set_serving(bool serving) { serving_ = serving; }
 
+ // The methods (and REST-only routes) this server has handlers for, and what is wrong between
+  // them and the proto's routes (empty when every route has a handler and every handler a
+  // route; Start refuses to serve otherwise).
+  const std::set<std::string>& handled() const { return handled_; }
+  const std::vector<std::string>& route_problems() const { return route_problems_; }
+
  private:
   struct RouteEntry;
   // The path's ids (the route pattern's groups, in order).
   using PathIds = std::vector<std::string>;
   // May take the request's body (a fit's, handed to the fit pool).
   using RouteHandler = std::function<void(HttpRequest&, const PathIds&, HttpResponder&)>;
+  struct Handler {
+    RouteHandler handle;
+    bool on_loop = false;  // quick and lock-free: answered on the event loop
+  };
   void AddRoutes();
-  void AddAgentRoutes();
-  void AddListRoutes();
-  void AddRoute(std::string method, const std::string& pattern, const std::string& name,
-                RouteHandler handle, bool on_loop = false);
+  std::map<std::string, Handler> Handlers() const;
+  std::map<std::string, Handler> ResourceHandlers() const;
+  Handler FitHandler() const;
+  // A handler whose body is `Request` naming one agent, answered by `call` on the core.
+  template <typename Request, typename Call>
+  Handler AgentCall(Call call) const;
   void Dispatch(HttpRequest req, HttpResponder& respond) const;
   // Queues `route`'s work on the workers, or answers 429 at once when their queue is full.
   void Offload(const RouteEntry& route, HttpRequest req, PathIds ids,
                HttpResponder respond) const;
-  // A route whose body is `Request` naming one agent, answered by `call` on the core.
-  template <typename Request, typename Call>
-  void AddAgentCall(const std::string& verb, Call call);
 
   ServiceCore* service_;
   RestOptions options_;
   std::vector<RouteEntry> routes_;
+  std::set<std::string> handled_;
+  std::vector<std::string> route_problems_;
   std::atomic<bool> serving_{false};
   std::atomic<bool> stopping_{false};  // queued work is dropped unrun
   std::unique_ptr<WorkPool> workers_;  // while started

@@ -24,7 +24,7 @@ add_test(NAME tif_detect_parity
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
-    server/service_core_test.cc server/rest_offload_test.cc
+    server/service_core_test.cc server/rest_offload_test.cc server/rest_routes_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
 target_compile_definitions(server_test PRIVATE TIF_HEALTH_BIN="$<TARGET_FILE:tif-health>")
 add_dependencies(server_test tif-health)
