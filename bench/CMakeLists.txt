@@ -27,3 +27,10 @@ target_link_libraries(service_bench PRIVATE tif_client tif_server tif_sim tif_he
 add_executable(swarm_scale_bench swarm_scale_bench.cc)
 target_link_libraries(swarm_scale_bench PRIVATE tif_client tif_server tif_sim tif_common
   absl::flags absl::flags_parse)
+
+# /healthz and /metrics latency while clients run REST whole-swarm steps (docs/benchmarks.md
+# "The event loop under REST load").
+add_executable(rest_health_bench rest_health_bench.cc)
+target_include_directories(rest_health_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(rest_health_bench PRIVATE tif_client tif_server tif_sim absl::flags
+  absl::flags_parse PkgConfig::HTTPLIB)
