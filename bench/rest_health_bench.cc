@@ -78,8 +78,8 @@ absl::Status FitSwarms(server::TrustCore& core, server::ServiceCore& service, in
         for (size_t t = 0; s.ok() && t < baseline[e].size(); ++t) {
           tif::v1::FitRequest r;
           r.mutable_frame()->set_episode(static_cast<uint32_t>(e));
-          *r.mutable_frame()->mutable_frame() = bench::FrameOf(static_cast<int64_t>(t), i,
-                                                               baseline[e][t]);
+          *r.mutable_frame()->mutable_frame() =
+              bench::FrameOf(static_cast<int64_t>(t), i, baseline[e][t]);
           s = session.Add(r);
         }
       }
@@ -131,8 +131,8 @@ struct Window {
 };
 
 // One measured window: the clients step their swarms while the prober asks both cheap routes.
-Window Measure(int rest_port, int metrics_port, const std::vector<std::string>& bodies,
-               int clients, double seconds) {
+Window Measure(int rest_port, int metrics_port, const std::vector<std::string>& bodies, int clients,
+               double seconds) {
   Window w;
   std::atomic<bool> stop{false};
   std::atomic<int64_t> errors{0};
@@ -153,8 +153,8 @@ Window Measure(int rest_port, int metrics_port, const std::vector<std::string>& 
   }
   httplib::Client health("127.0.0.1", rest_port), metrics("127.0.0.1", metrics_port);
   const auto started = Clock::now();
-  const auto until = started + std::chrono::duration_cast<Clock::duration>(
-                                   std::chrono::duration<double>(seconds));
+  const auto until =
+      started + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
   for (int i = 0; Clock::now() < until; ++i) {
     httplib::Client& client = i % 2 == 0 ? health : metrics;
     const auto t0 = Clock::now();
@@ -202,8 +202,8 @@ int Run() {
   server::RestServer rest(&service, options);
   auto rest_port = rest.Start("127.0.0.1", 0);
   server::HttpServer metrics_http(
-      server::HttpServerOptions{}, [registry](const server::HttpRequest&,
-                                              server::HttpResponder respond) {
+      server::HttpServerOptions{},
+      [registry](const server::HttpRequest&, server::HttpResponder respond) {
         server::HttpResponse res;
         res.content_type = "text/plain; version=0.0.4";
         res.body = prometheus::TextSerializer().Serialize(registry->Collect());
@@ -217,8 +217,9 @@ int Run() {
   rest.set_serving(true);
 
   const Window idle = Measure(*rest_port, *metrics_port, bodies, 0, 2);
-  std::printf("| run | /healthz p50 / p99 / max ms | /metrics p50 / p99 / max ms | step p50 ms | "
-              "steps/s | errors |\n|---|---|---|---|---|---|\n");
+  std::printf(
+      "| run | /healthz p50 / p99 / max ms | /metrics p50 / p99 / max ms | step p50 ms | "
+      "steps/s | errors |\n|---|---|---|---|---|---|\n");
   auto row = [](const std::string& name, const Window& w) {
     std::printf("| %s | %.2f / %.2f / %.2f | %.2f / %.2f / %.2f | %.1f | %.1f | %lld |\n",
                 name.c_str(), Percentile(w.health_ms, 0.5), Percentile(w.health_ms, 0.99),
@@ -232,8 +233,8 @@ int Run() {
   std::vector<double> health_p99, metrics_p99;
   int64_t errors = 0;
   for (int r = 0; r < absl::GetFlag(FLAGS_repetitions); ++r) {
-    const Window w = Measure(*rest_port, *metrics_port, bodies, clients,
-                             absl::GetFlag(FLAGS_seconds));
+    const Window w =
+        Measure(*rest_port, *metrics_port, bodies, clients, absl::GetFlag(FLAGS_seconds));
     row(absl::StrCat(clients, " x ", drones, "-drone steps, #", r + 1), w);
     health_p99.push_back(Percentile(w.health_ms, 0.99));
     metrics_p99.push_back(Percentile(w.metrics_ms, 0.99));

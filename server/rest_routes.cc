@@ -65,6 +65,24 @@ absl::Status AddVariable(absl::string_view variable, RestRoute& route) {
   return absl::OkStatus();
 }
 
+// A binding's HTTP method and path template; an empty method for a custom pattern.
+std::pair<std::string, std::string> MethodAndPath(const google::api::HttpRule& binding) {
+  switch (binding.pattern_case()) {
+    case google::api::HttpRule::kGet:
+      return {"GET", binding.get()};
+    case google::api::HttpRule::kPost:
+      return {"POST", binding.post()};
+    case google::api::HttpRule::kPut:
+      return {"PUT", binding.put()};
+    case google::api::HttpRule::kDelete:
+      return {"DELETE", binding.delete_()};
+    case google::api::HttpRule::kPatch:
+      return {"PATCH", binding.patch()};
+    default:
+      return {"", ""};
+  }
+}
+
 }  // namespace
 
 absl::StatusOr<RestRoute> RouteOf(const std::string& rpc, const std::string& http_method,
@@ -79,8 +97,8 @@ absl::StatusOr<RestRoute> RouteOf(const std::string& rpc, const std::string& htt
     const size_t open = rest.find('{');
     const absl::string_view literal = rest.substr(0, open);
     if (absl::StrContains(literal, '}') || absl::StrContains(literal, '*')) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "the path template '", path_template, "' has '*' or '}' outside a variable"));
+      return absl::InvalidArgumentError(absl::StrCat("the path template '", path_template,
+                                                     "' has '*' or '}' outside a variable"));
     }
     route.name += std::string(literal);
     route.pattern += EscapeLiteral(literal);
@@ -111,17 +129,12 @@ absl::StatusOr<std::vector<RestRoute>> RoutesOf(
     std::vector<const google::api::HttpRule*> bindings = {&rule};
     for (const auto& more : rule.additional_bindings()) bindings.push_back(&more);
     for (const google::api::HttpRule* binding : bindings) {
-      std::pair<std::string, std::string> verb;
-      switch (binding->pattern_case()) {
-        case google::api::HttpRule::kGet: verb = {"GET", binding->get()}; break;
-        case google::api::HttpRule::kPost: verb = {"POST", binding->post()}; break;
-        case google::api::HttpRule::kPut: verb = {"PUT", binding->put()}; break;
-        case google::api::HttpRule::kDelete: verb = {"DELETE", binding->delete_()}; break;
-        case google::api::HttpRule::kPatch: verb = {"PATCH", binding->patch()}; break;
-        default:
-          return absl::InvalidArgumentError(absl::StrCat(
-              method.full_name(), ": a google.api.http binding without a GET, POST, PUT, "
-                                  "DELETE or PATCH path"));
+      const std::pair<std::string, std::string> verb = MethodAndPath(*binding);
+      if (verb.first.empty()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(method.full_name(),
+                         ": a google.api.http binding without a GET, POST, "
+                         "PUT, DELETE or PATCH path"));
       }
       auto route = RouteOf(method.name(), verb.first, verb.second);
       if (!route.ok()) {
@@ -141,8 +154,7 @@ std::vector<RestRoute> RestOnlyRoutes() {
 
 absl::StatusOr<std::vector<RestRoute>> TrustServiceRoutes() {
   const google::protobuf::ServiceDescriptor* service =
-      google::protobuf::DescriptorPool::generated_pool()->FindServiceByName(
-          "tif.v1.TrustService");
+      google::protobuf::DescriptorPool::generated_pool()->FindServiceByName("tif.v1.TrustService");
   if (service == nullptr) return absl::InternalError("tif.v1.TrustService is not linked in");
   auto routes = RoutesOf(*service);
   if (!routes.ok()) return routes.status();
@@ -157,13 +169,13 @@ std::vector<std::string> RouteMismatches(const std::vector<RestRoute>& routes,
   for (const RestRoute& route : routes) {
     routed.insert(route.rpc);
     if (handled.count(route.rpc) == 0) {
-      problems.push_back(absl::StrCat("the route ", route.name, " (", route.rpc,
-                                      ") has no handler"));
+      problems.push_back(
+          absl::StrCat("the route ", route.name, " (", route.rpc, ") has no handler"));
     }
   }
   for (const std::string& rpc : handled) {
-    if (routed.count(rpc) == 0) problems.push_back(absl::StrCat("the handler of ", rpc,
-                                                                " has no route"));
+    if (routed.count(rpc) == 0)
+      problems.push_back(absl::StrCat("the handler of ", rpc, " has no route"));
   }
   return problems;
 }

@@ -177,8 +177,7 @@ class RestOffloadTest : public ::testing::Test {
   // A step posted from another thread: its status, or -1 when no answer came.
   std::future<httplib::Result> PostStep(int t) {
     return std::async(std::launch::async, [this, t] {
-      return ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(t),
-                                   "application/json");
+      return ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(t), "application/json");
     });
   }
 
@@ -216,14 +215,15 @@ TEST_F(RestOffloadTest, HealthAndMetricsAnswerWhileAStepIsInFlight) {
   // The step's work has begun and cannot finish: a loop that ran it could answer nothing now.
   auto health = ClientOf(port_)->Get("/healthz");
   ASSERT_TRUE(health) << "GET /healthz got no answer while a step's work was in flight: the "
-                         "work holds the event loop (" << httplib::to_string(health.error())
-                      << ")";
+                         "work holds the event loop ("
+                      << httplib::to_string(health.error()) << ")";
   EXPECT_EQ(health->status, 200);
   EXPECT_EQ(health->body, R"({"status":"SERVING"})");
   auto metrics = ClientOf(metrics_port_)->Get("/metrics");
   ASSERT_TRUE(metrics) << "GET /metrics got no answer while a step's work was in flight";
   EXPECT_EQ(metrics->status, 200);
-  EXPECT_THAT(metrics->body, HasSubstr(R"(tif_http_requests_total{code="200",route="GET /healthz"} 1)"));
+  EXPECT_THAT(metrics->body,
+              HasSubstr(R"(tif_http_requests_total{code="200",route="GET /healthz"} 1)"));
   // Other REST calls are served meanwhile too (on another worker).
   auto listing = ClientOf(port_)->Get("/v1/swarms/alpha/agents");
   ASSERT_TRUE(listing);
@@ -248,8 +248,8 @@ TEST_F(RestOffloadTest, AFullWorkQueueIsRefusedAtOnceInTheApiErrorShape) {
   std::condition_variable done_cv;
   std::vector<int> done;  // statuses in the order they came
   auto post = [&](int t) {
-    auto res = ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(t),
-                                     "application/json");
+    auto res =
+        ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(t), "application/json");
     std::lock_guard<std::mutex> lock(mu);
     done.push_back(res ? res->status : -1);
     if (res && res->status != 200) {
@@ -316,18 +316,16 @@ TEST_F(RestOffloadTest, AClientThatLeavesDuringTheWorkCostsNothingButItsAnswer) 
   const int fd = Connect(port_);
   ASSERT_GE(fd, 0);
   const std::string body = StepBody(0);
-  const std::string request =
-      absl::StrCat("POST /v1/swarms/alpha:streamStep HTTP/1.1\r\nHost: t\r\n",
-                   "Content-Type: application/json\r\nContent-Length: ", body.size(),
-                   "\r\n\r\n", body);
+  const std::string request = absl::StrCat(
+      "POST /v1/swarms/alpha:streamStep HTTP/1.1\r\nHost: t\r\n",
+      "Content-Type: application/json\r\nContent-Length: ", body.size(), "\r\n\r\n", body);
   ASSERT_EQ(::send(fd, request.data(), request.size(), MSG_NOSIGNAL),
             static_cast<ssize_t>(request.size()));
   latch_->WaitEntered();
   ::close(fd);
   latch_->Release();
   WaitAnswered(std::string(kStepRoute) + " 200");
-  auto next = ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(1),
-                                    "application/json");
+  auto next = ClientOf(port_)->Post("/v1/swarms/alpha:streamStep", StepBody(1), "application/json");
   ASSERT_TRUE(next);
   EXPECT_EQ(next->status, 200) << next->body;
   auto health = ClientOf(port_)->Get("/healthz");

@@ -1,6 +1,8 @@
 // One source for the REST routes: the server serves exactly the routes the proto's
 // google.api.http options declare (plus the two REST-only ones), each with a handler, and the
 // check finds a route without a handler or a handler without a route.
+#include "server/rest_routes.h"
+
 #include <set>
 #include <string>
 #include <vector>
@@ -10,7 +12,6 @@
 #include "google/protobuf/descriptor.h"
 #include "google/protobuf/descriptor.pb.h"
 #include "gtest/gtest.h"
-#include "server/rest_routes.h"
 #include "server/rest_service.h"
 #include "server/service_core.h"
 #include "server/trust_core.h"
@@ -43,15 +44,15 @@ std::set<std::string> Handled() {
 TEST(RestRoutesTest, TheServedRoutesAreTheProtosWithTheirMetricsNames) {
   auto routes = TrustServiceRoutes();
   ASSERT_TRUE(routes.ok()) << routes.status();
-  EXPECT_THAT(Names(*routes),
-              UnorderedElementsAre("POST /v1/swarms/{swarm}/agents/{agent}:score",
-                                   "POST /v1/swarms/{swarm}/agents/{agent}:filter",
-                                   "POST /v1/swarms/{swarm}:streamStep",
-                                   "GET /v1/swarms/{swarm}/agents/{agent}",
-                                   "GET /v1/swarms/{swarm}/agents", "GET /v1/detectors",
-                                   "DELETE /v1/swarms/{swarm}/agents/{agent}",
-                                   "POST /v1/swarms/{swarm}/agents/{agent}:reset",
-                                   "POST /v1/swarms/{swarm}/agents/{agent}:fit", "GET /healthz"));
+  EXPECT_THAT(
+      Names(*routes),
+      UnorderedElementsAre("POST /v1/swarms/{swarm}/agents/{agent}:score",
+                           "POST /v1/swarms/{swarm}/agents/{agent}:filter",
+                           "POST /v1/swarms/{swarm}:streamStep",
+                           "GET /v1/swarms/{swarm}/agents/{agent}", "GET /v1/swarms/{swarm}/agents",
+                           "GET /v1/detectors", "DELETE /v1/swarms/{swarm}/agents/{agent}",
+                           "POST /v1/swarms/{swarm}/agents/{agent}:reset",
+                           "POST /v1/swarms/{swarm}/agents/{agent}:fit", "GET /healthz"));
 }
 
 TEST(RestRoutesTest, EveryProtoRouteHasAHandlerAndEveryHandlerARoute) {
@@ -85,15 +86,16 @@ TEST(RestRoutesTest, AMethodAddedToTheProtoIsARouteThatNeedsAHandler) {
   method->set_name("Frobnicate");
   method->set_input_type(".tif.v1.ScoreRequest");
   method->set_output_type(".tif.v1.ScoreResponse");
-  method->mutable_options()->MutableExtension(google::api::http)->set_post(
-      "/v1/{name=swarms/*/agents/*}:frobnicate");
+  method->mutable_options()
+      ->MutableExtension(google::api::http)
+      ->set_post("/v1/{name=swarms/*/agents/*}:frobnicate");
   google::protobuf::DescriptorPool pool(google::protobuf::DescriptorPool::generated_pool());
   const google::protobuf::FileDescriptor* built = pool.BuildFile(file);
   ASSERT_NE(built, nullptr);
   auto routes = RoutesOf(*built->service(0));
   ASSERT_TRUE(routes.ok()) << routes.status();
-  EXPECT_THAT(Names(*routes), ::testing::Contains(
-                                  "POST /v1/swarms/{swarm}/agents/{agent}:frobnicate"));
+  EXPECT_THAT(Names(*routes),
+              ::testing::Contains("POST /v1/swarms/{swarm}/agents/{agent}:frobnicate"));
   for (RestRoute& r : RestOnlyRoutes()) routes->push_back(r);
   EXPECT_THAT(RouteMismatches(*routes, Handled()),
               ElementsAre("the route POST /v1/swarms/{swarm}/agents/{agent}:frobnicate "
@@ -108,8 +110,8 @@ TEST(RestRoutesTest, TemplatesBecomeAnchoredPatternsWithOneGroupPerId) {
   auto verb = RouteOf("StreamFilter", "POST", "/v1/swarms/{swarm}:streamStep");
   ASSERT_TRUE(verb.ok());
   EXPECT_EQ(verb->pattern, "/v1/swarms/([^/:]+):streamStep");
-  for (const std::string bad : {"/v1/{name=swarms/**}", "/v1/{name", "v1/x", "/v1/*/x",
-                                "/v1/{a={b}}"}) {
+  for (const std::string bad :
+       {"/v1/{name=swarms/**}", "/v1/{name", "v1/x", "/v1/*/x", "/v1/{a={b}}"}) {
     auto refused = RouteOf("X", "GET", bad);
     EXPECT_FALSE(refused.ok()) << bad;
     EXPECT_THAT(refused.status().message(), HasSubstr(bad.substr(0, 4))) << bad;
