@@ -78,7 +78,7 @@ class RestServer {
   void Stop();
   void set_serving(bool serving) { serving_ = serving; }
 
- // The methods (and REST-only routes) this server has handlers for, and what is wrong between
+  // The methods (and REST-only routes) this server has handlers for, and what is wrong between
   // them and the proto's routes (empty when every route has a handler and every handler a
   // route; Start refuses to serve otherwise).
   const std::set<std::string>& handled() const { return handled_; }
