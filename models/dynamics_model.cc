@@ -782,7 +782,7 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
                                              nullptr, CommitPlan::kAsAssessed);
       if (!first) {
         // The level the scale reads at this step is the window's before this message.
-        if (window.settled()) at[s.steps[i]].push_back(window.Level());
+        if (window.ready()) at[s.steps[i]].push_back(window.Level());
         window.Add(a.distance, WindowCap(1));
         if (keep_logs) logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
       }

@@ -15,16 +15,11 @@ class ResidualWindow {
  public:
   static constexpr int kWindow = 96;
   static constexpr double kLevelQuantile = 0.9;
-  static constexpr int kReady = 2;  // messages before the window has a level
-  // Messages before a window's level is settled: a younger one wanders much more, so the
-  // trigger is set on settled windows alone (the first steps of a flight would otherwise set
-  // it for the whole flight), and a young window past it widens the gates early.
-  static constexpr int kSettled = kWindow / 4;
+  static constexpr int kReady = 4;  // messages before the window has a level
   // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
   // condition (a compromise that hits every link at some rate would otherwise look like one).
   void Add(double distance, double cap);
   bool ready() const { return count_ >= kReady; }
-  bool settled() const { return count_ >= kSettled; }
   // REQUIRES: ready().
   double Level() const;
   void Clear() { count_ = next_ = 0; }
