@@ -12,10 +12,12 @@ endfunction()
 
 tif_test(models_test
   SOURCES models/mlp_test.cc models/lof_test.cc models/detectors_test.cc models/features_test.cc models/recovery_test.cc models/agent_filter_test.cc models/dynamics_model_test.cc models/placement_test.cc
+    models/stored_format_test.cc
   LIBS tif_models tif_common)
 
 tif_test(sim_test
   SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc sim/compromise_test.cc
+    sim/policy_format_test.cc
   LIBS tif_sim tif_models tif_common)
 
 add_test(NAME tif_detect_parity
