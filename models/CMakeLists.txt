@@ -3,6 +3,7 @@ add_library(tif_models
   agent_filter.cc
   autoencoder.cc
   byte_io.cc
+  stored_format.cc
   detector.cc
   dynamics_model.cc
   features.cc

@@ -5,6 +5,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -316,116 +317,93 @@ absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
   return absl::OkStatus();
 }
 
-std::string FilterModel::ToBytes() const {
-  ByteWriter w;
-  w.U32(kFormatVersion);
-  w.Bytes(spec_.configuration);
-  spec_.schema.Serialize(w);
-  w.F64(spec_.calibration_fraction);
-  w.U32(static_cast<uint32_t>(spec_.temporal_reference));
-  w.U32(static_cast<uint32_t>(spec_.recovery));
-  w.U32(static_cast<uint32_t>(spec_.history_window));
-  w.U32(static_cast<uint32_t>(spec_.resync_after));
-  w.U32(static_cast<uint32_t>(num_senders_));
-  w.U32(has_own_ ? 1 : 0);
-  w.U32(dynamics_ ? 1 : 0);
-  if (dynamics_) {
-    dynamics_->Serialize(w);
-  } else {
-    trust_->Serialize(w);
-  }
-  return SealWithChecksum(std::string(kMagic) + w.data());
-}
-
-absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::string_view bytes) {
-  auto body = OpenSealed(bytes, "filter model");
-  if (!body.ok()) return body.status();
-  ByteReader r(*body, "filter model");
-  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version != 1 && *version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat("filter model has format version ", *version,
-                                                      ", this build reads 1 to ", kFormatVersion));
-  }
+struct FilterModel::Stored {
   FilterSpec spec;
-  auto configuration = r.Bytes();
-  if (!configuration.ok()) return configuration.status();
-  spec.configuration = *configuration;
-  auto schema = MessageSchema::Deserialize(r);
-  if (!schema.ok()) return schema.status();
-  spec.schema = *schema;
-  auto fraction = r.F64();
-  if (!fraction.ok()) return fraction.status();
-  auto reference = r.U32();
-  if (!reference.ok()) return reference.status();
-  auto recovery = r.U32();
-  if (!recovery.ok()) return recovery.status();
-  auto window = r.U32();
-  if (!window.ok()) return window.status();
-  auto resync = r.U32();
-  if (!resync.ok()) return resync.status();
-  auto senders = r.U32();
-  if (!senders.ok()) return senders.status();
-  auto has_own = r.U32();
-  if (!has_own.ok()) return has_own.status();
-  uint32_t uses_dynamics = 0;
-  if (*version >= 2) {
-    auto flag = r.U32();
-    if (!flag.ok()) return flag.status();
-    if (*flag > 1) return r.Error("detector family is out of range");
-    uses_dynamics = *flag;
-  }
+  int num_senders = 0;
+  bool has_own = false;
+  bool uses_dynamics = false;  // the detector family; version 1 had feature detectors only
   std::shared_ptr<const TrustModel> trust;
   std::shared_ptr<const DynamicsModel> dynamics;
-  if (uses_dynamics) {
-    auto d = DynamicsModel::Deserialize(r);
-    if (!d.ok()) return d.status();
-    dynamics = *std::move(d);
+};
+
+namespace {
+constexpr SealedFormat kFilterFile{kMagic, "filter model", FilterModel::kFormatVersion, 1};
+}  // namespace
+
+template <typename Fields, typename Self>
+void FilterModel::StoredFields(Fields& f, Self& self) {
+  f.Field("configuration", self.spec.configuration);
+  f.Part("schema", self.spec.schema);
+  f.Field("calibration fraction", self.spec.calibration_fraction);
+  f.Field("temporal reference", self.spec.temporal_reference, TemporalReference::kLastReceived);
+  f.Field("recovery", self.spec.recovery, RecoveryMethod::kModel);
+  f.Field("history window", self.spec.history_window);
+  f.Field("resync after", self.spec.resync_after);
+  f.Field("senders", self.num_senders);
+  f.Field("own state", self.has_own);
+  if (f.version() >= 2) f.Field("detector family", self.uses_dynamics);
+  if (self.uses_dynamics) {
+    f.Part("dynamics detector", self.dynamics);
   } else {
-    auto t = TrustModel::Deserialize(r);
-    if (!t.ok()) return t.status();
-    trust = *std::move(t);
+    f.Part("feature detector", self.trust);
   }
-  if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  if (*reference > 1 || *recovery > static_cast<uint32_t>(RecoveryMethod::kModel) ||
-      *window < 2 || *resync > 1000000 || *senders < 1 || *senders > 4096) {
+}
+
+std::string FilterModel::ToBytes() const {
+  const Stored stored{spec_, num_senders_, has_own_, dynamics_ != nullptr, trust_, dynamics_};
+  return Seal(kFilterFile, [&stored](FieldWriter& f) { StoredFields(f, stored); });
+}
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Stored s,
+                                                                           ByteReader& r) {
+  FilterSpec& spec = s.spec;
+  if (spec.history_window < 2 || spec.resync_after > 1000000 || s.num_senders < 1 ||
+      s.num_senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }
-  spec.calibration_fraction = *fraction;
-  spec.temporal_reference = static_cast<TemporalReference>(*reference);
-  spec.recovery = static_cast<RecoveryMethod>(*recovery);
-  spec.history_window = static_cast<int>(*window);
-  spec.resync_after = static_cast<int>(*resync);
-  if (dynamics) {
+  if (s.dynamics) {
+    const DynamicsModel& dynamics = *s.dynamics;
     if (spec.configuration != kDynamicsConfiguration ||
-        !(dynamics->schema().message_size == spec.schema.message_size)) {
+        !(dynamics.schema().message_size == spec.schema.message_size)) {
       return r.Error("dynamics detector does not match its filter spec");
     }
     spec.detector.kind = DetectorKind::kDynamics;
-    spec.detector.false_alarm_budget = dynamics->options().false_alarm_budget;
-    spec.detector.max_condition_scale = dynamics->options().max_condition_scale;
-    spec.detector.placement_share = dynamics->options().placement_share;
-    return std::shared_ptr<const FilterModel>(
-        new FilterModel(spec, std::nullopt, static_cast<int>(*senders), *has_own != 0, nullptr,
-                        std::move(dynamics)));
+    spec.detector.false_alarm_budget = dynamics.options().false_alarm_budget;
+    spec.detector.max_condition_scale = dynamics.options().max_condition_scale;
+    spec.detector.placement_share = dynamics.options().placement_share;
+    return std::shared_ptr<const FilterModel>(new FilterModel(
+        spec, std::nullopt, s.num_senders, s.has_own, nullptr, std::move(s.dynamics)));
   }
   if (spec.recovery == RecoveryMethod::kModel) {
     return r.Error("recovery 'model' without the dynamics detector");
   }
-  spec.detector = trust->spec();
+  spec.detector = s.trust->spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
-  auto extractor = FeatureExtractor::Create(
-      *cfg, spec.schema, NumOthers(static_cast<int>(*senders), *has_own != 0));
+  auto extractor =
+      FeatureExtractor::Create(*cfg, spec.schema, NumOthers(s.num_senders, s.has_own));
   if (!extractor.ok()) return r.Error(extractor.status().message());
-  if (extractor->dimension() != trust->dimension()) {
+  if (extractor->dimension() != s.trust->dimension()) {
     return r.Error(absl::StrCat("features have ", extractor->dimension(),
-                                " dimensions, the detector ", trust->dimension()));
+                                " dimensions, the detector ", s.trust->dimension()));
   }
-  return std::shared_ptr<const FilterModel>(
-      new FilterModel(spec, *std::move(extractor), static_cast<int>(*senders), *has_own != 0,
-                      std::move(trust), nullptr));
+  return std::shared_ptr<const FilterModel>(new FilterModel(
+      spec, *std::move(extractor), s.num_senders, s.has_own, std::move(s.trust), nullptr));
+}
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::string_view bytes) {
+  std::shared_ptr<const FilterModel> model;
+  auto status = Unseal(kFilterFile, bytes, [&model](FieldReader& f) -> absl::Status {
+    Stored stored;
+    StoredFields(f, stored);
+    if (!f.ok()) return f.status();
+    auto built = FromStored(std::move(stored), f.bytes());
+    if (!built.ok()) return built.status();
+    model = *std::move(built);
+    return absl::OkStatus();
+  });
+  if (!status.ok()) return status;
+  return model;
 }
 
 AgentFilter::AgentFilter(std::shared_ptr<const FilterModel> model) { set_model(std::move(model)); }

@@ -177,6 +177,13 @@ class FilterModel {
   static absl::StatusOr<std::shared_ptr<const FilterModel>> FitDynamics(
       const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
       const FilterSpec& spec, int num_senders, bool has_own);
+  // What a stored filter model holds, its fields in order (models/stored_format.h), and the
+  // model they describe once checked.
+  struct Stored;
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  static absl::StatusOr<std::shared_ptr<const FilterModel>> FromStored(Stored stored,
+                                                                       ByteReader& r);
 
   FilterSpec spec_;
   std::optional<FeatureExtractor> extractor_;  // feature detectors only

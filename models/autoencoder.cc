@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "models/percentile.h"
+#include "models/stored_format.h"
 
 namespace tif {
 
@@ -69,27 +70,33 @@ size_t Autoencoder::MemoryBytes() const {
   return sizeof(*this) + sizeof(double) * network_.num_parameters();
 }
 
+template <typename Fields, typename Self>
+void Autoencoder::StoredFields(Fields& f, Self& self) {
+  f.Field("autoencoder offset", self.offset);
+  f.Field("autoencoder final loss", self.final_loss);
+  f.Part("autoencoder network", self.network);
+}
+
 void Autoencoder::Serialize(ByteWriter& w) const {
-  w.U32(static_cast<uint32_t>(kind()));
-  w.F64(offset_);
-  w.F64(final_loss_);
-  network_.Serialize(w);
+  FieldWriter f(w);
+  f.Field("detector kind", kind(), DetectorKind::kAutoencoder);
+  const Stored stored{offset_, final_loss_, network_};
+  StoredFields(f, stored);
 }
 
 absl::StatusOr<std::unique_ptr<Autoencoder>> Autoencoder::Deserialize(ByteReader& r) {
-  auto offset = r.F64();
-  if (!offset.ok()) return offset.status();
-  auto loss = r.F64();
-  if (!loss.ok()) return loss.status();
-  auto net = Mlp::Deserialize(r);
-  if (!net.ok()) return net.status();
-  if (net->input_size() != net->output_size() || !std::isfinite(*offset)) {
-    return r.Error(absl::StrCat("autoencoder maps ", net->input_size(), " inputs to ",
-                                net->output_size(), " outputs"));
+  Stored s;
+  FieldReader f(r);
+  StoredFields(f, s);
+  if (!f.ok()) return f.status();
+  const Mlp& net = *s.network;
+  if (net.input_size() != net.output_size() || !std::isfinite(s.offset)) {
+    return r.Error(absl::StrCat("autoencoder maps ", net.input_size(), " inputs to ",
+                                net.output_size(), " outputs"));
   }
-  std::unique_ptr<Autoencoder> ae(new Autoencoder(*std::move(net)));
-  ae->offset_ = *offset;
-  ae->final_loss_ = *loss;
+  std::unique_ptr<Autoencoder> ae(new Autoencoder(*std::move(s.network)));
+  ae->offset_ = s.offset;
+  ae->final_loss_ = s.final_loss;
   return ae;
 }
 

@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "models/detector.h"
@@ -44,6 +45,14 @@ class Autoencoder final : public Detector {
 
  private:
   explicit Autoencoder(Mlp network) : network_(std::move(network)) {}
+  // What a stored autoencoder holds, in order (models/stored_format.h).
+  struct Stored {
+    double offset = 0;
+    double final_loss = 0;
+    std::optional<Mlp> network;
+  };
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
 
   Mlp network_;
   double offset_ = 0;

@@ -4,6 +4,7 @@
 #include "models/autoencoder.h"
 #include "models/isolation_forest.h"
 #include "models/lof.h"
+#include "models/stored_format.h"
 
 namespace tif {
 
@@ -50,9 +51,12 @@ Eigen::VectorXd Detector::ScoreSamples(const Eigen::MatrixXd& x) const {
 }
 
 absl::StatusOr<std::unique_ptr<Detector>> DeserializeDetector(ByteReader& reader) {
-  auto kind = reader.U32();
-  if (!kind.ok()) return kind.status();
-  switch (static_cast<DetectorKind>(*kind)) {
+  // Each detector's Serialize writes this tag before its own fields.
+  FieldReader f(reader);
+  DetectorKind kind = DetectorKind::kLof;
+  f.Field("detector kind", kind, DetectorKind::kAutoencoder);
+  if (!f.ok()) return f.status();
+  switch (kind) {
     case DetectorKind::kLof: {
       auto d = Lof::Deserialize(reader);
       if (!d.ok()) return d.status();
@@ -68,8 +72,11 @@ absl::StatusOr<std::unique_ptr<Detector>> DeserializeDetector(ByteReader& reader
       if (!d.ok()) return d.status();
       return std::unique_ptr<Detector>(*std::move(d));
     }
+    case DetectorKind::kDynamics:
+      break;
   }
-  return reader.Error(absl::StrCat("unknown detector kind code ", *kind));
+  return reader.Error(absl::StrCat("detector kind ", DetectorKindName(kind),
+                                   " is not stored as a feature detector"));
 }
 
 }  // namespace tif

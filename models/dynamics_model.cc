@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "models/formation_frame.h"
 #include "models/order_statistics.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -805,231 +806,166 @@ size_t DynamicsModel::MemoryBytes() const {
          sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
 
-void DynamicsModel::Serialize(ByteWriter& w) const {
-  w.U32(kDynamicsVersion);
-  schema_.Serialize(w);
-  w.F64(options_.false_alarm_budget);
-  w.F64(options_.velocity_gate_quantile);
-  w.U32(options_.velocity_aided ? 1 : 0);
-  w.U32(static_cast<uint32_t>(options_.resync_after));
-  w.Matrix(transition_);
-  w.Matrix(noise_);
-  w.Matrix(process_);
-  w.Matrix(measurement_);
-  w.U32(repeats_are_normal_ ? 1 : 0);
-  w.F64(threshold_);
-  w.F64(velocity_threshold_);
-  w.F64(context_bound_);
-  w.F64(score_spread_);
-  w.U64(static_cast<uint64_t>(fit_pairs_));
-  w.U64(static_cast<uint64_t>(calibration_messages_));
-  w.U32(static_cast<uint32_t>(options_.context_after));
-  w.F64(options_.context_quantile);
-  w.F64(context_threshold_);
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(horizon_scale_.data(),
-                                             static_cast<Eigen::Index>(horizon_scale_.size())));
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(aided_scale_.data(),
-                                             static_cast<Eigen::Index>(aided_scale_.size())));
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(start_scale_.data(),
-                                             static_cast<Eigen::Index>(start_scale_.size())));
-  w.U32(static_cast<uint32_t>(contexts_.size()));
-  for (const SenderContext& c : contexts_) {
-    w.U32(static_cast<uint32_t>(c.sender));
-    w.Vector(c.mean);
-    w.Matrix(c.covariance);
+template <typename Fields, typename Self>
+void DynamicsModel::StoredFields(Fields& f, Self& self) {
+  // Version 2 added the aided and start scales, 3 the condition levels, the context prior and
+  // the velocity contexts, 4 the placement evidence.
+  f.Version("dynamics model", kDynamicsVersion, 1);
+  f.Part("dynamics schema", self.schema_);
+  f.Field("false-alarm budget", self.options_.false_alarm_budget);
+  f.Field("velocity gate quantile", self.options_.velocity_gate_quantile);
+  f.Field("velocity aided", self.options_.velocity_aided);
+  f.Field("resync after", self.options_.resync_after);
+  f.Field("transition", self.transition_);
+  f.Field("noise", self.noise_);
+  f.Field("process noise", self.process_);
+  f.Field("measurement noise", self.measurement_);
+  f.Field("repeats are normal", self.repeats_are_normal_);
+  f.Field("threshold", self.threshold_);
+  f.Field("velocity threshold", self.velocity_threshold_);
+  f.Field("context bound", self.context_bound_);
+  f.Field("score spread", self.score_spread_);
+  f.Field("fit pairs", self.fit_pairs_);
+  f.Field("calibration messages", self.calibration_messages_);
+  f.Field("context after", self.options_.context_after);
+  f.Field("context quantile", self.options_.context_quantile);
+  f.Field("context threshold", self.context_threshold_);
+  f.Field("horizon scales", self.horizon_scale_);
+  if (f.version() >= 2) {
+    f.Field("aided scales", self.aided_scale_);
+    f.Field("start scales", self.start_scale_);
   }
-  w.F64(options_.max_condition_scale);
-  w.F64(baseline_level_);
-  w.F64(condition_trigger_);
-  w.F64(condition_margin_);
-  w.U32(options_.context_prior ? 1 : 0);
-  for (const SenderContext& c : contexts_) {
-    w.U32(c.world_frame ? 1 : 0);
-    w.Vector(c.velocity_mean);
-    w.Matrix(c.velocity_covariance);
+  StoredContexts(f, self);
+  if (f.version() >= 4) {
+    f.Field("placement share", self.options_.placement_share);
+    f.Part("placement evidence", self.placement_, [&self](ByteReader& r) {
+      return PlacementEvidence::Deserialize(r, self.schema_);
+    });
   }
-  w.F64(options_.placement_share);
-  placement_.Serialize(w);
 }
 
-absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version < 1 || *version > kDynamicsVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "dynamics model has format version ", *version, ", this build reads 1 to ", kDynamicsVersion));
-  }
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
-  auto schema = MessageSchema::Deserialize(r);
-  if (!schema.ok()) return schema.status();
-  model->schema_ = *schema;
-  auto budget = r.F64();
-  auto gate = r.F64();
-  auto aided = r.U32();
-  auto resync = r.U32();
-  if (!budget.ok() || !gate.ok() || !aided.ok() || !resync.ok()) {
-    return r.Error("truncated dynamics options");
-  }
-  auto f = r.Matrix();
-  if (!f.ok()) return f.status();
-  auto q = r.Matrix();
-  if (!q.ok()) return q.status();
-  auto process = r.Matrix();
-  if (!process.ok()) return process.status();
-  auto measurement = r.Matrix();
-  if (!measurement.ok()) return measurement.status();
-  auto repeats = r.U32();
-  if (!repeats.ok()) return repeats.status();
-  double values[4];
-  for (double& v : values) {
-    auto x = r.F64();
-    if (!x.ok()) return x.status();
-    v = *x;
-  }
-  auto pairs = r.U64();
-  if (!pairs.ok()) return pairs.status();
-  auto calibrated = r.U64();
-  if (!calibrated.ok()) return calibrated.status();
-  auto context_after = r.U32();
-  if (!context_after.ok()) return context_after.status();
-  auto context_quantile = r.F64();
-  if (!context_quantile.ok()) return context_quantile.status();
-  auto context_threshold = r.F64();
-  if (!context_threshold.ok()) return context_threshold.status();
+template <typename Fields, typename Self>
+void DynamicsModel::StoredContexts(Fields& f, Self& self) {
+  f.Sequence("sender contexts", self.contexts_, 4096, [&f](auto& c) {
+    f.Field("context sender", c.sender);
+    f.Field("context mean", c.mean);
+    f.Field("context covariance", c.covariance);
+  });
+  if (f.version() < 3) return;
+  f.Field("max condition scale", self.options_.max_condition_scale);
+  f.Field("baseline level", self.baseline_level_);
+  f.Field("condition trigger", self.condition_trigger_);
+  f.Field("condition margin", self.condition_margin_);
+  f.Field("context prior", self.options_.context_prior);
+  f.ForEach(self.contexts_, [&f](auto& c) {
+    f.Field("context world frame", c.world_frame);
+    f.Field("context velocity mean", c.velocity_mean);
+    f.Field("context velocity covariance", c.velocity_covariance);
+  });
+}
 
-  auto horizon = r.Vector();
-  if (!horizon.ok()) return horizon.status();
-  if (horizon->size() > 10000 || !horizon->allFinite() || (horizon->array() < 1).any()) {
-    return r.Error("dynamics horizon scales are out of range");
+void DynamicsModel::Serialize(ByteWriter& w) const {
+  FieldWriter f(w);
+  StoredFields(f, *this);
+}
+
+absl::Status DynamicsModel::CheckStoredOptions(ByteReader& r) const {
+  const DynamicsOptions& o = options_;
+  if (!(o.false_alarm_budget > 0 && o.false_alarm_budget <= 0.5) || o.resync_after > 1000000) {
+    return r.Error("dynamics model fields are out of range");
   }
-  model->horizon_scale_.assign(horizon->data(), horizon->data() + horizon->size());
-  if (*version >= 2) {
-    auto aided = r.Vector();
-    if (!aided.ok()) return aided.status();
-    if (aided->size() > 10000 || !aided->allFinite() || (aided->array() < 1).any()) {
-      return r.Error("dynamics aided scales are out of range");
-    }
-    model->aided_scale_.assign(aided->data(), aided->data() + aided->size());
-    auto start = r.Vector();
-    if (!start.ok()) return start.status();
-    if (start->size() > 10000 || !start->allFinite() || (start->array() < 1).any()) {
-      return r.Error("dynamics start scales are out of range");
-    }
-    model->start_scale_.assign(start->data(), start->data() + start->size());
-  }
-  auto contexts = r.U32();
-  if (!contexts.ok()) return contexts.status();
-  if (*contexts > 4096 || *context_after > 1000000 || !(*context_threshold >= 0) ||
-      !std::isfinite(*context_threshold)) {
+  if (o.context_after > 1000000 || !(context_threshold_ >= 0) ||
+      !std::isfinite(context_threshold_)) {
     return r.Error("dynamics context fields are out of range");
   }
-  const int p = model->schema_.spatial_dims;
-  for (uint32_t k = 0; k < *contexts; ++k) {
-    auto sender = r.U32();
-    if (!sender.ok()) return sender.status();
-    auto mean = r.Vector();
-    if (!mean.ok()) return mean.status();
-    auto cov = r.Matrix();
-    if (!cov.ok()) return cov.status();
-    if (*sender > 0x7fffffffu || mean->size() != p || cov->rows() != p || cov->cols() != p ||
-        !mean->allFinite() || !cov->allFinite() ||
-        (!model->contexts_.empty() && static_cast<int>(*sender) <= model->contexts_.back().sender)) {
+  if (!(o.placement_share >= 0 && o.placement_share < 1)) {
+    return r.Error("dynamics placement share is malformed or out of range");
+  }
+  if (!(threshold_ >= 0) || !(velocity_threshold_ >= 0) || !(context_bound_ >= 0) ||
+      !(score_spread_ > 0) || !std::isfinite(context_bound_) || !std::isfinite(score_spread_)) {
+    return r.Error("dynamics model fields are out of range");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredScales(ByteReader& r) const {
+  const auto in_range = [](const std::vector<double>& scales) {
+    return scales.size() <= 10000 && std::all_of(scales.begin(), scales.end(), [](double s) {
+             return std::isfinite(s) && s >= 1;
+           });
+  };
+  if (!in_range(horizon_scale_)) return r.Error("dynamics horizon scales are out of range");
+  if (!in_range(aided_scale_)) return r.Error("dynamics aided scales are out of range");
+  if (!in_range(start_scale_)) return r.Error("dynamics start scales are out of range");
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredContexts(ByteReader& r) {
+  const int p = schema_.spatial_dims;
+  for (size_t k = 0; k < contexts_.size(); ++k) {
+    SenderContext& c = contexts_[k];
+    if (c.mean.size() != p || c.covariance.rows() != p || c.covariance.cols() != p ||
+        !c.mean.allFinite() || !c.covariance.allFinite() ||
+        (k > 0 && c.sender <= contexts_[k - 1].sender)) {
       return r.Error("dynamics sender context is malformed");
     }
-    SenderContext c;
-    c.sender = static_cast<int>(*sender);
-    c.mean = *std::move(mean);
-    c.covariance = *std::move(cov);
     c.ldlt = c.covariance.ldlt();
     if (c.ldlt.info() != Eigen::Success || !(c.ldlt.vectorD().array() > 0).all()) {
       return r.Error("dynamics sender context covariance is not positive definite");
     }
-    model->contexts_.push_back(std::move(c));
-  }
-  model->context_threshold_ = *context_threshold;
-  if (*version >= 3) {
-    auto bound = r.F64();
-    auto level = r.F64();
-    auto trigger = r.F64();
-    auto margin = r.F64();
-    if (!bound.ok() || !level.ok() || !trigger.ok() || !margin.ok()) {
-      return r.Error("truncated condition levels");
+    const Eigen::VectorXd& vm = c.velocity_mean;
+    const Eigen::MatrixXd& vc = c.velocity_covariance;
+    const bool known = vm.size() == p && vc.rows() == p && vc.cols() == p;
+    const bool empty = vm.size() == 0 && vc.size() == 0;
+    if ((!known && !empty) || !vm.allFinite() || !vc.allFinite() ||
+        (known && vc.llt().info() != Eigen::Success)) {
+      return r.Error("dynamics sender velocity context is malformed");
     }
-    if (!(*bound >= 1 && *bound <= 1e6) || !std::isfinite(*level) || !(*trigger >= 0) ||
-        !(*margin >= 0 && *margin < 100)) {
-      return r.Error("dynamics condition levels are out of range");
-    }
-    model->condition_margin_ = *margin;
-    auto prior = r.U32();
-    if (!prior.ok() || *prior > 1) return r.Error("dynamics context prior flag is malformed");
-    model->options_.context_prior = *prior == 1;
-    for (SenderContext& c : model->contexts_) {
-      auto frame = r.U32();
-      if (!frame.ok() || *frame > 1) return r.Error("dynamics sender context frame is malformed");
-      c.world_frame = *frame == 1;
-      auto mean = r.Vector();
-      if (!mean.ok()) return mean.status();
-      auto cov = r.Matrix();
-      if (!cov.ok()) return cov.status();
-      const int p = model->schema_.spatial_dims;
-      const bool known = mean->size() == p && cov->rows() == p && cov->cols() == p;
-      const bool empty = mean->size() == 0 && cov->size() == 0;
-      if ((!known && !empty) || !mean->allFinite() || !cov->allFinite() ||
-          (known && cov->llt().info() != Eigen::Success)) {
-        return r.Error("dynamics sender velocity context is malformed");
-      }
-      c.velocity_mean = *std::move(mean);
-      c.velocity_covariance = *std::move(cov);
-    }
-    model->options_.max_condition_scale = *bound;
-    model->baseline_level_ = *level;
-    model->condition_trigger_ = *trigger;
-  } else {
-    model->options_.max_condition_scale = 1;  // fitted before adaptation existed: none
-    model->options_.context_prior = false;
   }
-  model->options_.placement_share = 0;  // fitted before the placement evidence existed: none
-  if (*version >= 4) {
-    auto share = r.F64();
-    if (!share.ok() || !(*share >= 0 && *share < 1)) {
-      return r.Error("dynamics placement share is malformed or out of range");
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredConditions(ByteReader& r) const {
+  const double bound = options_.max_condition_scale;
+  if (!(bound >= 1 && bound <= 1e6) || !std::isfinite(baseline_level_) ||
+      !(condition_trigger_ >= 0) || !(condition_margin_ >= 0 && condition_margin_ < 100)) {
+    return r.Error("dynamics condition levels are out of range");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredMatrices(ByteReader& r) {
+  const int d = schema_.message_size;
+  for (const Eigen::MatrixXd* m : {&transition_, &noise_, &process_, &measurement_}) {
+    if (m->rows() != d || m->cols() != d || !m->allFinite()) {
+      return r.Error("dynamics model fields are out of range");
     }
-    model->options_.placement_share = *share;
-    auto placement = PlacementEvidence::Deserialize(r, model->schema_);
-    if (!placement.ok()) return placement.status();
-    model->placement_ = *std::move(placement);
   }
-  const int d = model->schema_.message_size;
-  if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
-      !q->allFinite() || process->rows() != d || process->cols() != d ||
-      measurement->rows() != d || measurement->cols() != d || !process->allFinite() ||
-      !measurement->allFinite() || *repeats > 1 || !(*budget > 0 && *budget <= 0.5) || *aided > 1 ||
-      *resync > 1000000 || !(values[0] >= 0) || !(values[1] >= 0) || !(values[2] >= 0) ||
-      !(values[3] > 0) || !std::isfinite(values[2]) || !std::isfinite(values[3])) {
-    return r.Error("dynamics model fields are out of range");
+  if (noise_.llt().info() != Eigen::Success) {
+    return r.Error("dynamics noise is not positive definite");
   }
-  Eigen::LLT<Eigen::MatrixXd> llt(*q);
-  if (llt.info() != Eigen::Success) return r.Error("dynamics noise is not positive definite");
-  model->options_.false_alarm_budget = *budget;
-  model->options_.velocity_gate_quantile = *gate;
-  model->options_.velocity_aided = *aided == 1;
-  model->options_.resync_after = static_cast<int>(*resync);
-  model->options_.context_after = static_cast<int>(*context_after);
-  model->options_.context_quantile = *context_quantile;
-  model->transition_ = *std::move(f);
-  model->SetNoise(*std::move(q));
-  model->process_ = *std::move(process);
-  model->measurement_ = *std::move(measurement);
-  model->repeats_are_normal_ = *repeats == 1;
-  if (model->process_.llt().info() != Eigen::Success) {
+  SetNoise(std::move(noise_));
+  if (process_.llt().info() != Eigen::Success) {
     return r.Error("dynamics process noise is not positive definite");
   }
-  model->threshold_ = values[0];
-  model->velocity_threshold_ = values[1];
-  model->context_bound_ = values[2];
-  model->score_spread_ = values[3];
-  model->fit_pairs_ = static_cast<int64_t>(*pairs);
-  model->calibration_messages_ = static_cast<int64_t>(*calibrated);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
+  // What a model fitted before a field existed behaves as: no condition adaptation (version
+  // 1 and 2), no placement evidence (before 4).
+  model->options_.max_condition_scale = 1;
+  model->options_.context_prior = false;
+  model->options_.placement_share = 0;
+  FieldReader f(r);
+  StoredFields(f, *model);
+  if (!f.ok()) return f.status();
+  if (auto s = model->CheckStoredOptions(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredScales(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredConditions(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredContexts(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredMatrices(r); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
 

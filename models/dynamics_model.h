@@ -322,6 +322,17 @@ class DynamicsModel {
 
  private:
   DynamicsModel() = default;
+  // The stored fields, in order, by the version that added them (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  template <typename Fields, typename Self>
+  static void StoredContexts(Fields& f, Self& self);
+  // Checks what was read before it is used, and derives the factorisations it implies.
+  absl::Status CheckStoredOptions(ByteReader& r) const;
+  absl::Status CheckStoredScales(ByteReader& r) const;
+  absl::Status CheckStoredContexts(ByteReader& r);
+  absl::Status CheckStoredConditions(ByteReader& r) const;
+  absl::Status CheckStoredMatrices(ByteReader& r);
   // Sets Q and its factorisations (schema_ must be set).
   void SetNoise(Eigen::MatrixXd q);
   // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "models/percentile.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -120,74 +121,58 @@ size_t IsolationForest::MemoryBytes() const {
   return sizeof(*this) + nodes_.size() * sizeof(Node) + tree_roots_.size() * sizeof(int32_t);
 }
 
-void IsolationForest::Serialize(ByteWriter& w) const {
-  w.U32(static_cast<uint32_t>(kind()));
-  w.U32(static_cast<uint32_t>(dimension_));
-  w.U32(static_cast<uint32_t>(max_samples_));
-  w.F64(offset_);
-  w.U64(tree_roots_.size());
-  for (int32_t r : tree_roots_) w.U32(static_cast<uint32_t>(r));
-  w.U64(nodes_.size());
-  for (const Node& nd : nodes_) {
-    w.U32(static_cast<uint32_t>(nd.feature + 1));
-    w.F64(nd.threshold);
-    w.U32(static_cast<uint32_t>(nd.left + 1));
-    w.U32(static_cast<uint32_t>(nd.right + 1));
-  }
+template <typename Fields, typename Self>
+void IsolationForest::StoredFields(Fields& f, Self& self) {
+  f.Field("isolation forest dimension", self.dimension_);
+  f.Field("isolation forest max samples", self.max_samples_);
+  f.Field("isolation forest offset", self.offset_);
+  f.LongSequence("isolation forest trees", self.tree_roots_, 10000,
+                 [&f](auto& root) { f.Field("tree root", root); });
+  // Features and children are stored plus one, so that "none" (-1, a leaf) is 0.
+  f.LongSequence("isolation forest nodes", self.nodes_, std::numeric_limits<uint32_t>::max(),
+                 [&f](auto& node) {
+                   f.ShiftedInt("node feature", node.feature, 1);
+                   f.Field("node threshold", node.threshold);
+                   f.ShiftedInt("node left child", node.left, 1);
+                   f.ShiftedInt("node right child", node.right, 1);
+                 });
 }
 
-absl::StatusOr<std::unique_ptr<IsolationForest>> IsolationForest::Deserialize(ByteReader& r) {
-  std::unique_ptr<IsolationForest> f(new IsolationForest());
-  auto dim = r.U32();
-  if (!dim.ok()) return dim.status();
-  auto max_samples = r.U32();
-  if (!max_samples.ok()) return max_samples.status();
-  auto offset = r.F64();
-  if (!offset.ok()) return offset.status();
-  auto trees = r.U64();
-  if (!trees.ok()) return trees.status();
-  if (*dim < 1 || *dim > 100000 || *max_samples < 2 || *trees < 1 || *trees > 10000 ||
-      !std::isfinite(*offset)) {
+void IsolationForest::Serialize(ByteWriter& w) const {
+  FieldWriter f(w);
+  f.Field("detector kind", kind(), DetectorKind::kAutoencoder);
+  StoredFields(f, *this);
+}
+
+absl::Status IsolationForest::CheckStructure(ByteReader& r) const {
+  if (dimension_ < 1 || dimension_ > 100000 || max_samples_ < 2 || tree_roots_.empty() ||
+      !std::isfinite(offset_)) {
     return r.Error("isolation forest header is out of range");
   }
-  f->dimension_ = static_cast<int>(*dim);
-  f->max_samples_ = static_cast<int>(*max_samples);
-  f->offset_ = *offset;
-  for (uint64_t t = 0; t < *trees; ++t) {
-    auto root = r.U32();
-    if (!root.ok()) return root.status();
-    f->tree_roots_.push_back(static_cast<int32_t>(*root));
-  }
-  auto count = r.U64();
-  if (!count.ok()) return count.status();
-  if (*count > r.remaining() / 20) return r.Error("isolation forest node count is implausible");
-  for (uint64_t i = 0; i < *count; ++i) {
-    auto feature = r.U32();
-    if (!feature.ok()) return feature.status();
-    auto threshold = r.F64();
-    if (!threshold.ok()) return threshold.status();
-    auto left = r.U32();
-    if (!left.ok()) return left.status();
-    auto right = r.U32();
-    if (!right.ok()) return right.status();
-    f->nodes_.push_back({static_cast<int32_t>(*feature) - 1, *threshold,
-                         static_cast<int32_t>(*left) - 1, static_cast<int32_t>(*right) - 1});
-  }
-  // Structural check: every reference in range and pointing forward, so scoring terminates.
-  const int32_t n = static_cast<int32_t>(f->nodes_.size());
-  for (int32_t root : f->tree_roots_) {
+  // Every reference in range and pointing forward, so scoring terminates.
+  const int32_t n = static_cast<int32_t>(nodes_.size());
+  for (int32_t root : tree_roots_) {
     if (root < 0 || root >= n) return r.Error("isolation forest root out of range");
   }
   for (int32_t i = 0; i < n; ++i) {
-    const Node& nd = f->nodes_[i];
-    if (nd.feature < -1 || nd.feature >= f->dimension_ || !std::isfinite(nd.threshold)) {
+    const Node& nd = nodes_[i];
+    if (nd.feature < -1 || nd.feature >= dimension_ || !std::isfinite(nd.threshold)) {
       return r.Error(absl::StrCat("isolation forest node ", i, " is invalid"));
     }
     if (nd.feature >= 0 && (nd.left <= i || nd.right <= i || nd.left >= n || nd.right >= n)) {
       return r.Error(absl::StrCat("isolation forest node ", i, " has invalid children"));
     }
   }
-  return f;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<IsolationForest>> IsolationForest::Deserialize(ByteReader& r) {
+  std::unique_ptr<IsolationForest> forest(new IsolationForest());
+  FieldReader f(r);
+  StoredFields(f, *forest);
+  if (!f.ok()) return f.status();
+  if (auto s = forest->CheckStructure(r); !s.ok()) return s;
+  return forest;
 }
 
 }  // namespace tif

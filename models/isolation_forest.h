@@ -55,6 +55,11 @@ class IsolationForest final : public Detector {
     int32_t right;
   };
   IsolationForest() = default;
+  // The stored fields, in order (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  // Why the forest read is not one whose scoring terminates, or OK.
+  absl::Status CheckStructure(ByteReader& r) const;
 
   int dimension_ = 0;
   int max_samples_ = 0;

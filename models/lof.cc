@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/parallel.h"
 #include "models/percentile.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -142,59 +143,53 @@ size_t Lof::MemoryBytes() const {
          sizeof(double) * (k_distance_.size() + lrd_.size() + training_scores_.size());
 }
 
+template <typename Fields, typename Self>
+void Lof::StoredFields(Fields& f, Self& self) {
+  f.Field("LOF k", self.k);
+  f.Field("LOF distance floor", self.distance_floor);
+  f.Field("LOF contamination", self.contamination);
+  f.Field("LOF offset", self.offset);
+  f.Field("LOF rotation", self.rotation);
+  f.Field("LOF points", self.points);
+  f.Field("LOF k-distances", self.k_distance);
+  f.Field("LOF local reachability densities", self.lrd);
+  f.Field("LOF training scores", self.training_scores);
+}
+
 void Lof::Serialize(ByteWriter& w) const {
-  w.U32(static_cast<uint32_t>(kind()));
-  w.U32(static_cast<uint32_t>(k_));
-  w.F64(distance_floor_);
-  w.F64(contamination_);
-  w.F64(offset_);
-  w.Matrix(rotation_);
-  w.Matrix(tree_.OriginalPoints());
-  w.Vector(k_distance_);
-  w.Vector(lrd_);
-  w.Vector(training_scores_);
+  FieldWriter f(w);
+  f.Field("detector kind", kind(), DetectorKind::kAutoencoder);
+  const Stored stored{k_,       distance_floor_, contamination_, offset_,         rotation_,
+                      tree_.OriginalPoints(),   k_distance_,    lrd_, training_scores_};
+  StoredFields(f, stored);
 }
 
 absl::StatusOr<std::unique_ptr<Lof>> Lof::Deserialize(ByteReader& r) {
-  auto k = r.U32();
-  if (!k.ok()) return k.status();
-  auto floor = r.F64();
-  if (!floor.ok()) return floor.status();
-  auto contamination = r.F64();
-  if (!contamination.ok()) return contamination.status();
-  auto offset = r.F64();
-  if (!offset.ok()) return offset.status();
-  auto rotation = r.Matrix();
-  if (!rotation.ok()) return rotation.status();
-  auto points = r.Matrix();
-  if (!points.ok()) return points.status();
-  if (rotation->rows() != points->rows() || rotation->cols() != points->rows() ||
-      !rotation->allFinite()) {
-    return r.Error(absl::StrCat("LOF rotation is ", rotation->rows(), " x ", rotation->cols(),
-                                " for ", points->rows(), "-dimensional points"));
+  Stored s;
+  FieldReader f(r);
+  StoredFields(f, s);
+  if (!f.ok()) return f.status();
+  if (s.rotation.rows() != s.points.rows() || s.rotation.cols() != s.points.rows() ||
+      !s.rotation.allFinite()) {
+    return r.Error(absl::StrCat("LOF rotation is ", s.rotation.rows(), " x ", s.rotation.cols(),
+                                " for ", s.points.rows(), "-dimensional points"));
   }
-  auto k_distance = r.Vector();
-  if (!k_distance.ok()) return k_distance.status();
-  auto lrd = r.Vector();
-  if (!lrd.ok()) return lrd.status();
-  auto scores = r.Vector();
-  if (!scores.ok()) return scores.status();
-  const Eigen::Index n = points->cols();
-  if (n < 2 || *k < 1 || *k >= n || k_distance->size() != n || lrd->size() != n ||
-      scores->size() != n || !points->allFinite() || !k_distance->allFinite() ||
-      !lrd->allFinite() || !std::isfinite(*offset)) {
-    return r.Error(absl::StrCat("LOF state is inconsistent (", n, " points, k ", *k, ")"));
+  const Eigen::Index n = s.points.cols();
+  if (n < 2 || s.k < 1 || s.k >= n || s.k_distance.size() != n || s.lrd.size() != n ||
+      s.training_scores.size() != n || !s.points.allFinite() || !s.k_distance.allFinite() ||
+      !s.lrd.allFinite() || !std::isfinite(s.offset)) {
+    return r.Error(absl::StrCat("LOF state is inconsistent (", n, " points, k ", s.k, ")"));
   }
-  auto tree = KdTree::Build(*points);
+  auto tree = KdTree::Build(s.points);
   if (!tree.ok()) return r.Error(tree.status().message());
-  std::unique_ptr<Lof> lof(new Lof(*std::move(tree), static_cast<int>(*k)));
-  lof->rotation_ = *std::move(rotation);
-  lof->distance_floor_ = *floor;
-  lof->contamination_ = *contamination;
-  lof->offset_ = *offset;
-  lof->k_distance_ = *std::move(k_distance);
-  lof->lrd_ = *std::move(lrd);
-  lof->training_scores_ = *std::move(scores);
+  std::unique_ptr<Lof> lof(new Lof(*std::move(tree), s.k));
+  lof->rotation_ = std::move(s.rotation);
+  lof->distance_floor_ = s.distance_floor;
+  lof->contamination_ = s.contamination;
+  lof->offset_ = s.offset;
+  lof->k_distance_ = std::move(s.k_distance);
+  lof->lrd_ = std::move(s.lrd);
+  lof->training_scores_ = std::move(s.training_scores);
   return lof;
 }
 

@@ -69,6 +69,20 @@ class Lof final : public Detector {
 
  private:
   Lof(KdTree tree, int k) : tree_(std::move(tree)), k_(k) {}
+  // What a stored LOF holds, in order (the tree is rebuilt from its points on reading).
+  struct Stored {
+    int k = 0;
+    double distance_floor = 0;
+    double contamination = 0;
+    double offset = 0;
+    Eigen::MatrixXd rotation;
+    Eigen::MatrixXd points;
+    Eigen::VectorXd k_distance;
+    Eigen::VectorXd lrd;
+    Eigen::VectorXd training_scores;
+  };
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
   absl::Status ComputeTrainingStatistics(const Eigen::MatrixXd& points, const LofOptions& options);
 
   KdTree tree_;                // over rotation_ * x

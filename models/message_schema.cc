@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "models/stored_format.h"
 
 namespace tif {
 
@@ -53,31 +54,26 @@ absl::Status ValidateMessage(const MessageSchema& schema, const Eigen::VectorXd&
   return absl::OkStatus();
 }
 
+template <typename Fields, typename Self>
+void MessageSchema::StoredFields(Fields& f, Self& self) {
+  f.Field("message size", self.message_size);
+  f.Field("spatial dimensions", self.spatial_dims);
+  // Offsets are stored plus one, so that "none" (-1) is 0.
+  f.ShiftedInt("position offset", self.position_offset, 1);
+  f.ShiftedInt("velocity offset", self.velocity_offset, 1);
+  f.Field("dt", self.dt);
+}
+
 void MessageSchema::Serialize(ByteWriter& w) const {
-  w.U32(static_cast<uint32_t>(message_size));
-  w.U32(static_cast<uint32_t>(spatial_dims));
-  w.U32(static_cast<uint32_t>(position_offset + 1));
-  w.U32(static_cast<uint32_t>(velocity_offset + 1));
-  w.F64(dt);
+  FieldWriter f(w);
+  StoredFields(f, *this);
 }
 
 absl::StatusOr<MessageSchema> MessageSchema::Deserialize(ByteReader& r) {
   MessageSchema s;
-  auto size = r.U32();
-  if (!size.ok()) return size.status();
-  auto dims = r.U32();
-  if (!dims.ok()) return dims.status();
-  auto pos = r.U32();
-  if (!pos.ok()) return pos.status();
-  auto vel = r.U32();
-  if (!vel.ok()) return vel.status();
-  auto dt = r.F64();
-  if (!dt.ok()) return dt.status();
-  s.message_size = static_cast<int>(*size);
-  s.spatial_dims = static_cast<int>(*dims);
-  s.position_offset = static_cast<int>(*pos) - 1;
-  s.velocity_offset = static_cast<int>(*vel) - 1;
-  s.dt = *dt;
+  FieldReader f(r);
+  StoredFields(f, s);
+  if (!f.ok()) return f.status();
   if (auto st = ValidateSchema(s); !st.ok()) return r.Error(st.message());
   return s;
 }

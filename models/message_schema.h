@@ -37,6 +37,9 @@ struct MessageSchema {
 
   void Serialize(ByteWriter& w) const;
   static absl::StatusOr<MessageSchema> Deserialize(ByteReader& r);
+  // The stored fields, in order (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
 };
 
 // The layout of the swarm simulator's messages, dt 0.1 s: [x, y, vx, vy] in 2D, [x, y, z, vx,

@@ -5,6 +5,7 @@
 
 #include "Eigen/QR"
 #include "absl/strings/str_cat.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -173,48 +174,53 @@ void Mlp::SetParameters(const Eigen::VectorXd& params) {
   }
 }
 
-void Mlp::Serialize(ByteWriter& writer) const {
-  writer.U32(static_cast<uint32_t>(hidden_activation_));
-  writer.U32(static_cast<uint32_t>(num_layers()));
-  for (int l = 0; l < num_layers(); ++l) {
-    writer.Matrix(weights_[l]);
-    writer.Vector(biases_[l]);
+template <typename Fields, typename Self>
+void Mlp::StoredFields(Fields& f, Self& self) {
+  f.Field("hidden activation", self.hidden_activation_, Activation::kIdentity);
+  size_t layers = self.weights_.size();
+  f.Count("layer count", layers, 64);
+  if constexpr (Fields::kReading) {
+    self.weights_.resize(layers);
+    self.biases_.resize(layers);
+  }
+  for (size_t l = 0; l < layers && f.ok(); ++l) {
+    f.Field("layer weights", self.weights_[l]);
+    f.Field("layer biases", self.biases_[l]);
   }
 }
 
-absl::StatusOr<Mlp> Mlp::Deserialize(ByteReader& reader) {
-  auto activation = reader.U32();
-  if (!activation.ok()) return activation.status();
-  if (*activation > static_cast<uint32_t>(Activation::kIdentity)) {
-    return reader.Error(absl::StrCat("unknown activation code ", *activation));
-  }
-  auto layers = reader.U32();
-  if (!layers.ok()) return layers.status();
-  if (*layers == 0 || *layers > 64) {
-    return reader.Error(absl::StrCat("layer count ", *layers, " is outside 1..64"));
-  }
-  std::vector<Eigen::MatrixXd> weights;
-  std::vector<Eigen::VectorXd> biases;
-  for (uint32_t l = 0; l < *layers; ++l) {
-    auto w = reader.Matrix();
-    if (!w.ok()) return w.status();
-    auto b = reader.Vector();
-    if (!b.ok()) return b.status();
-    if (w->rows() == 0 || w->cols() == 0 || b->size() != w->rows()) {
-      return reader.Error(absl::StrCat("layer ", l, " has weights ", w->rows(), " x ", w->cols(),
-                                       " and ", b->size(), " biases"));
+void Mlp::Serialize(ByteWriter& writer) const {
+  FieldWriter f(writer);
+  StoredFields(f, *this);
+}
+
+absl::Status Mlp::CheckLayers(ByteReader& reader) const {
+  if (weights_.empty()) return reader.Error("layer count 0 is outside 1..64");
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    const Eigen::MatrixXd& w = weights_[l];
+    const Eigen::VectorXd& b = biases_[l];
+    if (w.rows() == 0 || w.cols() == 0 || b.size() != w.rows()) {
+      return reader.Error(absl::StrCat("layer ", l, " has weights ", w.rows(), " x ", w.cols(),
+                                       " and ", b.size(), " biases"));
     }
-    if (l > 0 && w->cols() != weights.back().rows()) {
-      return reader.Error(absl::StrCat("layer ", l, " takes ", w->cols(), " inputs but layer ",
-                                       l - 1, " gives ", weights.back().rows()));
+    if (l > 0 && w.cols() != weights_[l - 1].rows()) {
+      return reader.Error(absl::StrCat("layer ", l, " takes ", w.cols(), " inputs but layer ",
+                                       l - 1, " gives ", weights_[l - 1].rows()));
     }
-    if (!w->allFinite() || !b->allFinite()) {
+    if (!w.allFinite() || !b.allFinite()) {
       return reader.Error(absl::StrCat("layer ", l, " holds non-finite parameters"));
     }
-    weights.push_back(*std::move(w));
-    biases.push_back(*std::move(b));
   }
-  return Mlp(std::move(weights), std::move(biases), static_cast<Activation>(*activation));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Mlp> Mlp::Deserialize(ByteReader& reader) {
+  Mlp mlp({}, {}, Activation::kTanh);
+  FieldReader f(reader);
+  StoredFields(f, mlp);
+  if (!f.ok()) return f.status();
+  if (auto s = mlp.CheckLayers(reader); !s.ok()) return s;
+  return mlp;
 }
 
 Adam::Adam(int num_parameters, const AdamOptions& options)

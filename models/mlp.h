@@ -70,6 +70,11 @@ class Mlp {
         hidden_activation_(hidden_activation) {}
 
   void ApplyActivation(int layer, Eigen::MatrixXd& z) const;
+  // The stored fields, in order (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  // Why the layers read are not a network, or OK.
+  absl::Status CheckLayers(ByteReader& reader) const;
 
   std::vector<Eigen::MatrixXd> weights_;  // out x in
   std::vector<Eigen::VectorXd> biases_;

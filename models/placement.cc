@@ -6,6 +6,7 @@
 
 #include "models/formation_frame.h"
 #include "models/order_statistics.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -191,73 +192,58 @@ size_t PlacementEvidence::MemoryBytes() const {
   return sizeof(*this) + slots_.size() * sizeof(Slot) + sizeof(double) * doubles;
 }
 
+template <typename Fields, typename Self>
+void PlacementEvidence::StoredFields(Fields& f, Self& self) {
+  f.Field("placement reference", self.reference_);
+  f.Field("placement alarm", self.alarm_);
+  f.Field("placement level reference", self.levels_.reference);
+  f.Field("placement level trigger", self.levels_.trigger);
+  f.Field("placement level margin", self.levels_.margin);
+  f.Field("placement age scales", self.age_scale_);
+  f.Sequence("placement slots", self.slots_, 1000000, [&f](auto& slot) {
+    f.Field("placement slot sender", slot.sender);
+    f.Field("placement slot frame", slot.world_frame);
+    f.Field("placement slot mean", slot.mean);
+    f.Field("placement slot covariance", slot.covariance);
+  });
+}
+
 void PlacementEvidence::Serialize(ByteWriter& w) const {
-  w.F64(reference_);
-  w.F64(alarm_);
-  w.F64(levels_.reference);
-  w.F64(levels_.trigger);
-  w.F64(levels_.margin);
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(age_scale_.data(),
-                                             static_cast<Eigen::Index>(age_scale_.size())));
-  w.U32(static_cast<uint32_t>(slots_.size()));
-  for (const Slot& s : slots_) {
-    w.U32(static_cast<uint32_t>(s.sender));
-    w.U32(s.world_frame ? 1 : 0);
-    w.Vector(s.mean);
-    w.Matrix(s.covariance);
+  FieldWriter f(w);
+  StoredFields(f, *this);
+}
+
+absl::Status PlacementEvidence::CheckStored(ByteReader& r, const MessageSchema& schema) {
+  if (!std::isfinite(levels_.reference) || !(levels_.trigger >= 0) ||
+      !(levels_.margin >= 0 && levels_.margin < 100)) {
+    return r.Error("placement condition levels are truncated or out of range");
   }
+  const bool scales_ok = std::all_of(age_scale_.begin(), age_scale_.end(),
+                                     [](double s) { return std::isfinite(s) && s >= 1; });
+  if (!(reference_ >= 0) || !std::isfinite(reference_) || !(alarm_ >= 0) ||
+      age_scale_.size() > 100000 || !scales_ok) {
+    return r.Error("placement evidence fields are out of range");
+  }
+  const int p = schema.spatial_dims;
+  for (size_t k = 0; k < slots_.size(); ++k) {
+    Slot& s = slots_[k];
+    s.ldlt = s.covariance.ldlt();
+    if (s.mean.size() != p || s.covariance.rows() != p || s.covariance.cols() != p ||
+        !s.mean.allFinite() || !s.covariance.allFinite() || s.ldlt.info() != Eigen::Success ||
+        !(s.ldlt.vectorD().array() > 0).all() || (k > 0 && s.sender <= slots_[k - 1].sender)) {
+      return r.Error("placement slot is malformed");
+    }
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<PlacementEvidence> PlacementEvidence::Deserialize(ByteReader& r,
                                                                  const MessageSchema& schema) {
   PlacementEvidence out;
-  auto reference = r.F64();
-  auto alarm = r.F64();
-  auto level_reference = r.F64();
-  auto level_trigger = r.F64();
-  auto level_margin = r.F64();
-  if (!level_reference.ok() || !level_trigger.ok() || !level_margin.ok() ||
-      !std::isfinite(*level_reference) || !(*level_trigger >= 0) ||
-      !(*level_margin >= 0 && *level_margin < 100)) {
-    return r.Error("placement condition levels are truncated or out of range");
-  }
-  out.levels_ = ConditionLevels{*level_reference, *level_trigger, *level_margin};
-  auto scales = r.Vector();
-  auto count = r.U32();
-  if (!reference.ok() || !alarm.ok() || !scales.ok() || !count.ok()) {
-    return r.Error("truncated placement evidence");
-  }
-  if (!(*reference >= 0) || !std::isfinite(*reference) || !(*alarm >= 0) ||
-      scales->size() > 100000 || !scales->allFinite() || (scales->array() < 1).any() ||
-      *count > 1000000) {
-    return r.Error("placement evidence fields are out of range");
-  }
-  out.reference_ = *reference;
-  out.alarm_ = *alarm;
-  out.age_scale_.assign(scales->data(), scales->data() + scales->size());
-  const int p = schema.spatial_dims;
-  for (uint32_t k = 0; k < *count; ++k) {
-    auto sender = r.U32();
-    auto frame = r.U32();
-    auto mean = r.Vector();
-    auto cov = r.Matrix();
-    if (!sender.ok() || !frame.ok() || !mean.ok() || !cov.ok()) {
-      return r.Error("truncated placement slot");
-    }
-    Slot s;
-    s.sender = static_cast<int>(*sender);
-    s.world_frame = *frame == 1;
-    s.mean = *std::move(mean);
-    s.covariance = *std::move(cov);
-    s.ldlt = s.covariance.ldlt();
-    if (*sender > 0x7fffffffu || *frame > 1 || s.mean.size() != p || s.covariance.rows() != p ||
-        s.covariance.cols() != p || !s.mean.allFinite() || !s.covariance.allFinite() ||
-        s.ldlt.info() != Eigen::Success || !(s.ldlt.vectorD().array() > 0).all() ||
-        (!out.slots_.empty() && s.sender <= out.slots_.back().sender)) {
-      return r.Error("placement slot is malformed");
-    }
-    out.slots_.push_back(std::move(s));
-  }
+  FieldReader f(r);
+  StoredFields(f, out);
+  if (!f.ok()) return f.status();
+  if (auto s = out.CheckStored(r, schema); !s.ok()) return s;
   return out;
 }
 

@@ -97,6 +97,10 @@ class PlacementEvidence {
     Eigen::LDLT<Eigen::MatrixXd> ldlt;
   };
   const Slot* FindSlot(int sender) const;
+  // The stored fields, in order (models/stored_format.h), and their checks after reading.
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  absl::Status CheckStored(ByteReader& r, const MessageSchema& schema);
   double AgeScale(int64_t age) const;
   // Sets age_scale_ and reference_ from (age, unscaled distance) samples.
   void FitAgeScales(std::vector<std::pair<int64_t, double>> samples);

@@ -1,6 +1,7 @@
 #include "models/running_normalizer.h"
 
 #include "absl/strings/str_cat.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -39,32 +40,30 @@ Eigen::MatrixXd RunningNormalizer::Denormalize(const Eigen::MatrixXd& z) const {
   return x;
 }
 
+template <typename Fields, typename Self>
+void RunningNormalizer::StoredFields(Fields& f, Self& self) {
+  f.Field("normalizer mean", self.mean_);
+  f.Field("normalizer variance", self.var_);
+  f.Field("normalizer count", self.count_);
+  f.Field("normalizer clip", self.clip_);
+}
+
 void RunningNormalizer::Serialize(ByteWriter& writer) const {
-  writer.Vector(mean_);
-  writer.Vector(var_);
-  writer.F64(count_);
-  writer.F64(clip_);
+  FieldWriter f(writer);
+  StoredFields(f, *this);
 }
 
 absl::StatusOr<RunningNormalizer> RunningNormalizer::Deserialize(ByteReader& reader) {
-  auto mean = reader.Vector();
-  if (!mean.ok()) return mean.status();
-  auto var = reader.Vector();
-  if (!var.ok()) return var.status();
-  auto count = reader.F64();
-  if (!count.ok()) return count.status();
-  auto clip = reader.F64();
-  if (!clip.ok()) return clip.status();
-  if (mean->size() != var->size() || !mean->allFinite() || !var->allFinite() ||
-      (var->array() < 0).any() || !(*clip > 0)) {
-    return reader.Error(absl::StrCat("normalizer with ", mean->size(), " means and ", var->size(),
-                                     " variances is not valid"));
+  RunningNormalizer n;
+  FieldReader f(reader);
+  StoredFields(f, n);
+  if (!f.ok()) return f.status();
+  if (n.mean_.size() != n.var_.size() || !n.mean_.allFinite() || !n.var_.allFinite() ||
+      (n.var_.array() < 0).any() || !(n.clip_ > 0)) {
+    return reader.Error(absl::StrCat("normalizer with ", n.mean_.size(), " means and ",
+                                     n.var_.size(), " variances is not valid"));
   }
-  RunningNormalizer r(static_cast<int>(mean->size()), *clip);
-  r.mean_ = *std::move(mean);
-  r.var_ = *std::move(var);
-  r.count_ = *count;
-  return r;
+  return n;
 }
 
 }  // namespace tif

@@ -27,6 +27,10 @@ class RunningNormalizer {
   static absl::StatusOr<RunningNormalizer> Deserialize(ByteReader& reader);
 
  private:
+  // The stored fields, in order (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+
   Eigen::VectorXd mean_;
   Eigen::VectorXd var_;
   double count_ = 1e-4;  // a tiny prior count keeps the first update well defined

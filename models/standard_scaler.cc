@@ -1,6 +1,7 @@
 #include "models/standard_scaler.h"
 
 #include "absl/strings/str_cat.h"
+#include "models/stored_format.h"
 
 namespace tif {
 
@@ -31,22 +32,28 @@ Eigen::MatrixXd StandardScaler::TransformRows(const Eigen::MatrixXd& x) const {
       .matrix();
 }
 
+template <typename Fields, typename Self>
+void StandardScaler::StoredFields(Fields& f, Self& self) {
+  f.Field("scaler mean", self.mean_);
+  f.Field("scaler scale", self.scale_);
+}
+
 void StandardScaler::Serialize(ByteWriter& w) const {
-  w.Vector(mean_);
-  w.Vector(scale_);
+  FieldWriter f(w);
+  StoredFields(f, *this);
 }
 
 absl::StatusOr<StandardScaler> StandardScaler::Deserialize(ByteReader& r) {
-  auto mean = r.Vector();
-  if (!mean.ok()) return mean.status();
-  auto scale = r.Vector();
-  if (!scale.ok()) return scale.status();
-  if (mean->size() == 0 || mean->size() != scale->size() || !mean->allFinite() ||
-      !scale->allFinite() || (scale->array() <= 0).any()) {
-    return r.Error(absl::StrCat("scaler with ", mean->size(), " means and ", scale->size(),
+  StandardScaler s{Eigen::VectorXd(), Eigen::VectorXd()};
+  FieldReader f(r);
+  StoredFields(f, s);
+  if (!f.ok()) return f.status();
+  if (s.mean_.size() == 0 || s.mean_.size() != s.scale_.size() || !s.mean_.allFinite() ||
+      !s.scale_.allFinite() || (s.scale_.array() <= 0).any()) {
+    return r.Error(absl::StrCat("scaler with ", s.mean_.size(), " means and ", s.scale_.size(),
                                 " scales is not valid"));
   }
-  return StandardScaler(*std::move(mean), *std::move(scale));
+  return s;
 }
 
 }  // namespace tif

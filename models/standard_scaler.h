@@ -26,6 +26,9 @@ class StandardScaler {
  private:
   StandardScaler(Eigen::VectorXd mean, Eigen::VectorXd scale)
       : mean_(std::move(mean)), scale_(std::move(scale)) {}
+  // The stored fields, in order (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
   Eigen::VectorXd mean_;
   Eigen::VectorXd scale_;
 };

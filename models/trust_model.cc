@@ -10,6 +10,7 @@
 #include "models/knn_index.h"
 #include "models/lof.h"
 #include "models/percentile.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -186,133 +187,85 @@ size_t TrustModel::MemoryBytes() const {
   return sizeof(*this) + detector_->MemoryBytes() + 2 * sizeof(double) * scaler_.dimension();
 }
 
-void TrustModel::Serialize(ByteWriter& w) const {
-  w.U32(static_cast<uint32_t>(spec_.kind));
-  w.F64(spec_.contamination);
-  w.U32(static_cast<uint32_t>(spec_.n_neighbors));
-  w.U32(spec_.sklearn_exact ? 1 : 0);
-  w.U32(static_cast<uint32_t>(spec_.n_estimators));
-  w.U32(static_cast<uint32_t>(spec_.max_samples));
-  w.U32(static_cast<uint32_t>(spec_.autoencoder_epochs));
-  w.U64(spec_.seed);
-  w.U32(spec_.standardize ? 1 : 0);
-  w.F64(threshold_);
-  w.F64(spread_);
-  w.U64(static_cast<uint64_t>(fit_rows_));
-  w.U64(static_cast<uint64_t>(calibration_rows_));
-  scaler_.Serialize(w);
-  detector_->Serialize(w);
-}
-
 namespace {
+
+constexpr SealedFormat kDetectorFile{kMagic, "detector file", TrustModel::kFormatVersion, 1};
 
 // What a stored TrustModel records before its scaler and detector.
 struct StoredHeader {
   DetectorSpec spec;
   double threshold = 0;
   double spread = 0;
-  uint64_t fit_rows = 0;
-  uint64_t calibration_rows = 0;
+  int64_t fit_rows = 0;
+  int64_t calibration_rows = 0;
 };
 
-absl::StatusOr<StoredHeader> ReadStoredHeader(ByteReader& r) {
-  StoredHeader h;
-  DetectorSpec& spec = h.spec;
-  auto kind = r.U32();
-  if (!kind.ok()) return kind.status();
-  auto contamination = r.F64();
-  if (!contamination.ok()) return contamination.status();
-  auto neighbors = r.U32();
-  if (!neighbors.ok()) return neighbors.status();
-  auto exact = r.U32();
-  if (!exact.ok()) return exact.status();
-  auto estimators = r.U32();
-  if (!estimators.ok()) return estimators.status();
-  auto max_samples = r.U32();
-  if (!max_samples.ok()) return max_samples.status();
-  auto epochs = r.U32();
-  if (!epochs.ok()) return epochs.status();
-  auto seed = r.U64();
-  if (!seed.ok()) return seed.status();
-  auto standardize = r.U32();
-  if (!standardize.ok()) return standardize.status();
-  auto threshold = r.F64();
-  if (!threshold.ok()) return threshold.status();
-  auto spread = r.F64();
-  if (!spread.ok()) return spread.status();
-  auto fit_rows = r.U64();
-  if (!fit_rows.ok()) return fit_rows.status();
-  auto calibration_rows = r.U64();
-  if (!calibration_rows.ok()) return calibration_rows.status();
-  if (*kind > static_cast<uint32_t>(DetectorKind::kAutoencoder)) {
-    return r.Error(absl::StrCat("unknown detector kind code ", *kind));
-  }
-  spec.kind = static_cast<DetectorKind>(*kind);
-  spec.contamination = *contamination;
-  spec.n_neighbors = static_cast<int>(*neighbors);
-  spec.sklearn_exact = *exact != 0;
-  spec.n_estimators = static_cast<int>(*estimators);
-  spec.max_samples = static_cast<int>(*max_samples);
-  spec.autoencoder_epochs = static_cast<int>(*epochs);
-  spec.seed = *seed;
-  spec.standardize = *standardize != 0;
-  if (auto s = ValidateDetectorSpec(spec); !s.ok()) return r.Error(s.message());
-  if (!std::isfinite(*threshold) || !(*spread > 0) || !std::isfinite(*spread)) {
+// The stored fields, in order (models/stored_format.h).
+template <typename Fields, typename Header, typename Scaler, typename Detector>
+void TrustModelFields(Fields& f, Header& h, Scaler& scaler, Detector& detector) {
+  f.Field("detector kind", h.spec.kind, DetectorKind::kAutoencoder);
+  f.Field("contamination", h.spec.contamination);
+  f.Field("LOF neighbours", h.spec.n_neighbors);
+  f.Field("LOF scikit-learn exact", h.spec.sklearn_exact);
+  f.Field("forest estimators", h.spec.n_estimators);
+  f.Field("forest max samples", h.spec.max_samples);
+  f.Field("autoencoder epochs", h.spec.autoencoder_epochs);
+  f.Field("seed", h.spec.seed);
+  f.Field("standardize", h.spec.standardize);
+  f.Field("threshold", h.threshold);
+  f.Field("spread", h.spread);
+  f.Field("fit rows", h.fit_rows);
+  f.Field("calibration rows", h.calibration_rows);
+  f.Part("scaler", scaler);
+  f.Part("detector", detector, DeserializeDetector);
+}
+
+absl::Status ValidateHeader(const StoredHeader& h, ByteReader& r) {
+  if (auto s = ValidateDetectorSpec(h.spec); !s.ok()) return r.Error(s.message());
+  if (!std::isfinite(h.threshold) || !(h.spread > 0) || !std::isfinite(h.spread)) {
     return r.Error("threshold or spread is not finite");
   }
-  h.threshold = *threshold;
-  h.spread = *spread;
-  h.fit_rows = *fit_rows;
-  h.calibration_rows = *calibration_rows;
-  return h;
+  return absl::OkStatus();
 }
 
 }  // namespace
 
+void TrustModel::Serialize(ByteWriter& w) const {
+  FieldWriter f(w);
+  const StoredHeader header{spec_, threshold_, spread_, fit_rows_, calibration_rows_};
+  TrustModelFields(f, header, scaler_, detector_);
+}
+
 absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::Deserialize(ByteReader& r) {
-  auto header = ReadStoredHeader(r);
-  if (!header.ok()) return header.status();
-  const DetectorSpec& spec = header->spec;
-  auto scaler = StandardScaler::Deserialize(r);
-  if (!scaler.ok()) return scaler.status();
-  auto detector = DeserializeDetector(r);
-  if (!detector.ok()) return detector.status();
-  if ((*detector)->kind() != spec.kind || (*detector)->dimension() != scaler->dimension()) {
-    return r.Error(absl::StrCat("detector (", DetectorKindName((*detector)->kind()), ", ",
-                                (*detector)->dimension(), " features) does not match the spec (",
+  StoredHeader header;
+  std::optional<StandardScaler> scaler;
+  std::unique_ptr<Detector> detector;
+  FieldReader f(r);
+  TrustModelFields(f, header, scaler, detector);
+  if (!f.ok()) return f.status();
+  if (auto s = ValidateHeader(header, r); !s.ok()) return s;
+  const DetectorSpec& spec = header.spec;
+  if (detector->kind() != spec.kind || detector->dimension() != scaler->dimension()) {
+    return r.Error(absl::StrCat("detector (", DetectorKindName(detector->kind()), ", ",
+                                detector->dimension(), " features) does not match the spec (",
                                 DetectorKindName(spec.kind), ", ", scaler->dimension(), ")"));
   }
-  std::shared_ptr<TrustModel> model(
-      new TrustModel(spec, *std::move(scaler), *std::move(detector)));
-  model->threshold_ = header->threshold;
-  model->spread_ = header->spread;
-  model->fit_rows_ = static_cast<int64_t>(header->fit_rows);
-  model->calibration_rows_ = static_cast<int64_t>(header->calibration_rows);
+  std::shared_ptr<TrustModel> model(new TrustModel(spec, *std::move(scaler), std::move(detector)));
+  model->threshold_ = header.threshold;
+  model->spread_ = header.spread;
+  model->fit_rows_ = header.fit_rows;
+  model->calibration_rows_ = header.calibration_rows;
   return std::shared_ptr<const TrustModel>(std::move(model));
 }
 
 std::string TrustModel::ToBytes() const {
-  ByteWriter w;
-  w.U32(kFormatVersion);
-  Serialize(w);
-  return SealWithChecksum(std::string(kMagic) + w.data());
+  return Seal(kDetectorFile, [this](FieldWriter& f) { f.Part("trust model", *this); });
 }
 
 absl::StatusOr<std::shared_ptr<const TrustModel>> TrustModel::FromBytes(absl::string_view bytes) {
-  auto body = OpenSealed(bytes, "detector file");
-  if (!body.ok()) return body.status();
-  ByteReader r(*body, "detector file");
-  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat("detector file has format version ",
-                                                      *version, ", this build reads version ",
-                                                      kFormatVersion));
-  }
-  auto model = Deserialize(r);
-  if (!model.ok()) return model.status();
-  if (auto s = r.ExpectEnd(); !s.ok()) return s;
+  std::shared_ptr<const TrustModel> model;
+  auto s = Unseal(kDetectorFile, bytes, [&model](FieldReader& f) { f.Part("trust model", model); });
+  if (!s.ok()) return s;
   return model;
 }
 

@@ -1,8 +1,11 @@
 #include "sim/mappo_policy.h"
 
+#include <optional>
+
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
 #include "models/byte_io.h"
+#include "models/stored_format.h"
 
 namespace tif::sim {
 namespace {
@@ -51,59 +54,48 @@ absl::Status MappoPolicy::CheckCompatible(const SwarmConfig& config) const {
   return absl::OkStatus();
 }
 
-std::string MappoPolicy::ToBytes() const {
-  ByteWriter out;
-  std::string body(kMagic);
-  out.U32(kFormatVersion);
-  out.U32(static_cast<uint32_t>(num_agents()));
-  out.U32(static_cast<uint32_t>(spatial_dims()));
-  out.U32(shared() ? 1 : 0);
-  out.U32(static_cast<uint32_t>(observation_size()));
-  out.U32(static_cast<uint32_t>(actors_.front().network.output_size()));
-  out.F64(action_scale_);
-  for (const Actor& a : actors_) {
-    a.observation_normalizer.Serialize(out);
-    a.network.Serialize(out);
-    out.Vector(a.log_std);
-  }
-  body += out.data();
-  return SealWithChecksum(std::move(body));
-}
-
 namespace {
+
+constexpr SealedFormat kPolicyFile{kMagic, kWhat, MappoPolicy::kFormatVersion, 1};
 
 // A policy file's header, after the magic and the format version.
 struct PolicyHeader {
   uint32_t agents = 0;
-  uint32_t dims = 2;
+  uint32_t dims = 2;  // version 1 is a per-drone 2D policy
   uint32_t shared = 0;
   uint32_t obs_size = 0;
   uint32_t action_size = 0;
   double scale = 0;
 };
 
-absl::StatusOr<PolicyHeader> ReadHeader(ByteReader& r, uint32_t version) {
-  PolicyHeader h;
-  auto agents = r.U32();
-  if (!agents.ok()) return agents.status();
-  h.agents = *agents;
-  if (version >= 2) {  // version 1 is a per-drone 2D policy
-    auto d = r.U32();
-    if (!d.ok()) return d.status();
-    auto s = r.U32();
-    if (!s.ok()) return s.status();
-    h.dims = *d;
-    h.shared = *s;
+// An actor as read, before its sizes are checked against the header.
+struct StoredActor {
+  RunningNormalizer observation_normalizer;
+  std::optional<Mlp> network;
+  Eigen::VectorXd log_std;
+};
+
+// The stored fields, in order (models/stored_format.h): the header, then each actor's.
+template <typename Fields, typename Header>
+void HeaderFields(Fields& f, Header& h) {
+  f.Field("agents", h.agents);
+  if (f.version() >= 2) {
+    f.Field("spatial dimensions", h.dims);
+    f.Field("shared actor", h.shared);
   }
-  auto obs_size = r.U32();
-  if (!obs_size.ok()) return obs_size.status();
-  auto action_size = r.U32();
-  if (!action_size.ok()) return action_size.status();
-  auto scale = r.F64();
-  if (!scale.ok()) return scale.status();
-  h.obs_size = *obs_size;
-  h.action_size = *action_size;
-  h.scale = *scale;
+  f.Field("observation size", h.obs_size);
+  f.Field("action size", h.action_size);
+  f.Field("action scale", h.scale);
+}
+
+template <typename Fields, typename A>
+void ActorFields(Fields& f, A& actor) {
+  f.Part("observation normalizer", actor.observation_normalizer);
+  f.Part("actor network", actor.network);
+  f.Field("log std", actor.log_std);
+}
+
+absl::Status CheckHeader(const PolicyHeader& h, ByteReader& r) {
   if (h.agents < 1 || h.agents > 64 || (h.dims != 2 && h.dims != 3) || h.shared > 1 ||
       h.action_size != static_cast<uint32_t>(ActionSize(static_cast<int>(h.dims))) ||
       !(h.scale > 0)) {
@@ -113,50 +105,61 @@ absl::StatusOr<PolicyHeader> ReadHeader(ByteReader& r, uint32_t version) {
                                 "; expected 1..64 agents, 2 or 3 dimensions, shared 0 or 1, "
                                 "one action per dimension, a positive scale"));
   }
-  return h;
+  return absl::OkStatus();
+}
+
+absl::Status CheckActor(const PolicyHeader& h, size_t i, const StoredActor& a) {
+  const uint32_t input_size = h.obs_size + (h.shared ? h.agents : 0);
+  const Mlp& net = *a.network;
+  if (net.input_size() != static_cast<int>(input_size) ||
+      a.observation_normalizer.size() != net.input_size() ||
+      net.output_size() != static_cast<int>(h.action_size) ||
+      a.log_std.size() != static_cast<int>(h.action_size)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "policy file: actor ", i, " has sizes (normalizer ", a.observation_normalizer.size(),
+        ", input ", net.input_size(), ", output ", net.output_size(),
+        ") but the header says input ", input_size, " and action ", h.action_size));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace
 
+std::string MappoPolicy::ToBytes() const {
+  const PolicyHeader header{static_cast<uint32_t>(num_agents()),
+                            static_cast<uint32_t>(spatial_dims()),
+                            shared() ? 1u : 0u,
+                            static_cast<uint32_t>(observation_size()),
+                            static_cast<uint32_t>(actors_.front().network.output_size()),
+                            action_scale_};
+  return Seal(kPolicyFile, [&](FieldWriter& f) {
+    HeaderFields(f, header);
+    for (const Actor& a : actors_) ActorFields(f, a);
+  });
+}
+
 absl::StatusOr<MappoPolicy> MappoPolicy::FromBytes(absl::string_view bytes) {
-  auto body = OpenSealed(bytes, kWhat);
-  if (!body.ok()) return body.status();
-  ByteReader r(*body, kWhat);
-  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version != 1 && *version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat("policy file has format version ", *version,
-                                                      ", this build reads versions 1 and ",
-                                                      kFormatVersion));
-  }
-  auto header = ReadHeader(r, *version);
-  if (!header.ok()) return header.status();
-  const uint32_t agents = header->agents, dims = header->dims, shared = header->shared;
-  const uint32_t action_size = header->action_size;
-  const uint32_t input_size = header->obs_size + (shared ? agents : 0);
-  const uint32_t num_actors = shared ? 1 : agents;
+  PolicyHeader header;
   std::vector<Actor> actors;
-  for (uint32_t i = 0; i < num_actors; ++i) {
-    auto norm = RunningNormalizer::Deserialize(r);
-    if (!norm.ok()) return norm.status();
-    auto net = Mlp::Deserialize(r);
-    if (!net.ok()) return net.status();
-    auto log_std = r.Vector();
-    if (!log_std.ok()) return log_std.status();
-    if (net->input_size() != static_cast<int>(input_size) || norm->size() != net->input_size() ||
-        net->output_size() != static_cast<int>(action_size) ||
-        log_std->size() != static_cast<int>(action_size)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "policy file: actor ", i, " has sizes (normalizer ", norm->size(), ", input ",
-          net->input_size(), ", output ", net->output_size(), ") but the header says input ",
-          input_size, " and action ", action_size));
+  auto status = Unseal(kPolicyFile, bytes, [&](FieldReader& f) -> absl::Status {
+    HeaderFields(f, header);
+    if (!f.ok()) return f.status();
+    if (auto s = CheckHeader(header, f.bytes()); !s.ok()) return s;
+    const uint32_t num_actors = header.shared ? 1 : header.agents;
+    for (uint32_t i = 0; i < num_actors; ++i) {
+      StoredActor a;
+      ActorFields(f, a);
+      if (!f.ok()) return f.status();
+      if (auto s = CheckActor(header, i, a); !s.ok()) return s;
+      actors.push_back(
+          Actor{std::move(a.observation_normalizer), *std::move(a.network), std::move(a.log_std)});
     }
-    actors.push_back(Actor{*std::move(norm), *std::move(net), *std::move(log_std)});
-  }
-  if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  return MappoPolicy(std::move(actors), header->scale,
-                     PolicyLayout{static_cast<int>(agents), static_cast<int>(dims), shared == 1});
+    return absl::OkStatus();
+  });
+  if (!status.ok()) return status;
+  return MappoPolicy(std::move(actors), header.scale,
+                     PolicyLayout{static_cast<int>(header.agents), static_cast<int>(header.dims),
+                                  header.shared == 1});
 }
 
 absl::StatusOr<MappoPolicy> MappoPolicy::LoadFile(const std::string& path) {
