@@ -24,6 +24,11 @@ add_test(NAME tif_detect_parity
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/tif_detect_parity.py
           $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
 
+# The store's formats need only the service core: a small binary, apart from server_test.
+tif_test(server_store_test
+  SOURCES server/detector_store_format_test.cc
+  LIBS tif_server_core tif_models tif_common)
+
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
     server/service_core_test.cc
