@@ -5,17 +5,41 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
-#include "models/byte_io.h"
+#include "models/stored_format.h"
 #include "server/trust_core.h"
 
 namespace tif::server {
 namespace {
 
-constexpr char kMagic[] = "TIFSTORE";
 constexpr char kSuffix[] = ".tifm";
 // 2 adds the generation after fit_seconds, 3 the baseline and calibration episode counts after
 // it; 1 and 2 are still read (generation 0: the next one; episode counts 0).
-constexpr uint32_t kVersion = 3;
+constexpr SealedFormat kStoreFile{"TIFSTORE", "stored detector", 3, 1};
+
+// What a store file holds: the detector's description and its sealed filter model.
+struct StoredFile {
+  std::string swarm;
+  std::string agent;
+  double fit_seconds = 0;
+  uint64_t generation = 0;
+  int baseline_episodes = 0;
+  int calibration_episodes = 0;
+  std::string model;  // FilterModel::ToBytes
+};
+
+// The stored fields, in order (models/stored_format.h).
+template <typename Fields, typename Self>
+void StoredFields(Fields& f, Self& self) {
+  f.Field("swarm", self.swarm);
+  f.Field("agent", self.agent);
+  f.Field("fit seconds", self.fit_seconds);
+  if (f.version() >= 2) f.Field("generation", self.generation);
+  if (f.version() >= 3) {
+    f.Field("baseline episodes", self.baseline_episodes);
+    f.Field("calibration episodes", self.calibration_episodes);
+  }
+  f.Field("filter model", self.model);
+}
 
 }  // namespace
 
@@ -33,17 +57,16 @@ absl::Status DetectorStore::Save(const tif::v1::Detector& detector,
   if (ec) {
     return absl::UnavailableError(absl::StrCat("cannot create '", dir, "': ", ec.message()));
   }
-  ByteWriter w;
-  w.U32(kVersion);
-  w.Bytes(detector.swarm());
-  w.Bytes(detector.agent());
-  w.F64(detector.fit_seconds());
-  w.U64(detector.generation());
-  w.U32(static_cast<uint32_t>(detector.baseline_episodes()));
-  w.U32(static_cast<uint32_t>(detector.calibration_episodes()));
-  w.Bytes(model.ToBytes());
-  return WriteFileAtomically(PathFor(detector.swarm(), detector.agent()),
-                             SealWithChecksum(std::string(kMagic) + w.data()));
+  const StoredFile stored{detector.swarm(),
+                          detector.agent(),
+                          detector.fit_seconds(),
+                          detector.generation(),
+                          detector.baseline_episodes(),
+                          detector.calibration_episodes(),
+                          model.ToBytes()};
+  const std::string bytes =
+      Seal(kStoreFile, [&stored](FieldWriter& f) { StoredFields(f, stored); });
+  return WriteFileAtomically(PathFor(detector.swarm(), detector.agent()), bytes);
 }
 
 absl::Status DetectorStore::Remove(const std::string& swarm, const std::string& agent) const {
@@ -54,42 +77,17 @@ absl::Status DetectorStore::Remove(const std::string& swarm, const std::string& 
 
 namespace {
 
-// The detector stored in the file at `path` (any format version from 1 to kVersion).
+// The detector stored in the file at `path` (any format version kStoreFile reads).
 absl::StatusOr<StoredDetector> ReadStoredDetector(const std::string& path) {
   auto bytes = ReadFile(path);
   if (!bytes.ok()) return bytes.status();
-  auto body = OpenSealed(*bytes, "stored detector");
-  if (!body.ok()) return body.status();
-  ByteReader r(*body, "stored detector");
-  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
-  auto version = r.U32();
-  auto swarm = version.ok() ? r.Bytes() : absl::StatusOr<std::string>(version.status());
-  auto agent = swarm.ok() ? r.Bytes() : absl::StatusOr<std::string>(swarm.status());
-  if (version.ok() && (*version < 1 || *version > kVersion)) {
-    return absl::FailedPreconditionError(absl::StrCat("store format version ", *version,
-                                                      ", this build reads 1 to ", kVersion));
-  }
-  auto seconds = agent.ok() ? r.F64() : absl::StatusOr<double>(agent.status());
-  absl::StatusOr<uint64_t> generation = uint64_t{0};
-  if (seconds.ok() && *version >= 2) generation = r.U64();
-  if (!seconds.ok()) generation = seconds.status();
-  absl::StatusOr<uint32_t> baseline_episodes = 0u, calibration_episodes = 0u;
-  if (generation.ok() && *version >= 3) {
-    baseline_episodes = r.U32();
-    calibration_episodes =
-        baseline_episodes.ok() ? r.U32() : absl::StatusOr<uint32_t>(baseline_episodes.status());
-  }
-  if (!generation.ok()) calibration_episodes = generation.status();
-  auto model_bytes = calibration_episodes.ok()
-                         ? r.Bytes()
-                         : absl::StatusOr<std::string>(calibration_episodes.status());
-  if (!model_bytes.ok()) return model_bytes.status();
-  if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  auto model = FilterModel::FromBytes(*model_bytes);
+  StoredFile stored;
+  auto status = Unseal(kStoreFile, *bytes, [&stored](FieldReader& f) { StoredFields(f, stored); });
+  if (!status.ok()) return status;
+  auto model = FilterModel::FromBytes(stored.model);
   if (!model.ok()) return model.status();
-  return StoredDetector{*swarm, *agent, *seconds, *generation,
-                        FitEpisodes{static_cast<int>(*baseline_episodes),
-                                    static_cast<int>(*calibration_episodes)},
+  return StoredDetector{stored.swarm, stored.agent, stored.fit_seconds, stored.generation,
+                        FitEpisodes{stored.baseline_episodes, stored.calibration_episodes},
                         *std::move(model)};
 }
 
