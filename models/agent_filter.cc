@@ -97,14 +97,10 @@ void FeatureTracker::Commit(const Frame& frame, const std::vector<bool>& becomes
   }
 }
 
-absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
-    const std::vector<Episode>& baseline, const FilterSpec& spec,
-    const std::vector<Episode>& calibration) {
-  const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
-  absl::StatusOr<FeatureConfiguration> configuration =
-      dynamics ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
-               : ConfigurationByName(spec.configuration);
-  if (!configuration.ok()) return configuration.status();
+namespace {
+
+// Why `spec` cannot be fitted, before any frame is looked at.
+absl::Status ValidateFitSpec(const FilterSpec& spec, bool dynamics) {
   if (dynamics && spec.configuration != kDynamicsConfiguration) {
     return absl::InvalidArgumentError(absl::StrCat("the dynamics detector uses no feature "
                                                    "configuration; got '", spec.configuration,
@@ -132,6 +128,18 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
     return absl::InvalidArgumentError(
         "motion_model recovery needs schema.position_offset and schema.velocity_offset");
   }
+  return absl::OkStatus();
+}
+
+// What every frame fitted on must look like, taken from the baseline's first frame.
+struct BaselineShape {
+  // The first frame's sender count (feature detectors), or the most any frame had (dynamics).
+  int num_senders = 0;
+  bool has_own = false;
+};
+
+absl::StatusOr<BaselineShape> BaselineShapeOf(const std::vector<Episode>& baseline,
+                                              bool dynamics) {
   const Frame* first = nullptr;
   int num_senders = 0;  // the most any frame had
   for (const Episode& e : baseline) {
@@ -144,51 +152,59 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   if (num_senders == 0) return absl::InvalidArgumentError("baseline frames hold no messages");
   if (!dynamics) num_senders = static_cast<int>(first->senders.size());
   if (num_senders == 0) return absl::InvalidArgumentError("the first baseline frame is empty");
-  const bool has_own = first->own.size() > 0;
-  // Every episode, baseline and calibration, must have the first frame's shape.
-  for (int part = 0; part < 2; ++part) {
-    const std::vector<Episode>& episodes = part == 0 ? baseline : calibration;
-    for (size_t e = 0; e < episodes.size(); ++e) {
-      for (size_t t = 0; t < episodes[e].size(); ++t) {
-        const Frame& frame = episodes[e][t];
-        const std::string where = absl::StrCat(part == 0 ? "baseline" : "calibration",
-                                               " episode ", e, " frame ", t, ": ");
-        if (dynamics && frame.senders.empty()) continue;
-        if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
-        // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
-        // feature detectors' fixed-width inter-agent features need every sender at fit time.
-        const bool count_ok = dynamics
-                                  ? static_cast<int>(frame.senders.size()) <= num_senders
-                                  : static_cast<int>(frame.senders.size()) == num_senders;
-        if (!count_ok || (frame.own.size() > 0) != has_own) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              where, "has ", frame.senders.size(), " senders",
-              frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
-              num_senders, has_own ? " and" : " and no", " own state"));
-        }
-        if (t > 0 && frame.step <= episodes[e][t - 1].step) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
-        }
+  return BaselineShape{num_senders, first->own.size() > 0};
+}
+
+// Every frame of `episodes` ("baseline" or "calibration", for errors) must have `shape`.
+absl::Status ValidateEpisodes(const std::vector<Episode>& episodes, const char* what,
+                              const BaselineShape& shape, const FilterSpec& spec, bool dynamics) {
+  for (size_t e = 0; e < episodes.size(); ++e) {
+    for (size_t t = 0; t < episodes[e].size(); ++t) {
+      const Frame& frame = episodes[e][t];
+      const std::string where = absl::StrCat(what, " episode ", e, " frame ", t, ": ");
+      if (dynamics && frame.senders.empty()) continue;
+      if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
+      // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
+      // feature detectors' fixed-width inter-agent features need every sender at fit time.
+      const int senders = static_cast<int>(frame.senders.size());
+      const bool count_ok = dynamics ? senders <= shape.num_senders : senders == shape.num_senders;
+      if (!count_ok || (frame.own.size() > 0) != shape.has_own) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            where, "has ", frame.senders.size(), " senders",
+            frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
+            shape.num_senders, shape.has_own ? " and" : " and no", " own state"));
+      }
+      if (t > 0 && frame.step <= episodes[e][t - 1].step) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
       }
     }
   }
+  return absl::OkStatus();
+}
 
-  // Without calibration episodes, episodes at the end are held out for the threshold.
+// Without calibration episodes, episodes at the end of the baseline are held out for the
+// threshold: how many.
+int HeldOutEpisodes(int episodes, bool has_calibration, double calibration_fraction) {
+  if (has_calibration || !(calibration_fraction > 0) || episodes < 2) return 0;
+  return std::clamp(static_cast<int>(std::lround(episodes * calibration_fraction)), 1,
+                    episodes - 1);
+}
+
+// The feature rows of every message, every message trusted: those fitted on, and those that set
+// the threshold (the held-out baseline episodes, then the calibration episodes).
+struct FeatureRows {
+  Eigen::MatrixXd fit;
+  Eigen::MatrixXd held;
+};
+
+FeatureRows ExtractFeatureRows(const FeatureExtractor& extractor,
+                               const std::vector<Episode>& baseline,
+                               const std::vector<Episode>& calibration, int held_out) {
   const int episodes = static_cast<int>(baseline.size());
-  int held_out = 0;
-  if (calibration.empty() && spec.calibration_fraction > 0 && episodes >= 2) {
-    held_out = std::clamp(static_cast<int>(std::lround(episodes * spec.calibration_fraction)), 1,
-                          episodes - 1);
-  }
-  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
-  auto extractor =
-      FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
-  if (!extractor.ok()) return extractor.status();
-
   std::vector<Eigen::MatrixXd> blocks[2];  // [0] fit, [1] calibration
   int64_t rows[2] = {0, 0};
-  FeatureTracker tracker(&*extractor);
+  FeatureTracker tracker(&extractor);
   const int total = episodes + static_cast<int>(calibration.size());
   for (int e = 0; e < total; ++e) {
     tracker.Reset();
@@ -201,20 +217,50 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
       tracker.Commit(frame, std::vector<bool>(frame.messages.size(), true));
     }
   }
-  Eigen::MatrixXd fit(rows[0], extractor->dimension());
-  Eigen::MatrixXd held(rows[1], extractor->dimension());
+  FeatureRows out{Eigen::MatrixXd(rows[0], extractor.dimension()),
+                  Eigen::MatrixXd(rows[1], extractor.dimension())};
   for (int part = 0; part < 2; ++part) {
-    Eigen::MatrixXd& target = part == 0 ? fit : held;
+    Eigen::MatrixXd& target = part == 0 ? out.fit : out.held;
     int64_t at = 0;
     for (const auto& b : blocks[part]) {
       target.middleRows(at, b.rows()) = b;
       at += b.rows();
     }
   }
-  auto trust = TrustModel::Fit(fit, held, spec.detector);
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
+    const std::vector<Episode>& baseline, const FilterSpec& spec,
+    const std::vector<Episode>& calibration) {
+  const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
+  absl::StatusOr<FeatureConfiguration> configuration =
+      dynamics ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
+               : ConfigurationByName(spec.configuration);
+  if (!configuration.ok()) return configuration.status();
+  if (auto s = ValidateFitSpec(spec, dynamics); !s.ok()) return s;
+  auto shape = BaselineShapeOf(baseline, dynamics);
+  if (!shape.ok()) return shape.status();
+  if (auto s = ValidateEpisodes(baseline, "baseline", *shape, spec, dynamics); !s.ok()) return s;
+  if (auto s = ValidateEpisodes(calibration, "calibration", *shape, spec, dynamics); !s.ok()) {
+    return s;
+  }
+  const int episodes = static_cast<int>(baseline.size());
+  const int held_out =
+      HeldOutEpisodes(episodes, !calibration.empty(), spec.calibration_fraction);
+  const int num_senders = shape->num_senders;
+  const bool has_own = shape->has_own;
+  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
+  auto extractor =
+      FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
+  if (!extractor.ok()) return extractor.status();
+  const FeatureRows rows = ExtractFeatureRows(*extractor, baseline, calibration, held_out);
+  auto trust = TrustModel::Fit(rows.fit, rows.held, spec.detector);
   if (!trust.ok()) {
     return absl::Status(trust.status().code(),
-                        absl::StrCat("fitting on ", fit.rows(), " baseline vectors from ",
+                        absl::StrCat("fitting on ", rows.fit.rows(), " baseline vectors from ",
                                      episodes - held_out, " of ", episodes,
                                      " episodes: ", trust.status().message()));
   }

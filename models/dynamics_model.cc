@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -346,9 +347,9 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   step_ = step;
 }
 
-absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
-    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
-    const MessageSchema& schema, const DynamicsOptions& options) {
+namespace {
+
+absl::Status ValidateDynamicsOptions(const DynamicsOptions& options) {
   if (!(options.false_alarm_budget > 0 && options.false_alarm_budget <= 0.5)) {
     return absl::InvalidArgumentError(absl::StrCat("false_alarm_budget is ",
                                                    options.false_alarm_budget,
@@ -372,37 +373,57 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     return absl::InvalidArgumentError(absl::StrCat(
         "max_condition_scale is ", options.max_condition_scale, ", expected 1 to 1e6"));
   }
-  const int d = schema.message_size;
-  const bool has_v = schema.has_velocity();
-  const int p = has_v ? schema.spatial_dims : 0;
-  // One-step pairs: x = m_{t-1}, y = m_t.
-  std::vector<OneStepPair> pairs;
+  return absl::OkStatus();
+}
+
+// The baseline's one-step pairs (x = m_{t-1}, y = m_t) and the farthest any sender was from
+// the receiver's own position in it.
+struct BaselinePairs {
+  std::vector<std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>> pairs;
   double max_context = 0;
+};
+
+absl::StatusOr<BaselinePairs> CollectPairs(const std::vector<LinkSequence>& fit,
+                                           const MessageSchema& schema) {
+  const int d = schema.message_size;
+  BaselinePairs out;
   for (const LinkSequence& s : fit) {
     for (size_t i = 0; i < s.messages.size(); ++i) {
       if (!s.messages[i].allFinite()) {
         return absl::InvalidArgumentError("dynamics baseline holds a non-finite value");
       }
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
-        pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
+        out.pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
       }
       if (i < s.own.size() && s.own[i] != nullptr && s.own[i]->size() == d &&
           schema.has_position()) {
-        max_context = std::max(
-            max_context, (schema.Position(s.messages[i]) - schema.Position(*s.own[i])).norm());
+        out.max_context = std::max(
+            out.max_context, (schema.Position(s.messages[i]) - schema.Position(*s.own[i])).norm());
       }
     }
   }
-  if (static_cast<int64_t>(pairs.size()) < 10 * static_cast<int64_t>(d)) {
+  if (static_cast<int64_t>(out.pairs.size()) < 10 * static_cast<int64_t>(d)) {
     return absl::InvalidArgumentError(
         absl::StrCat("the dynamics model needs at least ", 10 * d,
-                     " pairs of consecutive baseline messages, got ", pairs.size()));
+                     " pairs of consecutive baseline messages, got ", out.pairs.size()));
   }
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
-  model->schema_ = schema;
-  model->options_ = options;
-  model->fit_pairs_ = static_cast<int64_t>(pairs.size());
-  model->context_bound_ = 1.25 * max_context;
+  return out;
+}
+
+// The one-step model learned from the pairs: F, the residuals next - F previous (a column each,
+// in the pairs' order), their covariance Q, and whether a message ever repeated bit for bit.
+struct OneStepFit {
+  Eigen::MatrixXd transition;
+  Eigen::MatrixXd residuals;
+  Eigen::MatrixXd noise;
+  bool repeats = false;
+};
+
+OneStepFit FitOneStep(const BaselinePairs& baseline, const MessageSchema& schema) {
+  const auto& pairs = baseline.pairs;
+  const int d = schema.message_size;
+  const bool has_v = schema.has_velocity();
+  const int p = has_v ? schema.spatial_dims : 0;
   // F = I + G S: the change regressed on the previous velocity (least squares, no intercept).
   Eigen::MatrixXd f = Eigen::MatrixXd::Identity(d, d);
   const int v = schema.velocity_offset;
@@ -429,17 +450,41 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   Eigen::MatrixXd q = residuals * residuals.transpose();
   q /= static_cast<double>(n);
   q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
-  model->transition_ = f;
-  model->SetNoise(q);
-  model->IdentifyMeasurementNoise(pairs, residuals);
-  model->repeats_are_normal_ = repeats > 0;
-  if (has_v) {
-    const auto velocity = residuals.middleRows(v, p);
-    const Eigen::MatrixXd solved = model->velocity_noise_ldlt().solve(velocity);
-    const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
-    std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
-    for (double& x : v_distances) x = Saturated(x);
-    model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
+  return OneStepFit{std::move(f), std::move(residuals), std::move(q), repeats > 0};
+}
+
+// The velocity gate: the `quantile` of the velocity block's one-step distances.
+double FitVelocityThreshold(const Eigen::MatrixXd& residuals, const MessageSchema& schema,
+                            const Eigen::LDLT<Eigen::MatrixXd>& velocity_noise, double quantile) {
+  const auto velocity = residuals.middleRows(schema.velocity_offset, schema.spatial_dims);
+  const Eigen::MatrixXd solved = velocity_noise.solve(velocity);
+  const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
+  std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
+  for (double& x : v_distances) x = Saturated(x);
+  return ConformalQuantile(v_distances, 1 - quantile);
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
+    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
+    const MessageSchema& schema, const DynamicsOptions& options) {
+  if (auto s = ValidateDynamicsOptions(options); !s.ok()) return s;
+  auto baseline = CollectPairs(fit, schema);
+  if (!baseline.ok()) return baseline.status();
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
+  model->schema_ = schema;
+  model->options_ = options;
+  model->fit_pairs_ = static_cast<int64_t>(baseline->pairs.size());
+  model->context_bound_ = 1.25 * baseline->max_context;
+  OneStepFit one_step = FitOneStep(*baseline, schema);
+  model->transition_ = one_step.transition;
+  model->SetNoise(one_step.noise);
+  model->IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
+  model->repeats_are_normal_ = one_step.repeats;
+  if (schema.has_velocity()) {
+    model->velocity_threshold_ = FitVelocityThreshold(
+        one_step.residuals, schema, model->velocity_noise_ldlt(), options.velocity_gate_quantile);
   }
   model->FitContexts(fit);
   model->FitHorizonScales(fit);
@@ -473,35 +518,45 @@ double DynamicsModel::HorizonScale(int64_t steps) const { return ScaleAt(horizon
 double DynamicsModel::AidedScale(int64_t steps) const { return ScaleAt(aided_scale_, steps); }
 double DynamicsModel::StartScale(int64_t age) const { return ScaleAt(start_scale_, age); }
 
-void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
-  // The k-step prediction's distance to where the sender really went, from many starting
-  // points of the baseline; its 99th percentile against the one-step one is the scale. Twice:
-  // once predicting only, once with every message in between untrusted but aiding the track
-  // (as it does through an offset).
-  constexpr int kHorizon = 30;
-  constexpr size_t kStride = 3;
-  horizon_scale_.clear();
-  aided_scale_.clear();
-  start_scale_.clear();
-  threshold_ = std::numeric_limits<double>::infinity();
-  std::vector<std::vector<double>> predicted(kHorizon), aided(kHorizon), started(kHorizon);
-  std::vector<double> settled;  // one-step distances past the first kHorizon steps
+namespace {
+
+constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
+constexpr size_t kStride = 3;  // steps between the horizon runs' starting points
+
+// Distances by steps ahead ([k - 1] for k) and the one-step distances past kHorizon steps.
+struct HorizonDistances {
+  std::vector<std::vector<double>> predicted = std::vector<std::vector<double>>(kHorizon);
+  std::vector<std::vector<double>> aided = std::vector<std::vector<double>>(kHorizon);
+  std::vector<std::vector<double>> started = std::vector<std::vector<double>>(kHorizon);
+  std::vector<double> settled;
+};
+
+// The one-step distances of fresh flights, every message trusted from the first on, by the
+// message's age (started) or past kHorizon (settled).
+void CollectStartDistances(const DynamicsModel& model, const std::vector<LinkSequence>& fit,
+                           HorizonDistances& out) {
   const Eigen::VectorXd no_own;
   for (const size_t index : SampleIndices(fit.size(), kMaxStartSequences)) {
     const LinkSequence& s = fit[index];
-    // Every message trusted from the first on, as the steps of a fresh flight are.
     SenderTrack track;
     for (size_t i = 0; i < s.messages.size(); ++i) {
       // (The threshold is infinite here: every message is trusted, as the plan says.)
-      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], no_own,
+      const TrackAssessment a = track.Assess(model, s.sender, s.steps[i], s.messages[i], no_own,
                                              nullptr, CommitPlan::kAsAssessed);
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
         const int64_t age = s.steps[i] - s.steps[0];
-        (age <= kHorizon ? started[age - 1] : settled).push_back(a.distance);
+        (age <= kHorizon ? out.started[age - 1] : out.settled).push_back(a.distance);
       }
-      track.Commit(*this, s.steps[i], s.messages[i], a, true);
+      track.Commit(model, s.steps[i], s.messages[i], a, true);
     }
   }
+}
+
+// From starting points of the baseline, the k-step prediction's distance to where the sender
+// went: predicting only (predicted), and with every message in between untrusted but aiding the
+// track, as it does through an offset (aided).
+void CollectHorizonDistances(const DynamicsModel& model, const std::vector<LinkSequence>& fit,
+                             HorizonDistances& out) {
   // The starting points: every kStride-th step of every sequence with kHorizon steps after it.
   std::vector<std::pair<size_t, size_t>> windows;  // (sequence, first message)
   for (size_t index = 0; index < fit.size(); ++index) {
@@ -510,58 +565,81 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
       if (s.steps[t + kHorizon] == s.steps[t] + kHorizon) windows.emplace_back(index, t);
     }
   }
+  const Eigen::VectorXd no_own;
   for (const size_t w : SampleIndices(windows.size(), kMaxHorizonWindows)) {
     const LinkSequence& s = fit[windows[w].first];
     const size_t t = windows[w].second;
     SenderTrack pure, carried;
-    const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
-    pure.Commit(*this, s.steps[t], s.messages[t], first, true);
-    carried.Commit(*this, s.steps[t], s.messages[t], first, true);
+    const TrackAssessment first = pure.Assess(model, s.sender, s.steps[t], s.messages[t], no_own);
+    pure.Commit(model, s.steps[t], s.messages[t], first, true);
+    carried.Commit(model, s.steps[t], s.messages[t], first, true);
     // The pure track never commits again: each prediction continues from the one before
     // (k steps, not 1 + 2 + ... + k, of matrix products).
     TrackPrediction ahead;
     for (int k = 1; k <= kHorizon; ++k) {
       const int64_t step = s.steps[t + k];
       const Eigen::VectorXd& message = s.messages[t + k];
-      predicted[k - 1].push_back(pure.PredictedDistance(*this, step, message, &ahead));
-      const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
-      aided[k - 1].push_back(a.distance);
-      carried.Commit(*this, step, message, a, false);
+      out.predicted[k - 1].push_back(pure.PredictedDistance(model, step, message, &ahead));
+      const TrackAssessment a = carried.Assess(model, s.sender, step, message, no_own);
+      out.aided[k - 1].push_back(a.distance);
+      carried.Commit(model, step, message, a, false);
     }
   }
-  if (predicted[0].size() < 100) return;
-  const double one_step = ConformalQuantile(predicted[0], 0.01);
+}
+
+// The 99th percentile of each horizon's distances over the one-step one, non-decreasing, at
+// least 1; 1 at one step.
+std::vector<double> MonotoneScales(const std::vector<std::vector<double>>& distances,
+                                   double one_step) {
+  std::vector<double> out;
+  double previous = 1;
+  for (int k = 0; k < kHorizon; ++k) {
+    const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
+    out.push_back(std::isfinite(scale) ? scale : previous);
+    previous = out.back();
+  }
+  out[0] = 1;
+  return out;
+}
+
+// The first steps' 99th percentiles over the settled one (at least 1), then 1; empty when
+// there are too few settled distances.
+std::vector<double> StartScales(const HorizonDistances& d) {
+  std::vector<double> out;
+  if (d.settled.size() < 100) return out;
+  const double steady = ConformalQuantile(d.settled, 0.01);
+  if (!(steady > 0 && std::isfinite(steady))) return out;
+  for (int k = 0; k < kHorizon; ++k) {
+    const std::vector<double>& started = d.started[k];
+    // Few flights (under 99) give no conformal 99th percentile: their largest then.
+    double upper = ConformalQuantile(started, 0.01);
+    if (!std::isfinite(upper) && !started.empty()) {
+      upper = *std::max_element(started.begin(), started.end());
+    }
+    const double scale = started.empty() ? 1 : upper / steady;
+    out.push_back(std::isfinite(scale) ? std::max(1.0, scale) : 1.0);
+  }
+  // Past the last learned age the flight has settled.
+  out.push_back(1);
+  return out;
+}
+
+}  // namespace
+
+void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
+  horizon_scale_.clear();
+  aided_scale_.clear();
+  start_scale_.clear();
+  threshold_ = std::numeric_limits<double>::infinity();
+  HorizonDistances distances;
+  CollectStartDistances(*this, fit, distances);
+  CollectHorizonDistances(*this, fit, distances);
+  if (distances.predicted[0].size() < 100) return;
+  const double one_step = ConformalQuantile(distances.predicted[0], 0.01);
   if (!(one_step > 0) || !std::isfinite(one_step)) return;
-  auto scales = [&](const std::vector<std::vector<double>>& distances) {
-    std::vector<double> out;
-    double previous = 1;
-    for (int k = 0; k < kHorizon; ++k) {
-      const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
-      out.push_back(std::isfinite(scale) ? scale : previous);
-      previous = out.back();
-    }
-    return out;
-  };
-  horizon_scale_ = scales(predicted);
-  horizon_scale_[0] = 1;
-  aided_scale_ = scales(aided);
-  aided_scale_[0] = 1;
-  if (settled.size() >= 100) {
-    const double steady = ConformalQuantile(settled, 0.01);
-    if (steady > 0 && std::isfinite(steady)) {
-      for (int k = 0; k < kHorizon; ++k) {
-        // Few flights (under 99) give no conformal 99th percentile: their largest then.
-        double upper = ConformalQuantile(started[k], 0.01);
-        if (!std::isfinite(upper) && !started[k].empty()) {
-          upper = *std::max_element(started[k].begin(), started[k].end());
-        }
-        const double scale = started[k].empty() ? 1 : upper / steady;
-        start_scale_.push_back(std::isfinite(scale) ? std::max(1.0, scale) : 1.0);
-      }
-      // Past the last learned age the flight has settled.
-      start_scale_.push_back(1);
-    }
-  }
+  horizon_scale_ = MonotoneScales(distances.predicted, one_step);
+  aided_scale_ = MonotoneScales(distances.aided, one_step);
+  start_scale_ = StartScales(distances);
 }
 
 void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
@@ -688,25 +766,60 @@ int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& ca
   return flagged;
 }
 
-absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
-  // Whole sequences (a track runs through its sender's flight), drawn at random until
-  // kMaxCalibrationMessages: each of the bisection's runs goes over all of them.
+namespace {
+
+// Whole sequences (a track runs through its sender's flight), drawn at random until
+// kMaxCalibrationMessages: each of the bisection's runs goes over all of them.
+std::vector<const LinkSequence*> CalibrationSample(const std::vector<LinkSequence>& all) {
   std::vector<const LinkSequence*> calibration;
   int64_t total = 0;
   for (const LinkSequence& s : all) total += static_cast<int64_t>(s.messages.size());
   if (total <= kMaxCalibrationMessages) {
     for (const LinkSequence& s : all) calibration.push_back(&s);
-  } else {
-    std::vector<size_t> order = RandomOrder(all.size(), 0x63616c6962726174ULL);
-    int64_t taken = 0;
-    size_t count = 0;
-    while (count < order.size() && taken < kMaxCalibrationMessages) {
-      taken += static_cast<int64_t>(all[order[count++]].messages.size());
-    }
-    order.resize(count);
-    std::sort(order.begin(), order.end());
-    for (const size_t i : order) calibration.push_back(&all[i]);
+    return calibration;
   }
+  std::vector<size_t> order = RandomOrder(all.size(), 0x63616c6962726174ULL);
+  int64_t taken = 0;
+  size_t count = 0;
+  while (count < order.size() && taken < kMaxCalibrationMessages) {
+    taken += static_cast<int64_t>(all[order[count++]].messages.size());
+  }
+  order.resize(count);
+  std::sort(order.begin(), order.end());
+  for (const size_t i : order) calibration.push_back(&all[i]);
+  return calibration;
+}
+
+// A robust spread of the scores of `distances` (1.4826 median absolute deviations, at least
+// 1e-6): the trust's scale around the threshold.
+double ScoreSpread(const std::vector<double>& distances) {
+  std::vector<double> scores(distances.size());
+  for (size_t i = 0; i < distances.size(); ++i) scores[i] = DynamicsModel::ScoreOf(distances[i]);
+  const double median = Median(scores);
+  for (double& s : scores) s = std::abs(s - median);
+  return std::max(1e-6, 1.4826 * Median(scores));
+}
+
+// The smallest k in [0, count) with within_budget(k), assuming it holds from some k on (a
+// bisection); count - 1 when it does not hold even there. REQUIRES: count > 0.
+size_t SmallestWithinBudget(size_t count, const std::function<bool(size_t)>& within_budget) {
+  size_t lo = 0, hi = count - 1;
+  if (!within_budget(hi)) return hi;
+  while (lo < hi) {
+    const size_t mid = lo + (hi - lo) / 2;
+    if (within_budget(mid)) {
+      hi = mid;
+    } else {
+      lo = mid + 1;
+    }
+  }
+  return hi;
+}
+
+}  // namespace
+
+absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
+  const std::vector<const LinkSequence*> calibration = CalibrationSample(all);
   // Candidates: the distances with every message trusted. Decisions change what later messages
   // are compared with, so each candidate is judged by running the tracks with it in the loop;
   // the threshold is the smallest candidate whose run flags at most the budget, with the
@@ -729,34 +842,16 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
   int64_t most_flagged = 0;  // the largest count within the budget
   while (within(most_flagged + 1)) ++most_flagged;
   // A run that has flagged more than that has failed: it stops there (most runs of the
-  // bisection below the boundary fail within their first sequences).
-  auto within_budget = [&](size_t k) {
+  // bisection below the boundary fail within their first sequences). The run flags fewer
+  // messages as the threshold rises (not strictly: a decision changes the references), so a
+  // bisection finds the boundary.
+  threshold_ = candidates[SmallestWithinBudget(candidates.size(), [&](size_t k) {
     return within(RunCalibration(calibration, candidates[k], distances, most_flagged));
-  };
-  // The run flags fewer messages as the threshold rises (not strictly: a decision changes the
-  // references), so a bisection finds the boundary.
-  size_t lo = 0, hi = candidates.size() - 1;
-  if (!within_budget(hi)) {
-    threshold_ = candidates[hi];
-  } else {
-    while (lo < hi) {
-      const size_t mid = lo + (hi - lo) / 2;
-      if (within_budget(mid)) {
-        hi = mid;
-      } else {
-        lo = mid + 1;
-      }
-    }
-    threshold_ = candidates[hi];
-  }
+  })];
   RunCalibration(calibration, threshold_, distances);
   calibration_messages_ = static_cast<int64_t>(distances.size());
   FitConditionLevels(calibration);
-  std::vector<double> scores(distances.size());
-  for (size_t i = 0; i < distances.size(); ++i) scores[i] = ScoreOf(distances[i]);
-  const double median = Median(scores);
-  for (double& s : scores) s = std::abs(s - median);
-  score_spread_ = std::max(1e-6, 1.4826 * Median(scores));
+  score_spread_ = ScoreSpread(distances);
   return absl::OkStatus();
 }
 
