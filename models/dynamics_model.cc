@@ -170,6 +170,80 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
   return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), message - mean);
 }
 
+namespace {
+
+// A sender's first message has no track to be compared with: only the context bound judges it
+// (how far from the receiver any sender was in the baseline).
+TrackAssessment AssessFirstMessage(const DynamicsModel& model, const Eigen::VectorXd& message,
+                                   const Eigen::VectorXd& own, TrackAssessment a) {
+  const MessageSchema& schema = model.schema();
+  a.recoverable = false;
+  a.estimate = message;
+  if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
+    const double d = (schema.Position(message) - schema.Position(own)).norm() /
+                     model.context_bound();
+    a.distance = std::isfinite(d) ? model.threshold() * d * d
+                                  : std::numeric_limits<double>::max();
+    a.trusted = d <= 1;
+  }
+  return a;
+}
+
+// Moves a.prediction and a.covariance by the velocity block of the message (innovation `r`
+// against the prediction `mean`, `cov`) when it passes the one-step velocity gate.
+void AidWithVelocity(const DynamicsModel& model, double condition_scale,
+                     const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov,
+                     const Eigen::VectorXd& r, TrackAssessment& a) {
+  // The velocity block of an untrusted message that follows from the previous one (a
+  // position-only compromise such as an offset keeps the chain; noise, replays and random
+  // values break it) measures the state, so the track stays on the sender's true path. Only
+  // while the track is anchored: on the sender one step before the untrusted run began and
+  // aided at every step since. A track that drifted on predictions alone could be the one
+  // that is off, and aiding it with true velocities would keep it off for ever.
+  const MessageSchema& schema = model.schema();
+  const int v = schema.velocity_offset;
+  const int p = schema.spatial_dims;
+  const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
+  const Eigen::VectorXd r_v = r.segment(v, p);
+  // Gated on one step's change, however long the sender has been untrusted: the prediction's
+  // own (growing) spread would let any velocity in after a long compromise.
+  const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
+  const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
+  if (d2_v <= model.velocity_threshold() * condition_scale) {
+    // A robust measurement: the farther the velocity is from the prediction, the noisier it is
+    // taken to be, so a corrupted velocity that slips through barely moves the state.
+    const Eigen::MatrixXd s =
+        cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
+    const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
+    a.prediction = mean + gain * r_v;
+    a.covariance = cov - gain * cov.middleRows(v, p);
+    a.aided = true;
+  }
+}
+
+}  // namespace
+
+void SenderTrack::AssessPlacement(const DynamicsModel& model, int sender, int64_t step,
+                                  const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                  double condition_scale, double placement_scale,
+                                  TrackAssessment& a) const {
+  const PlacementEvidence& placement = model.placement();
+  if (!placement.enabled() || sender < 0) return;
+  // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
+  // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
+  // over the alarm for the genuine messages after it. Changed conditions widen the slot as
+  // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
+  // place), by the larger of the one-step condition scale and the placement distances' own.
+  const double distance =
+      a.trusted ? placement.Distance(model.schema(), sender, step - first_step_, message, own)
+                : -1;
+  a.placement_distance = distance;
+  const double scale = std::max(condition_scale, placement_scale);
+  a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
+  a.displaced = placement.Displaced(a.placement);
+  a.trusted = a.trusted && !a.displaced;
+}
+
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                                     TrackPrediction* continued, CommitPlan plan,
@@ -184,18 +258,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
                                        message - model.transition() * last_received_) <=
                                model.threshold() * condition_scale;
   }
-  if (!initialized_) {
-    a.recoverable = false;
-    a.estimate = message;
-    if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
-      const double d = (schema.Position(message) - schema.Position(own)).norm() /
-                       model.context_bound();
-      a.distance = std::isfinite(d) ? model.threshold() * d * d
-                                    : std::numeric_limits<double>::max();
-      a.trusted = d <= 1;
-    }
-    return a;
-  }
+  if (!initialized_) return AssessFirstMessage(model, message, own, std::move(a));
   // Scratch per thread (see Predict): reused, not reallocated, message after message.
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;
@@ -207,21 +270,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
   a.trusted = a.distance <= threshold;
-  const PlacementEvidence& placement = model.placement();
-  if (placement.enabled() && sender >= 0) {
-    // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
-    // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
-    // over the alarm for the genuine messages after it. Changed conditions widen the slot as
-    // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
-    // place), by the larger of the one-step condition scale and the placement distances' own.
-    const double distance =
-        a.trusted ? placement.Distance(schema, sender, step - first_step_, message, own) : -1;
-    a.placement_distance = distance;
-    const double scale = std::max(condition_scale, placement_scale);
-    a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
-    a.displaced = placement.Displaced(a.placement);
-    a.trusted = a.trusted && !a.displaced;
-  }
+  AssessPlacement(model, sender, step, message, own, condition_scale, placement_scale, a);
   // What the commit will need: with kAsAssessed, only the state of the decision taken.
   const bool may_trust = plan == CommitPlan::kEither || a.trusted;
   const bool may_reject = plan == CommitPlan::kEither || !a.trusted;
@@ -241,30 +290,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   // A displaced sender's velocity is part of the lie (a spoof's bias): it must not carry the track.
   if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay &&
       !a.displaced) {
-    // The velocity block of an untrusted message that follows from the previous one (a
-    // position-only compromise such as an offset keeps the chain; noise, replays and random
-    // values break it) measures the state, so the track stays on the sender's true path. Only
-    // while the track is anchored: on the sender one step before the untrusted run began and
-    // aided at every step since. A track that drifted on predictions alone could be the one
-    // that is off, and aiding it with true velocities would keep it off for ever.
-    const int v = schema.velocity_offset;
-    const int p = schema.spatial_dims;
-    const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
-    const Eigen::VectorXd r_v = r.segment(v, p);
-    // Gated on one step's change, however long the sender has been untrusted: the prediction's
-    // own (growing) spread would let any velocity in after a long compromise.
-    const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
-    const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
-    if (d2_v <= model.velocity_threshold() * condition_scale) {
-      // A robust measurement: the farther the velocity is from the prediction, the noisier it is
-      // taken to be, so a corrupted velocity that slips through barely moves the state.
-      const Eigen::MatrixXd s =
-          cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
-      const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
-      a.prediction = mean + gain * r_v;
-      a.covariance = cov - gain * cov.middleRows(v, p);
-      a.aided = true;
-    }
+    AidWithVelocity(model, condition_scale, mean, cov, r, a);
   }
   if (!a.trusted && model.options().context_after > 0) {
     a.context_message = model.ContextDistance(sender, message, own);

@@ -206,6 +206,11 @@ class SenderTrack {
               const TrackAssessment& a, bool trusted);
 
  private:
+  // Assess's placement evidence: the sum after `a` (the one-step decision taken) and whether
+  // it displaces the sender, which then is not trusted either.
+  void AssessPlacement(const DynamicsModel& model, int sender, int64_t step,
+                       const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                       double condition_scale, double placement_scale, TrackAssessment& a) const;
   // The innovation's distance divided by the scales of the track's state (horizon or aided,
   // and start).
   double ScaledDistance(const DynamicsModel& model, int64_t step,
