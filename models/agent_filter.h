@@ -66,6 +66,7 @@
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "models/detector_defaults.h"
 #include "models/dynamics_model.h"
 #include "models/features.h"
 #include "models/message_schema.h"
@@ -86,15 +87,16 @@ enum class TemporalReference : uint32_t { kLastTrusted = 0, kLastReceived = 1 };
 std::string TemporalReferenceName(TemporalReference r);
 absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& name);
 
+// Defaults: models/detector_defaults.h (the feature detectors' ones where families differ).
 struct FilterSpec {
-  std::string configuration = "comprehensive";
+  std::string configuration = defaults::kFeatureConfiguration;
   MessageSchema schema;  // required
   DetectorSpec detector;
-  double calibration_fraction = 0.2;
+  double calibration_fraction = defaults::kCalibrationFraction;
   TemporalReference temporal_reference = TemporalReference::kLastTrusted;
   RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
-  int history_window = 5;
-  int resync_after = 10;  // 0: never re-synchronise
+  int history_window = defaults::kHistoryWindow;
+  int resync_after = defaults::kFeatureResyncAfter;  // 0: never re-synchronise
 };
 
 // The configuration name of the dynamics detector (it uses no Table 1 features).

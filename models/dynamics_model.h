@@ -118,7 +118,7 @@ struct DynamicsOptions {
   double false_alarm_budget = defaults::kFalseAlarmBudget;  // (0, 0.5]
   double velocity_gate_quantile = 0.999;  // of one-step velocity distances, for velocity_aided
   bool velocity_aided = true;
-  int resync_after = 50;  // 0: never re-acquire
+  int resync_after = defaults::kDynamicsResyncAfter;  // 0: never re-acquire
   int context_after = 3;   // 0: no context re-acquisition
   double context_quantile = 0.99;  // of baseline context distances: context_threshold
   // Bound of the condition scale (ConditionScale): how much wider than the baseline's the

@@ -11,15 +11,16 @@
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "models/byte_io.h"
+#include "models/detector_defaults.h"
 
 namespace tif {
 
 struct MessageSchema {
   int message_size = 0;
-  int spatial_dims = 2;        // 2 or 3
+  int spatial_dims = defaults::kSpatialDims;  // 2 or 3
   int position_offset = -1;    // first position component, -1 when the message has none
   int velocity_offset = -1;    // first velocity component, -1 when the message has none
-  double dt = 0.1;             // seconds between steps
+  double dt = defaults::kDt;   // seconds between steps
 
   bool has_position() const { return position_offset >= 0; }
   bool has_velocity() const { return velocity_offset >= 0; }

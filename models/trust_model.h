@@ -38,7 +38,7 @@ namespace tif {
 
 struct DetectorSpec {
   DetectorKind kind = DetectorKind::kLof;
-  double contamination = 0.05;  // the paper's detectors: share of normal data flagged
+  double contamination = defaults::kContamination;  // the paper's detectors: share flagged
   // dynamics: the share of clean messages flagged in clean flight (dynamics_model.h)
   double false_alarm_budget = defaults::kFalseAlarmBudget;
   // Dynamics: the bound of the condition scale (DynamicsOptions::max_condition_scale).
@@ -46,7 +46,7 @@ struct DetectorSpec {
   // Dynamics: the share of the budget the placement evidence may spend
   // (DynamicsOptions::placement_share); 0 disables it.
   double placement_share = defaults::kPlacementShare;
-  int n_neighbors = 20;         // LOF
+  int n_neighbors = defaults::kLofNeighbors;  // LOF
   bool sklearn_exact = false;   // LOF: no distance floor (scikit-learn parity)
   // LOF distance floor (not sklearn_exact), see the file comment.
   double lof_floor_quantile = 0.5;

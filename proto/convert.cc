@@ -1,6 +1,7 @@
 #include "proto/convert.h"
 
 #include "absl/strings/str_cat.h"
+#include "models/detector_defaults.h"
 #include "proto/rpc_status.h"
 
 namespace tif::convert {
@@ -19,7 +20,7 @@ absl::Status WithContext(const absl::Status& s, const std::string& field) {
 
 absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   FilterSpec spec;
-  auto kind = DetectorKindByName(p.kind().empty() ? "dynamics" : p.kind());
+  auto kind = DetectorKindByName(p.kind().empty() ? defaults::kServiceDetectorKind : p.kind());
   if (!kind.ok()) return WithContext(kind.status(), "spec.kind");
   spec.detector.kind = *kind;
   const bool dynamics = *kind == DetectorKind::kDynamics;
@@ -33,21 +34,23 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
     spec.configuration = kDynamicsConfiguration;
   } else {
     spec.configuration =
-        p.feature_configuration().empty() ? "comprehensive" : p.feature_configuration();
+        p.feature_configuration().empty() ? defaults::kFeatureConfiguration
+                                          : p.feature_configuration();
     if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
       return WithContext(c.status(), "spec.feature_configuration");
     }
   }
-  spec.detector.contamination = p.contamination() == 0 ? 0.05 : p.contamination();
+  spec.detector.contamination =
+      p.contamination() == 0 ? defaults::kContamination : p.contamination();
   spec.detector.false_alarm_budget =
-      p.has_false_alarm_budget() ? p.false_alarm_budget() : DetectorSpec().false_alarm_budget;
+      p.has_false_alarm_budget() ? p.false_alarm_budget() : defaults::kFalseAlarmBudget;
   if (!(spec.detector.false_alarm_budget > 0 && spec.detector.false_alarm_budget <= 0.5)) {
     return rpc::InvalidField("spec.false_alarm_budget", absl::StrCat("spec.false_alarm_budget is ",
                                                    spec.detector.false_alarm_budget,
                                                    ", expected (0, 0.5]"));
   }
   spec.detector.max_condition_scale =
-      p.has_max_condition_scale() ? p.max_condition_scale() : DetectorSpec().max_condition_scale;
+      p.has_max_condition_scale() ? p.max_condition_scale() : defaults::kMaxConditionScale;
   if (!(spec.detector.max_condition_scale >= 1 && spec.detector.max_condition_scale <= 1e6)) {
     return rpc::InvalidField("spec.max_condition_scale",
                              absl::StrCat("spec.max_condition_scale is ",
@@ -55,14 +58,14 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
                                           ", expected 1 (no adaptation) to 1e6"));
   }
   spec.detector.placement_share =
-      p.has_placement_share() ? p.placement_share() : DetectorSpec().placement_share;
+      p.has_placement_share() ? p.placement_share() : defaults::kPlacementShare;
   if (!(spec.detector.placement_share >= 0 && spec.detector.placement_share < 1)) {
     return rpc::InvalidField("spec.placement_share",
                              absl::StrCat("spec.placement_share is ",
                                           spec.detector.placement_share,
                                           ", expected 0 (no placement evidence) to below 1"));
   }
-  spec.detector.n_neighbors = p.n_neighbors() == 0 ? 20 : p.n_neighbors();
+  spec.detector.n_neighbors = p.n_neighbors() == 0 ? defaults::kLofNeighbors : p.n_neighbors();
   spec.detector.seed = p.seed();
   spec.detector.sklearn_exact = p.sklearn_exact();
   // A service fit runs on one thread of the fit pool: the pool is its parallelism, so that
@@ -74,18 +77,21 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   }
   const auto& ps = p.schema();
   spec.schema.message_size = ps.message_size();
-  spec.schema.spatial_dims = ps.spatial_dims() == 0 ? 2 : ps.spatial_dims();
+  spec.schema.spatial_dims = ps.spatial_dims() == 0 ? defaults::kSpatialDims : ps.spatial_dims();
   spec.schema.position_offset = ps.has_position_offset() ? ps.position_offset() : -1;
   spec.schema.velocity_offset = ps.has_velocity_offset() ? ps.velocity_offset() : -1;
-  spec.schema.dt = ps.dt() == 0 ? 0.1 : ps.dt();
+  spec.schema.dt = ps.dt() == 0 ? defaults::kDt : ps.dt();
   if (auto s = ValidateSchema(spec.schema); !s.ok()) return WithContext(s, "spec.schema");
-  spec.calibration_fraction = p.has_calibration_fraction() ? p.calibration_fraction() : 0.2;
+  spec.calibration_fraction =
+      p.has_calibration_fraction() ? p.calibration_fraction() : defaults::kCalibrationFraction;
   auto reference = TemporalReferenceByName(
-      p.temporal_reference().empty() ? "last_trusted" : p.temporal_reference());
+      p.temporal_reference().empty() ? defaults::kTemporalReference : p.temporal_reference());
   if (!reference.ok()) return WithContext(reference.status(), "spec.temporal_reference");
   spec.temporal_reference = *reference;
   auto recovery = RecoveryMethodByName(
-      !p.recovery().empty() ? p.recovery() : dynamics ? "model" : "historical_average");
+      !p.recovery().empty()
+          ? p.recovery()
+          : std::string(dynamics ? defaults::kDynamicsRecovery : defaults::kFeatureRecovery));
   if (!recovery.ok()) return WithContext(recovery.status(), "spec.recovery");
   if (*recovery == RecoveryMethod::kModel && !dynamics) {
     return rpc::InvalidField(
@@ -93,8 +99,10 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
         "spec.recovery: 'model' needs kind 'dynamics' (it recovers from that detector's state)");
   }
   spec.recovery = *recovery;
-  spec.history_window = p.history_window() == 0 ? 5 : p.history_window();
-  spec.resync_after = p.has_resync_after() ? p.resync_after() : dynamics ? 50 : 10;
+  spec.history_window = p.history_window() == 0 ? defaults::kHistoryWindow : p.history_window();
+  spec.resync_after = p.has_resync_after()   ? p.resync_after()
+                      : dynamics             ? defaults::kDynamicsResyncAfter
+                                             : defaults::kFeatureResyncAfter;
   return spec;
 }
 
