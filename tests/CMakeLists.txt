@@ -24,9 +24,10 @@ add_test(NAME tif_detect_parity
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/tif_detect_parity.py
           $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
 
-# The store's formats need only the service core: a small binary, apart from server_test.
+# The store's formats and the spec defaults need only the service core: a small binary, apart
+# from server_test.
 tif_test(server_store_test
-  SOURCES server/detector_store_format_test.cc
+  SOURCES server/detector_store_format_test.cc server/spec_defaults_test.cc
   LIBS tif_server_core tif_models tif_common)
 
 tif_test(server_test
