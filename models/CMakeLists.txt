@@ -7,6 +7,7 @@ add_library(tif_models
   detector.cc
   dynamics_model.cc
   features.cc
+  filter_engines.cc
   formation_frame.cc
   isolation_forest.cc
   knn_index.cc

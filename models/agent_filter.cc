@@ -5,6 +5,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "models/filter_engines.h"
 #include "models/stored_format.h"
 
 namespace tif {
@@ -453,40 +454,27 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::
 }
 
 AgentFilter::AgentFilter(std::shared_ptr<const FilterModel> model) { set_model(std::move(model)); }
+AgentFilter::~AgentFilter() = default;
+AgentFilter::AgentFilter(AgentFilter&&) noexcept = default;
+AgentFilter& AgentFilter::operator=(AgentFilter&&) noexcept = default;
 
 void AgentFilter::set_model(std::shared_ptr<const FilterModel> model) {
   model_ = std::move(model);
   recovery_ = model_->spec().recovery;
-  tracker_.reset();
-  if (model_->dynamics() == nullptr) tracker_.emplace(&model_->extractor());
+  engine_ = MakeFilterEngine(*model_);
   Reset();
 }
 
 void AgentFilter::Reset() {
-  if (tracker_) tracker_->Reset();
-  tracks_.clear();
+  engine_->Reset();
   histories_.clear();
-  untrusted_run_.clear();
   last_heard_.clear();
-  windows_.clear();
-  placement_windows_.clear();
-  own_track_ = SenderTrack();
-  own_window_.Clear();
   last_step_ = -1;
   started_ = false;
 }
 
-void AgentFilter::RecoverFromHistory(int64_t step, MessageVerdict& v) const {
-  const auto it = histories_.find(v.sender);
-  if (it != histories_.end()) {
-    if (auto recovered = it->second.Recover(recovery_, step, model_->spec().schema)) {
-      v.output = *std::move(recovered);
-      v.recovered = true;
-      return;
-    }
-  }
-  v.output.resize(0);
-  v.withheld = true;
+FilterContext AgentFilter::Context() const {
+  return FilterContext{*model_, recovery_, histories_, last_heard_};
 }
 
 absl::Status AgentFilter::CheckFrame(const Frame& frame) const {
@@ -502,174 +490,30 @@ absl::Status AgentFilter::CheckFrame(const Frame& frame) const {
 absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
     const Frame& frame, std::vector<TrackAssessment>* assessments) const {
   if (auto s = CheckFrame(frame); !s.ok()) return s;
-  if (model_->dynamics() != nullptr) return EvaluateDynamics(frame, assessments);
-  const size_t n = frame.messages.size();
-  // Fixed-width features need every fitted sender: missing ones stand in as recovered.
-  Frame completed;
-  const bool partial = static_cast<int>(n) < model_->num_senders();
-  if (partial) completed = CompleteForFeatures(frame);
-  const Frame& full = partial ? completed : frame;
-  Eigen::MatrixXd features = tracker_->Extract(full);
-  std::vector<TrustDecision> decisions(n);
-  Eigen::VectorXd row(features.cols());
-  auto decide_all = [&] {
-    bool any_flagged = false;
-    for (size_t k = 0; k < n; ++k) {
-      row = features.row(static_cast<Eigen::Index>(k)).transpose();
-      decisions[k] = model_->trust_model().Decide(row);
-      any_flagged |= !decisions[k].trusted;
-    }
-    return any_flagged;
-  };
-  const uint32_t groups = model_->extractor().configuration().groups;
-  if (decide_all() && (groups & (kInterAgent | kFormation)) && n > 1) {
-    // Consensus pass: flagged messages appear to the others as their recovered values.
-    std::vector<Eigen::VectorXd> as_other = full.messages;
-    for (size_t k = 0; k < n; ++k) {
-      if (decisions[k].trusted) continue;
-      const auto it = histories_.find(frame.senders[k]);
-      if (it == histories_.end()) continue;
-      if (auto recovered = it->second.Recover(recovery_, frame.step, model_->spec().schema)) {
-        as_other[k] = *std::move(recovered);
-      }
-    }
-    // A second look can only clear a message: one flagged because another corrupted message
-    // distorted its comparisons is trusted when that one no longer counts; a message trusted
-    // in the first pass stays trusted. Each keeps its better-scoring decision.
-    const std::vector<TrustDecision> first = decisions;
-    features = tracker_->Extract(full, as_other);
-    decide_all();
-    for (size_t k = 0; k < n; ++k) {
-      if (first[k].score > decisions[k].score) decisions[k] = first[k];
-    }
-  }
   FrameVerdict verdict;
   verdict.step = frame.step;
-  verdict.messages.resize(n);
-  for (size_t k = 0; k < n; ++k) {
-    const TrustDecision& d = decisions[k];
-    MessageVerdict& v = verdict.messages[k];
-    v.sender = frame.senders[k];
-    v.score = d.score;
-    v.trust = d.trust;
-    v.trusted = d.trusted;
-    v.output = frame.messages[k];
-    if (!d.trusted) RecoverFromHistory(frame.step, v);
-  }
+  engine_->Evaluate(frame, Context(), verdict, assessments);
   PredictAbsent(frame, verdict);
   return verdict;
 }
 
-std::vector<int> AgentFilter::AbsentSenders(const Frame& frame) const {
-  std::vector<int> absent;
-  for (const auto& [sender, step] : last_heard_) {
-    if (frame.step - step > kMaxAbsentSteps) continue;
-    if (std::find(frame.senders.begin(), frame.senders.end(), sender) == frame.senders.end()) {
-      absent.push_back(sender);
-    }
-  }
-  return absent;
-}
-
 void AgentFilter::PredictAbsent(const Frame& frame, FrameVerdict& verdict) const {
-  for (const int sender : AbsentSenders(frame)) {
+  const FilterContext context = Context();
+  for (const int sender : context.AbsentSenders(frame)) {
     MessageVerdict v;
     v.sender = sender;
     v.score = 0;
     v.trust = 0;
     v.trusted = false;
     v.missing = true;
-    const auto track = tracks_.find(sender);
-    if (model_->dynamics() != nullptr && recovery_ == RecoveryMethod::kModel &&
-        track != tracks_.end() && track->second.initialized()) {
-      v.output = track->second.Predicted(*model_->dynamics(), frame.step);
+    if (auto predicted = engine_->PredictAbsent(sender, frame, context)) {
+      v.output = *std::move(predicted);
       v.recovered = true;
     } else {
-      RecoverFromHistory(frame.step, v);
+      context.RecoverFromHistory(frame.step, v);
     }
     verdict.absent.push_back(std::move(v));
   }
-}
-
-Frame AgentFilter::CompleteForFeatures(const Frame& frame) const {
-  Frame full = frame;
-  const MessageSchema& schema = model_->spec().schema;
-  for (const int sender : AbsentSenders(frame)) {
-    if (static_cast<int>(full.messages.size()) >= model_->num_senders()) break;
-    const auto it = histories_.find(sender);
-    if (it == histories_.end()) continue;
-    if (auto recovered = it->second.Recover(recovery_, frame.step, schema)) {
-      full.senders.push_back(sender);
-      full.messages.push_back(*std::move(recovered));
-    }
-  }
-  // Nothing known of the rest: the mean of what is there (or the receiver's own state) is the
-  // value that least distorts the others' inter-agent features. Negative ids: no reference.
-  Eigen::VectorXd fill = frame.own.size() > 0 ? frame.own : Eigen::VectorXd();
-  if (!frame.messages.empty()) {
-    fill = Eigen::VectorXd::Zero(schema.message_size);
-    for (const auto& m : frame.messages) fill += m;
-    fill /= static_cast<double>(frame.messages.size());
-  }
-  if (fill.size() == 0) fill = Eigen::VectorXd::Zero(schema.message_size);
-  for (int id = -1; static_cast<int>(full.messages.size()) < model_->num_senders(); --id) {
-    full.senders.push_back(id);
-    full.messages.push_back(fill);
-  }
-  return full;
-}
-
-absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
-    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
-  const DynamicsModel& dynamics = *model_->dynamics();
-  const size_t n = frame.messages.size();
-  FrameVerdict verdict;
-  verdict.step = frame.step;
-  verdict.messages.resize(n);
-  if (assessments != nullptr) assessments->resize(n);
-  std::vector<double> levels;
-  for (const auto& [sender, window] : windows_) {
-    if (window.ready()) levels.push_back(window.Level());
-  }
-  if (own_window_.ready()) levels.push_back(own_window_.Level());
-  const double scale = dynamics.ConditionScale(std::move(levels));
-  verdict.condition_scale = scale;
-  std::vector<double> placement_levels;
-  for (const auto& [sender, window] : placement_windows_) {
-    if (window.ready()) placement_levels.push_back(window.Level());
-  }
-  const double placement_scale = dynamics.placement().ConditionScale(
-      std::move(placement_levels), dynamics.options().max_condition_scale);
-  const SenderTrack none;
-  for (size_t k = 0; k < n; ++k) {
-    MessageVerdict& v = verdict.messages[k];
-    v.sender = frame.senders[k];
-    const auto it = tracks_.find(v.sender);
-    const SenderTrack& track = it == tracks_.end() ? none : it->second;
-    TrackAssessment a = track.Assess(dynamics, v.sender, frame.step, frame.messages[k],
-                                     frame.own, nullptr, CommitPlan::kEither, scale,
-                                     placement_scale);
-    v.score = DynamicsModel::ScoreOf(dynamics.EvidenceDistance(a, scale));
-    // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
-    const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
-    v.trust = std::isfinite(z) ? 1 / (1 + std::exp(-z)) : (z > 0 ? 1.0 : 0.0);
-    v.trusted = a.trusted;
-    v.output = frame.messages[k];
-    if (!a.trusted) {
-      if (recovery_ != RecoveryMethod::kModel) {
-        RecoverFromHistory(frame.step, v);
-      } else if (a.recoverable) {
-        v.output = a.estimate;
-        v.recovered = true;
-      } else {
-        v.output.resize(0);
-        v.withheld = true;
-      }
-    }
-    if (assessments != nullptr) (*assessments)[k] = std::move(a);
-  }
-  PredictAbsent(frame, verdict);
-  return verdict;
 }
 
 absl::StatusOr<FrameVerdict> AgentFilter::Score(const Frame& frame) const {
@@ -680,9 +524,6 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
   std::vector<TrackAssessment> assessments;
   auto verdict = Evaluate(frame, &assessments);
   if (!verdict.ok()) return verdict.status();
-  const bool dynamics = model_->dynamics() != nullptr;
-  const bool last_received = model_->spec().temporal_reference == TemporalReference::kLastReceived;
-  std::vector<bool> becomes_reference(frame.messages.size());
   for (size_t k = 0; k < frame.messages.size(); ++k) {
     const MessageVerdict& v = verdict->messages[k];
     if (v.trusted) {
@@ -690,37 +531,8 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
       it->second.AddTrusted(frame.step, frame.messages[k]);
     }
     last_heard_[v.sender] = frame.step;
-    if (dynamics) {  // the track keeps its own re-acquisition rule
-      SenderTrack& track = tracks_[v.sender];
-      if (track.initialized()) {
-        windows_[v.sender].Add(assessments[k].distance,
-                               model_->dynamics()->WindowCap(verdict->condition_scale));
-        if (assessments[k].placement_distance >= 0) {
-          placement_windows_[v.sender].Add(assessments[k].placement_distance,
-                                           model_->dynamics()->placement().WindowCap());
-        }
-      }
-      track.Commit(*model_->dynamics(), frame.step, frame.messages[k], assessments[k],
-                   v.trusted);
-      continue;
-    }
-    int& run = untrusted_run_[v.sender];
-    run = v.trusted ? 0 : run + 1;
-    const int resync = model_->spec().resync_after;
-    const bool resynchronise = resync > 0 && run >= resync;
-    if (resynchronise) run = 0;
-    becomes_reference[k] = v.trusted || last_received || resynchronise;
   }
-  if (tracker_) tracker_->Commit(frame, becomes_reference);
-  if (dynamics && frame.own.size() > 0) {
-    // The receiver's own state: always believed, its residuals are conditions, not attacks.
-    const DynamicsModel& model = *model_->dynamics();
-    const bool first = !own_track_.initialized();
-    const TrackAssessment a = own_track_.Assess(model, -1, frame.step, frame.own,
-                                                Eigen::VectorXd(), nullptr, CommitPlan::kEither);
-    if (!first) own_window_.Add(a.distance, model.WindowCap(verdict->condition_scale));
-    own_track_.Commit(model, frame.step, frame.own, a, true);
-  }
+  engine_->Commit(frame, *verdict, assessments);
   last_step_ = frame.step;
   started_ = true;
   return verdict;

@@ -226,10 +226,18 @@ struct FrameVerdict {
 // Steps an absent sender is still predicted for (FrameVerdict::absent).
 inline constexpr int64_t kMaxAbsentSteps = 30;
 
-// Not thread-safe: the owner (the service's registry) serialises calls per agent.
+class FilterEngine;    // models/filter_engines.h
+struct FilterContext;  // models/filter_engines.h
+
+// Not thread-safe: the owner (the service's registry) serialises calls per agent. What a
+// detector family keeps per sender is its engine's (models/filter_engines.h); the filter keeps
+// what every family shares.
 class AgentFilter {
  public:
   explicit AgentFilter(std::shared_ptr<const FilterModel> model);
+  ~AgentFilter();
+  AgentFilter(AgentFilter&&) noexcept;
+  AgentFilter& operator=(AgentFilter&&) noexcept;
 
   absl::StatusOr<FrameVerdict> Score(const Frame& frame) const;
   absl::StatusOr<FrameVerdict> Filter(const Frame& frame);
@@ -246,35 +254,18 @@ class AgentFilter {
   int64_t last_step() const { return last_step_; }
 
  private:
+  FilterContext Context() const;
   // `assessments` (dynamics only, may be null) receives each message's track assessment.
   absl::StatusOr<FrameVerdict> Evaluate(const Frame& frame,
                                         std::vector<TrackAssessment>* assessments) const;
-  absl::StatusOr<FrameVerdict> EvaluateDynamics(const Frame& frame,
-                                                std::vector<TrackAssessment>* assessments) const;
-  // The recovered output of an untrusted message from the sender's trusted history.
-  void RecoverFromHistory(int64_t step, MessageVerdict& v) const;
-  // Senders heard in this episode, within kMaxAbsentSteps, that are not in `frame`.
-  std::vector<int> AbsentSenders(const Frame& frame) const;
   // The predicted messages of the absent senders (FrameVerdict::absent).
   void PredictAbsent(const Frame& frame, FrameVerdict& verdict) const;
-  // The frame as the feature extractor needs it: every fitted sender present, a missing one as
-  // its recovered message, or (nothing to recover from) the mean of the messages present.
-  // The frame's own messages come first, in their order.
-  Frame CompleteForFeatures(const Frame& frame) const;
 
   std::shared_ptr<const FilterModel> model_;
   RecoveryMethod recovery_;
-  std::optional<FeatureTracker> tracker_;     // feature detectors
-  std::map<int, SenderTrack> tracks_;         // dynamics
-  std::map<int, SenderHistory> histories_;
-  std::map<int, int> untrusted_run_;  // consecutive untrusted messages per sender
+  std::unique_ptr<FilterEngine> engine_;    // of the model's detector family
+  std::map<int, SenderHistory> histories_;  // trusted messages per sender
   std::map<int, int64_t> last_heard_;  // step of each sender's last message this episode
-  // Dynamics: each link's recent residual level and the receiver's own state's track and
-  // level (the condition scale's evidence; the own state is the one link no sender controls).
-  std::map<int, ResidualWindow> windows_;
-  std::map<int, ResidualWindow> placement_windows_;  // of each link's placement distances
-  SenderTrack own_track_;
-  ResidualWindow own_window_;
   int64_t last_step_ = -1;
   bool started_ = false;
 };
