@@ -139,8 +139,7 @@ struct BaselineShape {
   bool has_own = false;
 };
 
-absl::StatusOr<BaselineShape> BaselineShapeOf(const std::vector<Episode>& baseline,
-                                              bool dynamics) {
+absl::StatusOr<BaselineShape> BaselineShapeOf(const std::vector<Episode>& baseline, bool dynamics) {
   const Frame* first = nullptr;
   int num_senders = 0;  // the most any frame had
   for (const Episode& e : baseline) {
@@ -238,8 +237,9 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
     const std::vector<Episode>& calibration) {
   const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
   absl::StatusOr<FeatureConfiguration> configuration =
-      dynamics ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
-               : ConfigurationByName(spec.configuration);
+      dynamics
+          ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
+          : ConfigurationByName(spec.configuration);
   if (!configuration.ok()) return configuration.status();
   if (auto s = ValidateFitSpec(spec, dynamics); !s.ok()) return s;
   auto shape = BaselineShapeOf(baseline, dynamics);
@@ -249,8 +249,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
     return s;
   }
   const int episodes = static_cast<int>(baseline.size());
-  const int held_out =
-      HeldOutEpisodes(episodes, !calibration.empty(), spec.calibration_fraction);
+  const int held_out = HeldOutEpisodes(episodes, !calibration.empty(), spec.calibration_fraction);
   const int num_senders = shape->num_senders;
   const bool has_own = shape->has_own;
   if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
@@ -260,10 +259,10 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   const FeatureRows rows = ExtractFeatureRows(*extractor, baseline, calibration, held_out);
   auto trust = TrustModel::Fit(rows.fit, rows.held, spec.detector);
   if (!trust.ok()) {
-    return absl::Status(trust.status().code(),
-                        absl::StrCat("fitting on ", rows.fit.rows(), " baseline vectors from ",
-                                     episodes - held_out, " of ", episodes,
-                                     " episodes: ", trust.status().message()));
+    return absl::Status(
+        trust.status().code(),
+        absl::StrCat("fitting on ", rows.fit.rows(), " baseline vectors from ", episodes - held_out,
+                     " of ", episodes, " episodes: ", trust.status().message()));
   }
   return std::shared_ptr<const FilterModel>(new FilterModel(
       spec, *std::move(extractor), num_senders, has_own, *std::move(trust), nullptr));
@@ -427,8 +426,7 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Store
   spec.detector = s.trust->spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
-  auto extractor =
-      FeatureExtractor::Create(*cfg, spec.schema, NumOthers(s.num_senders, s.has_own));
+  auto extractor = FeatureExtractor::Create(*cfg, spec.schema, NumOthers(s.num_senders, s.has_own));
   if (!extractor.ok()) return r.Error(extractor.status().message());
   if (extractor->dimension() != s.trust->dimension()) {
     return r.Error(absl::StrCat("features have ", extractor->dimension(),

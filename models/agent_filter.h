@@ -59,8 +59,8 @@
 
 #include <cstdint>
 #include <map>
-#include <optional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -265,7 +265,7 @@ class AgentFilter {
   RecoveryMethod recovery_;
   std::unique_ptr<FilterEngine> engine_;    // of the model's detector family
   std::map<int, SenderHistory> histories_;  // trusted messages per sender
-  std::map<int, int64_t> last_heard_;  // step of each sender's last message this episode
+  std::map<int, int64_t> last_heard_;       // step of each sender's last message this episode
   int64_t last_step_ = -1;
   bool started_ = false;
 };

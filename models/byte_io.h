@@ -1,7 +1,7 @@
-// Little-endian binary encoding for fitted state (policies, scalers, detectors). Writers append to a
-// string; readers consume a string_view and fail with DATA_LOSS on truncation or implausible sizes,
-// so a corrupt file can never allocate gigabytes or read past its end. Stored types do not call
-// these field by field: they declare their formats with models/stored_format.h, built on them.
+// Little-endian binary encoding for fitted state (policies, scalers, detectors). Writers append to
+// a string; readers consume a string_view and fail with DATA_LOSS on truncation or implausible
+// sizes, so a corrupt file can never allocate gigabytes or read past its end. Stored types do not
+// call these field by field: they declare their formats with models/stored_format.h, built on them.
 #ifndef TIF_MODELS_BYTE_IO_H_
 #define TIF_MODELS_BYTE_IO_H_
 

@@ -27,9 +27,9 @@ inline constexpr int kDynamicsResyncAfter = 50;     // steps untrusted before re
 
 // The paper's feature detectors.
 inline constexpr char kFeatureConfiguration[] = "comprehensive";
-inline constexpr double kContamination = 0.05;      // share of normal data flagged
+inline constexpr double kContamination = 0.05;  // share of normal data flagged
 inline constexpr int kLofNeighbors = 20;
-inline constexpr int kFeatureResyncAfter = 10;      // steps untrusted before re-synchronising
+inline constexpr int kFeatureResyncAfter = 10;  // steps untrusted before re-synchronising
 
 // Both families.
 inline constexpr double kCalibrationFraction = 0.2;  // of the baseline episodes, held out

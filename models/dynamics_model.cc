@@ -180,10 +180,9 @@ TrackAssessment AssessFirstMessage(const DynamicsModel& model, const Eigen::Vect
   a.recoverable = false;
   a.estimate = message;
   if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
-    const double d = (schema.Position(message) - schema.Position(own)).norm() /
-                     model.context_bound();
-    a.distance = std::isfinite(d) ? model.threshold() * d * d
-                                  : std::numeric_limits<double>::max();
+    const double d =
+        (schema.Position(message) - schema.Position(own)).norm() / model.context_bound();
+    a.distance = std::isfinite(d) ? model.threshold() * d * d : std::numeric_limits<double>::max();
     a.trusted = d <= 1;
   }
   return a;
@@ -235,8 +234,7 @@ void SenderTrack::AssessPlacement(const DynamicsModel& model, int sender, int64_
   // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
   // place), by the larger of the one-step condition scale and the placement distances' own.
   const double distance =
-      a.trusted ? placement.Distance(model.schema(), sender, step - first_step_, message, own)
-                : -1;
+      a.trusted ? placement.Distance(model.schema(), sender, step - first_step_, message, own) : -1;
   a.placement_distance = distance;
   const double scale = std::max(condition_scale, placement_scale);
   a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
@@ -429,9 +427,9 @@ absl::StatusOr<BaselinePairs> CollectPairs(const std::vector<LinkSequence>& fit,
     }
   }
   if (static_cast<int64_t>(out.pairs.size()) < 10 * static_cast<int64_t>(d)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the dynamics model needs at least ", 10 * d,
-                     " pairs of consecutive baseline messages, got ", out.pairs.size()));
+    return absl::InvalidArgumentError(absl::StrCat("the dynamics model needs at least ", 10 * d,
+                                                   " pairs of consecutive baseline messages, got ",
+                                                   out.pairs.size()));
   }
   return out;
 }
@@ -959,9 +957,8 @@ void DynamicsModel::StoredFields(Fields& f, Self& self) {
   StoredContexts(f, self);
   if (f.version() >= 4) {
     f.Field("placement share", self.options_.placement_share);
-    f.Part("placement evidence", self.placement_, [&self](ByteReader& r) {
-      return PlacementEvidence::Deserialize(r, self.schema_);
-    });
+    f.Part("placement evidence", self.placement_,
+           [&self](ByteReader& r) { return PlacementEvidence::Deserialize(r, self.schema_); });
   }
 }
 

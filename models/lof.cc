@@ -159,8 +159,15 @@ void Lof::StoredFields(Fields& f, Self& self) {
 void Lof::Serialize(ByteWriter& w) const {
   FieldWriter f(w);
   f.Field("detector kind", kind(), DetectorKind::kAutoencoder);
-  const Stored stored{k_,       distance_floor_, contamination_, offset_,         rotation_,
-                      tree_.OriginalPoints(),   k_distance_,    lrd_, training_scores_};
+  const Stored stored{k_,
+                      distance_floor_,
+                      contamination_,
+                      offset_,
+                      rotation_,
+                      tree_.OriginalPoints(),
+                      k_distance_,
+                      lrd_,
+                      training_scores_};
   StoredFields(f, stored);
 }
 

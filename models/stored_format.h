@@ -165,8 +165,8 @@ class FieldReader {
     Field(name, code);
     if (!ok()) return;
     if (code > static_cast<uint32_t>(last)) {
-      Fail(name, absl::StrCat("code ", code, " is unknown, expected 0 to ",
-                              static_cast<uint32_t>(last)));
+      Fail(name,
+           absl::StrCat("code ", code, " is unknown, expected 0 to ", static_cast<uint32_t>(last)));
       return;
     }
     v = static_cast<E>(code);

@@ -33,9 +33,8 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
     }
     spec.configuration = kDynamicsConfiguration;
   } else {
-    spec.configuration =
-        p.feature_configuration().empty() ? defaults::kFeatureConfiguration
-                                          : p.feature_configuration();
+    spec.configuration = p.feature_configuration().empty() ? defaults::kFeatureConfiguration
+                                                           : p.feature_configuration();
     if (auto c = ConfigurationByName(spec.configuration); !c.ok()) {
       return WithContext(c.status(), "spec.feature_configuration");
     }
@@ -100,9 +99,9 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   }
   spec.recovery = *recovery;
   spec.history_window = p.history_window() == 0 ? defaults::kHistoryWindow : p.history_window();
-  spec.resync_after = p.has_resync_after()   ? p.resync_after()
-                      : dynamics             ? defaults::kDynamicsResyncAfter
-                                             : defaults::kFeatureResyncAfter;
+  spec.resync_after = p.has_resync_after() ? p.resync_after()
+                      : dynamics           ? defaults::kDynamicsResyncAfter
+                                           : defaults::kFeatureResyncAfter;
   return spec;
 }
 

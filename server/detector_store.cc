@@ -86,7 +86,10 @@ absl::StatusOr<StoredDetector> ReadStoredDetector(const std::string& path) {
   if (!status.ok()) return status;
   auto model = FilterModel::FromBytes(stored.model);
   if (!model.ok()) return model.status();
-  return StoredDetector{stored.swarm, stored.agent, stored.fit_seconds, stored.generation,
+  return StoredDetector{stored.swarm,
+                        stored.agent,
+                        stored.fit_seconds,
+                        stored.generation,
                         FitEpisodes{stored.baseline_episodes, stored.calibration_episodes},
                         *std::move(model)};
 }

@@ -118,7 +118,7 @@ Episode TestFlight(int dims) {
     e[t].messages.resize(1);
   }
   for (int t = 60; t < 66; ++t) e[t].messages[0] = e[59].messages[0];  // sender 1 frozen
-  e[70].messages[0](1) += 40;                                            // one wild value
+  e[70].messages[0](1) += 40;                                          // one wild value
   return e;
 }
 
@@ -139,13 +139,12 @@ std::string VerdictLine(const char* tag, const MessageVerdict& m) {
 // What a filter model says and does: its summary, then a replay of the test flight through
 // Score (which must change nothing) and Filter.
 std::string FilterTrace(const FilterModel& model, int dims) {
-  std::string out = absl::StrCat("configuration ", model.spec().configuration, " kind ",
-                                 DetectorKindName(model.spec().detector.kind), " resync ",
-                                 model.spec().resync_after, " recovery ",
-                                 static_cast<int>(model.spec().recovery), " threshold ",
-                                 Hex(model.threshold()), " fit ", model.fit_vectors(),
-                                 " calibration ", model.calibration_vectors(), " dim ",
-                                 model.feature_dimension(), "\n");
+  std::string out = absl::StrCat(
+      "configuration ", model.spec().configuration, " kind ",
+      DetectorKindName(model.spec().detector.kind), " resync ", model.spec().resync_after,
+      " recovery ", static_cast<int>(model.spec().recovery), " threshold ", Hex(model.threshold()),
+      " fit ", model.fit_vectors(), " calibration ", model.calibration_vectors(), " dim ",
+      model.feature_dimension(), "\n");
   AgentFilter filter(std::shared_ptr<const FilterModel>(&model, [](const FilterModel*) {}));
   for (const Frame& frame : TestFlight(dims)) {
     auto scored = filter.Score(frame);
@@ -167,8 +166,8 @@ std::string FilterTrace(const FilterModel& model, int dims) {
 
 // Fixed feature vectors around the scaler's mean.
 std::string TrustTrace(const TrustModel& model) {
-  std::string out = absl::StrCat("kind ", DetectorKindName(model.spec().kind), " dim ",
-                                 model.dimension(), "\n");
+  std::string out =
+      absl::StrCat("kind ", DetectorKindName(model.spec().kind), " dim ", model.dimension(), "\n");
   Uniform u(77);
   for (int i = 0; i < 40; ++i) {
     Eigen::VectorXd x(model.dimension());
@@ -284,8 +283,8 @@ INSTANTIATE_TEST_SUITE_P(Fixtures, FilterFormatTest, ::testing::ValuesIn(kFilter
 // The detector file ("TIFDET") and the parts stored inside others.
 
 TEST(TrustModelFormatTest, EveryDetectorKindLoadsAndDecidesAsWhenItWasWritten) {
-  for (const char* file : {"trust_lof.v1.tifdet", "trust_iforest.v1.tifdet",
-                           "trust_autoencoder.v1.tifdet"}) {
+  for (const char* file :
+       {"trust_lof.v1.tifdet", "trust_iforest.v1.tifdet", "trust_autoencoder.v1.tifdet"}) {
     const std::string bytes = ReadFixture(file);
     auto model = TrustModel::FromBytes(bytes);
     ASSERT_TRUE(model.ok()) << file << ": " << model.status();
@@ -309,8 +308,8 @@ void ExpectPartRoundTrip(const char* file, Load load, std::string (*trace)(const
 }
 
 TEST(PartFormatTest, MlpScalerNormalizerAndSchemaLoadAsWhenWritten) {
-  ExpectPartRoundTrip<Mlp>("mlp.bin", [](ByteReader& r) { return Mlp::Deserialize(r); },
-                           &MlpTrace);
+  ExpectPartRoundTrip<Mlp>(
+      "mlp.bin", [](ByteReader& r) { return Mlp::Deserialize(r); }, &MlpTrace);
   ExpectPartRoundTrip<StandardScaler>(
       "standard_scaler.bin", [](ByteReader& r) { return StandardScaler::Deserialize(r); },
       &ScalerTrace);
@@ -333,12 +332,12 @@ void WriteFixture(const std::string& name, const std::string& bytes) {
 
 // Byte offsets of a filter model v2 body (after unsealing) that the older layouts cut at.
 struct FilterLayout {
-  size_t family_flag = 0;        // the u32 detector family flag (added in filter v2)
-  size_t dynamics_version = 0;   // the dynamics model's u32 version
-  size_t horizon_end = 0;        // after the horizon scales (v1 continues with the contexts)
-  size_t start_end = 0;          // after the aided and start scales (added in dynamics v2)
-  size_t contexts_end = 0;       // after the sender contexts (dynamics v1 and v2 end here)
-  size_t velocity_end = 0;       // after the condition levels and velocity contexts (v3 ends)
+  size_t family_flag = 0;       // the u32 detector family flag (added in filter v2)
+  size_t dynamics_version = 0;  // the dynamics model's u32 version
+  size_t horizon_end = 0;       // after the horizon scales (v1 continues with the contexts)
+  size_t start_end = 0;         // after the aided and start scales (added in dynamics v2)
+  size_t contexts_end = 0;      // after the sender contexts (dynamics v1 and v2 end here)
+  size_t velocity_end = 0;      // after the condition levels and velocity contexts (v3 ends)
 };
 
 // Walks a body the way the readers of today do, noting where each section ends.
@@ -407,10 +406,9 @@ void WriteLegacyDynamics(const FilterModel& model) {
   const FilterLayout at = Walk(body, true);
   const std::string v3 = SetU32(body.substr(0, at.velocity_end), at.dynamics_version, 3);
   const std::string v2 = SetU32(body.substr(0, at.contexts_end), at.dynamics_version, 2);
-  const std::string v1 =
-      SetU32(body.substr(0, at.horizon_end) +
-                 body.substr(at.start_end, at.contexts_end - at.start_end),
-             at.dynamics_version, 1);
+  const std::string v1 = SetU32(
+      body.substr(0, at.horizon_end) + body.substr(at.start_end, at.contexts_end - at.start_end),
+      at.dynamics_version, 1);
   WriteLegacyFilter("filter_dynamics.v2_dynamics_v3.tifflt", v3, 2);
   WriteLegacyFilter("filter_dynamics.v2_dynamics_v2.tifflt", v2, 2);
   WriteLegacyFilter("filter_dynamics.v2_dynamics_v1.tifflt", v1, 2);

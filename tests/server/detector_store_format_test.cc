@@ -150,9 +150,8 @@ TEST(DetectorStoreFormatTest, DISABLED_WriteFixtures) {
     ASSERT_TRUE(store.Save(Described(), **model).ok());
     auto v3 = ReadFile(store.PathFor("alpha", "drone_1"));
     ASSERT_TRUE(v3.ok());
-    const std::string kind = std::string(model_file).find("dynamics") != std::string::npos
-                                 ? "dynamics"
-                                 : "lof";
+    const std::string kind =
+        std::string(model_file).find("dynamics") != std::string::npos ? "dynamics" : "lof";
     ASSERT_TRUE(WriteFileAtomically(StorePath(kind + ".v3.tifm"), *v3).ok());
     if (kind == "dynamics") {
       ASSERT_TRUE(WriteFileAtomically(StorePath("dynamics.v2.tifm"), Downgrade(*v3, 2)).ok());

@@ -36,9 +36,10 @@ std::string TracePath(const char* file) {
 
 // Every agent's action on fixed observations (raw engine bits: the same on every library).
 std::string ActionTrace(const MappoPolicy& policy) {
-  std::string out = absl::StrCat(policy.num_agents(), " agents ", policy.spatial_dims(), "D shared ",
-                                 policy.shared(), " observation ", policy.observation_size(),
-                                 " scale ", absl::StrFormat("%a", policy.action_scale()), "\n");
+  std::string out =
+      absl::StrCat(policy.num_agents(), " agents ", policy.spatial_dims(), "D shared ",
+                   policy.shared(), " observation ", policy.observation_size(), " scale ",
+                   absl::StrFormat("%a", policy.action_scale()), "\n");
   std::mt19937_64 rng(42);
   for (int agent = 0; agent < policy.num_agents(); ++agent) {
     for (int k = 0; k < 3; ++k) {
