@@ -490,34 +490,81 @@ double FitVelocityThreshold(const Eigen::MatrixXd& residuals, const MessageSchem
 
 }  // namespace
 
+// Fits a DynamicsModel (DynamicsModel::Fit). It builds a draft that nothing else sees, step by
+// step from the baseline (the one-step model, the measurement noise, the contexts, the horizon
+// scales, the placement evidence), calibrates the threshold and the condition levels by running
+// tracks over the calibration sequences with the draft deciding (the draft's threshold set for
+// each run, no copy of the model), and hands the draft over as the immutable model. Single use.
+class DynamicsFitter {
+ public:
+  DynamicsFitter(const MessageSchema& schema, const DynamicsOptions& options)
+      : draft_(new DynamicsModel()) {
+    draft_->schema_ = schema;
+    draft_->options_ = options;
+  }
+
+  // REQUIRES: the options are valid (ValidateDynamicsOptions).
+  absl::StatusOr<std::shared_ptr<const DynamicsModel>> Fit(
+      const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration);
+
+ private:
+  using OneStepPair = std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>;
+  // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
+  void IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                const Eigen::MatrixXd& residuals);
+  // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
+  void FitContexts(const std::vector<LinkSequence>& fit);
+  // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
+  void FitHorizonScales(const std::vector<LinkSequence>& fit);
+  // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
+  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
+  // Tracks run over `calibration` with the draft's threshold set to `threshold`: the number
+  // flagged, and `distances`; the run stops (with `distances` incomplete) as soon as more than
+  // `stop_above` are flagged.
+  int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
+                         std::vector<double>& distances,
+                         int64_t stop_above = std::numeric_limits<int64_t>::max());
+  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
+  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
+
+  std::shared_ptr<DynamicsModel> draft_;
+};
+
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
     const MessageSchema& schema, const DynamicsOptions& options) {
   if (auto s = ValidateDynamicsOptions(options); !s.ok()) return s;
+  return DynamicsFitter(schema, options).Fit(fit, calibration);
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsFitter::Fit(
+    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration) {
+  DynamicsModel& m = *draft_;
+  const MessageSchema& schema = m.schema_;
+  const DynamicsOptions& options = m.options_;
   auto baseline = CollectPairs(fit, schema);
   if (!baseline.ok()) return baseline.status();
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
-  model->schema_ = schema;
-  model->options_ = options;
-  model->fit_pairs_ = static_cast<int64_t>(baseline->pairs.size());
-  model->context_bound_ = 1.25 * baseline->max_context;
+  m.fit_pairs_ = static_cast<int64_t>(baseline->pairs.size());
+  m.context_bound_ = 1.25 * baseline->max_context;
   OneStepFit one_step = FitOneStep(*baseline, schema);
-  model->transition_ = one_step.transition;
-  model->SetNoise(one_step.noise);
-  model->IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
-  model->repeats_are_normal_ = one_step.repeats;
+  m.transition_ = one_step.transition;
+  m.SetNoise(one_step.noise);
+  IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
+  m.repeats_are_normal_ = one_step.repeats;
   if (schema.has_velocity()) {
-    model->velocity_threshold_ = FitVelocityThreshold(
-        one_step.residuals, schema, model->velocity_noise_ldlt(), options.velocity_gate_quantile);
+    m.velocity_threshold_ = FitVelocityThreshold(
+        one_step.residuals, schema, m.velocity_noise_ldlt(), options.velocity_gate_quantile);
   }
-  model->FitContexts(fit);
-  model->FitHorizonScales(fit);
+  FitContexts(fit);
+  FitHorizonScales(fit);
   std::vector<std::pair<int, bool>> frames;
-  for (const SenderContext& c : model->contexts_) frames.emplace_back(c.sender, c.world_frame);
-  model->placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
-                                             options.placement_share * options.false_alarm_budget);
-  if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
-  return std::shared_ptr<const DynamicsModel>(std::move(model));
+  for (const DynamicsModel::SenderContext& c : m.contexts_) {
+    frames.emplace_back(c.sender, c.world_frame);
+  }
+  m.placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
+                                        options.placement_share * options.false_alarm_budget);
+  if (auto s = Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
+  return std::shared_ptr<const DynamicsModel>(std::move(draft_));
 }
 
 void DynamicsModel::SetNoise(Eigen::MatrixXd q) {
@@ -650,79 +697,6 @@ std::vector<double> StartScales(const HorizonDistances& d) {
 
 }  // namespace
 
-void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
-  horizon_scale_.clear();
-  aided_scale_.clear();
-  start_scale_.clear();
-  threshold_ = std::numeric_limits<double>::infinity();
-  HorizonDistances distances;
-  CollectStartDistances(*this, fit, distances);
-  CollectHorizonDistances(*this, fit, distances);
-  if (distances.predicted[0].size() < 100) return;
-  const double one_step = ConformalQuantile(distances.predicted[0], 0.01);
-  if (!(one_step > 0) || !std::isfinite(one_step)) return;
-  horizon_scale_ = MonotoneScales(distances.predicted, one_step);
-  aided_scale_ = MonotoneScales(distances.aided, one_step);
-  start_scale_ = StartScales(distances);
-}
-
-void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
-  // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
-  // receiver's heading frame, one that keeps its axes (a grid over a field) in the world's.
-  // Each sender keeps the frame in which its baseline positions spread least.
-  std::map<int, std::vector<Eigen::VectorXd>> samples[2], velocities[2];  // [world]
-  Eigen::VectorXd r, rv;
-  for (const LinkSequence& s : fit) {
-    if (s.sender < 0) continue;
-    for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
-      if (s.own[i] == nullptr) continue;
-      for (int world = 0; world < 2; ++world) {
-        if (!RelativePosition(schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
-        samples[world][s.sender].push_back(r);
-        if (RelativeVelocity(schema_, s.messages[i], *s.own[i], world == 1, rv)) {
-          velocities[world][s.sender].push_back(rv);
-        }
-      }
-    }
-  }
-  auto moments = [p = schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
-                                            Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
-    mean = Eigen::VectorXd::Zero(p);
-    for (const auto& x : xs) mean += x;
-    mean /= static_cast<double>(xs.size());
-    cov = Eigen::MatrixXd::Zero(p, p);
-    for (const auto& x : xs) cov += (x - mean) * (x - mean).transpose();
-    cov /= static_cast<double>(xs.size());
-    cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
-  };
-  std::vector<double> distances;
-  const int p = schema_.spatial_dims;
-  for (const auto& [sender, heading_samples] : samples[0]) {
-    if (static_cast<int>(heading_samples.size()) < 10 * p) continue;
-    SenderContext context;
-    context.sender = sender;
-    moments(heading_samples, context.mean, context.covariance);
-    Eigen::VectorXd world_mean;
-    Eigen::MatrixXd world_cov;
-    moments(samples[1][sender], world_mean, world_cov);
-    context.world_frame = world_cov.determinant() < context.covariance.determinant();
-    if (context.world_frame) {
-      context.mean = world_mean;
-      context.covariance = world_cov;
-    }
-    const auto& rs = samples[context.world_frame ? 1 : 0][sender];
-    context.ldlt = context.covariance.ldlt();
-    if (const auto& vs = velocities[context.world_frame ? 1 : 0][sender];
-        static_cast<int>(vs.size()) >= 10 * p) {
-      moments(vs, context.velocity_mean, context.velocity_covariance);
-    }
-    for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
-    contexts_.push_back(std::move(context));
-  }
-  context_threshold_ =
-      distances.empty() ? 0 : ConformalQuantile(distances, 1 - options_.context_quantile);
-}
-
 namespace {
 
 // The symmetric part of m with negative eigenvalues set to zero.
@@ -733,62 +707,6 @@ Eigen::MatrixXd PositivePart(const Eigen::MatrixXd& m) {
 }
 
 }  // namespace
-
-void DynamicsModel::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
-                                             const Eigen::MatrixXd& residuals) {
-  // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
-  // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
-  // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
-  const int d = schema_.message_size;
-  // Successive residuals: pair i follows pair i - 1 when the message between them is the same.
-  Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
-  int64_t count = 0;
-  for (size_t i = 1; i < pairs.size(); ++i) {
-    if (pairs[i].first != pairs[i - 1].second) continue;
-    const Eigen::Index at = static_cast<Eigen::Index>(i);
-    lag1.noalias() += residuals.col(at) * residuals.col(at - 1).transpose();
-    ++count;
-  }
-  measurement_ = Eigen::MatrixXd::Zero(d, d);
-  process_ = noise_;
-  if (count < 10 * d) return;
-  lag1 /= static_cast<double>(count);
-  const Eigen::MatrixXd r = PositivePart(-transition_.inverse() * lag1);
-  // Below a millionth of the residual's variance the noise is rounding, not a sensor.
-  if (!(r.trace() > 1e-6 * noise_.trace())) return;
-  measurement_ = r;
-  process_ = PositivePart(noise_ - r - transition_ * r * transition_.transpose());
-  process_.diagonal().array() += std::max(1e-12 * noise_.trace() / d, 1e-24);
-}
-
-// Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
-// judged against a track (first messages are judged by context instead) and how many were flagged.
-int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& calibration,
-                                      double threshold, std::vector<double>& distances,
-                                      int64_t stop_above) const {
-  DynamicsModel probe(*this);
-  probe.threshold_ = threshold;
-  distances.clear();
-  int64_t flagged = 0;
-  const Eigen::VectorXd no_own;
-  for (const LinkSequence* sequence : calibration) {
-    const LinkSequence& s = *sequence;
-    SenderTrack track;
-    for (size_t i = 0; i < s.messages.size(); ++i) {
-      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-      const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own,
-                                             nullptr, CommitPlan::kAsAssessed);
-      if (!first) {
-        distances.push_back(a.distance);
-        flagged += a.trusted ? 0 : 1;
-        if (flagged > stop_above) return flagged;
-      }
-      track.Commit(probe, s.steps[i], s.messages[i], a, a.trusted);
-    }
-  }
-  return flagged;
-}
 
 namespace {
 
@@ -842,7 +760,140 @@ size_t SmallestWithinBudget(size_t count, const std::function<bool(size_t)>& wit
 
 }  // namespace
 
-absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
+void DynamicsFitter::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                              const Eigen::MatrixXd& residuals) {
+  DynamicsModel& m = *draft_;
+  // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
+  // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
+  // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
+  const int d = m.schema_.message_size;
+  // Successive residuals: pair i follows pair i - 1 when the message between them is the same.
+  Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
+  int64_t count = 0;
+  for (size_t i = 1; i < pairs.size(); ++i) {
+    if (pairs[i].first != pairs[i - 1].second) continue;
+    const Eigen::Index at = static_cast<Eigen::Index>(i);
+    lag1.noalias() += residuals.col(at) * residuals.col(at - 1).transpose();
+    ++count;
+  }
+  m.measurement_ = Eigen::MatrixXd::Zero(d, d);
+  m.process_ = m.noise_;
+  if (count < 10 * d) return;
+  lag1 /= static_cast<double>(count);
+  const Eigen::MatrixXd r = PositivePart(-m.transition_.inverse() * lag1);
+  // Below a millionth of the residual's variance the noise is rounding, not a sensor.
+  if (!(r.trace() > 1e-6 * m.noise_.trace())) return;
+  m.measurement_ = r;
+  m.process_ = PositivePart(m.noise_ - r - m.transition_ * r * m.transition_.transpose());
+  m.process_.diagonal().array() += std::max(1e-12 * m.noise_.trace() / d, 1e-24);
+}
+
+void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
+  DynamicsModel& m = *draft_;
+  // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
+  // receiver's heading frame, one that keeps its axes (a grid over a field) in the world's.
+  // Each sender keeps the frame in which its baseline positions spread least.
+  std::map<int, std::vector<Eigen::VectorXd>> samples[2], velocities[2];  // [world]
+  Eigen::VectorXd r, rv;
+  for (const LinkSequence& s : fit) {
+    if (s.sender < 0) continue;
+    for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
+      if (s.own[i] == nullptr) continue;
+      for (int world = 0; world < 2; ++world) {
+        if (!RelativePosition(m.schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
+        samples[world][s.sender].push_back(r);
+        if (RelativeVelocity(m.schema_, s.messages[i], *s.own[i], world == 1, rv)) {
+          velocities[world][s.sender].push_back(rv);
+        }
+      }
+    }
+  }
+  auto moments = [p = m.schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
+                                              Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
+    mean = Eigen::VectorXd::Zero(p);
+    for (const auto& x : xs) mean += x;
+    mean /= static_cast<double>(xs.size());
+    cov = Eigen::MatrixXd::Zero(p, p);
+    for (const auto& x : xs) cov += (x - mean) * (x - mean).transpose();
+    cov /= static_cast<double>(xs.size());
+    cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
+  };
+  std::vector<double> distances;
+  const int p = m.schema_.spatial_dims;
+  for (const auto& [sender, heading_samples] : samples[0]) {
+    if (static_cast<int>(heading_samples.size()) < 10 * p) continue;
+    DynamicsModel::SenderContext context;
+    context.sender = sender;
+    moments(heading_samples, context.mean, context.covariance);
+    Eigen::VectorXd world_mean;
+    Eigen::MatrixXd world_cov;
+    moments(samples[1][sender], world_mean, world_cov);
+    context.world_frame = world_cov.determinant() < context.covariance.determinant();
+    if (context.world_frame) {
+      context.mean = world_mean;
+      context.covariance = world_cov;
+    }
+    const auto& rs = samples[context.world_frame ? 1 : 0][sender];
+    context.ldlt = context.covariance.ldlt();
+    if (const auto& vs = velocities[context.world_frame ? 1 : 0][sender];
+        static_cast<int>(vs.size()) >= 10 * p) {
+      moments(vs, context.velocity_mean, context.velocity_covariance);
+    }
+    for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
+    m.contexts_.push_back(std::move(context));
+  }
+  m.context_threshold_ =
+      distances.empty() ? 0 : ConformalQuantile(distances, 1 - m.options_.context_quantile);
+}
+
+void DynamicsFitter::FitHorizonScales(const std::vector<LinkSequence>& fit) {
+  DynamicsModel& m = *draft_;
+  m.horizon_scale_.clear();
+  m.aided_scale_.clear();
+  m.start_scale_.clear();
+  m.threshold_ = std::numeric_limits<double>::infinity();
+  HorizonDistances distances;
+  CollectStartDistances(m, fit, distances);
+  CollectHorizonDistances(m, fit, distances);
+  if (distances.predicted[0].size() < 100) return;
+  const double one_step = ConformalQuantile(distances.predicted[0], 0.01);
+  if (!(one_step > 0) || !std::isfinite(one_step)) return;
+  m.horizon_scale_ = MonotoneScales(distances.predicted, one_step);
+  m.aided_scale_ = MonotoneScales(distances.aided, one_step);
+  m.start_scale_ = StartScales(distances);
+}
+
+// Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
+// judged against a track (first messages are judged by context instead) and how many were flagged.
+int64_t DynamicsFitter::RunCalibration(const std::vector<const LinkSequence*>& calibration,
+                                       double threshold, std::vector<double>& distances,
+                                       int64_t stop_above) {
+  DynamicsModel& m = *draft_;
+  m.threshold_ = threshold;
+  distances.clear();
+  int64_t flagged = 0;
+  const Eigen::VectorXd no_own;
+  for (const LinkSequence* sequence : calibration) {
+    const LinkSequence& s = *sequence;
+    SenderTrack track;
+    for (size_t i = 0; i < s.messages.size(); ++i) {
+      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+      const bool first = !track.initialized();
+      const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                             CommitPlan::kAsAssessed);
+      if (!first) {
+        distances.push_back(a.distance);
+        flagged += a.trusted ? 0 : 1;
+        if (flagged > stop_above) return flagged;
+      }
+      track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
+    }
+  }
+  return flagged;
+}
+
+absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all) {
+  DynamicsModel& m = *draft_;
   const std::vector<const LinkSequence*> calibration = CalibrationSample(all);
   // Candidates: the distances with every message trusted. Decisions change what later messages
   // are compared with, so each candidate is judged by running the tracks with it in the loop;
@@ -850,7 +901,7 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
   // split-conformal correction: (flagged + 1) / (n + 1) <= budget.
   std::vector<double> distances;
   RunCalibration(calibration, std::numeric_limits<double>::infinity(), distances);
-  const double budget = options_.false_alarm_budget;
+  const double budget = m.options_.false_alarm_budget;
   const int64_t n = static_cast<int64_t>(distances.size());
   if (n == 0 || (n + 1) * budget < 1) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -869,17 +920,18 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
   // bisection below the boundary fail within their first sequences). The run flags fewer
   // messages as the threshold rises (not strictly: a decision changes the references), so a
   // bisection finds the boundary.
-  threshold_ = candidates[SmallestWithinBudget(candidates.size(), [&](size_t k) {
+  m.threshold_ = candidates[SmallestWithinBudget(candidates.size(), [&](size_t k) {
     return within(RunCalibration(calibration, candidates[k], distances, most_flagged));
   })];
-  RunCalibration(calibration, threshold_, distances);
-  calibration_messages_ = static_cast<int64_t>(distances.size());
+  RunCalibration(calibration, m.threshold_, distances);
+  m.calibration_messages_ = static_cast<int64_t>(distances.size());
   FitConditionLevels(calibration);
-  score_spread_ = ScoreSpread(distances);
+  m.score_spread_ = ScoreSpread(distances);
   return absl::OkStatus();
 }
 
-void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+  DynamicsModel& m = *draft_;
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
   // over its flight: the reference is the upper quartile of the log distances, the trigger the 99.5th
   // percentile of the windows' levels above it. A lower median over several links rarely
@@ -893,21 +945,21 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
     for (size_t i = 0; i < s.messages.size(); ++i) {
       const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
       const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], own,
-                                             nullptr, CommitPlan::kAsAssessed);
+      const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                             CommitPlan::kAsAssessed);
       if (!first) {
-        window.Add(a.distance, WindowCap(1));
+        window.Add(a.distance, m.WindowCap(1));
         logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
         if (window.ready()) levels.push_back(window.Level());
       }
-      track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
+      track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
     }
   }
   if (logs.size() < 100 || levels.size() < 100) return;
   const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), std::move(levels));
-  baseline_level_ = fitted.reference;
-  condition_trigger_ = fitted.trigger;
-  condition_margin_ = fitted.margin;
+  m.baseline_level_ = fitted.reference;
+  m.condition_trigger_ = fitted.trigger;
+  m.condition_margin_ = fitted.margin;
 }
 
 size_t DynamicsModel::MemoryBytes() const {

@@ -340,23 +340,7 @@ class DynamicsModel {
   absl::Status CheckStoredMatrices(ByteReader& r);
   // Sets Q and its factorisations (schema_ must be set).
   void SetNoise(Eigen::MatrixXd q);
-  // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
-  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
-  // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`;
-  // the run stops (with `distances` incomplete) as soon as more than `stop_above` are flagged.
-  int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
-                         std::vector<double>& distances,
-                         int64_t stop_above = std::numeric_limits<int64_t>::max()) const;
-  // Consecutive baseline messages of one sender (previous, next), and the one-step residuals
-  // of such pairs (a column each, next - F previous, in the pairs' order).
-  using OneStepPair = std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>;
-  // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
-  void IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
-                                const Eigen::MatrixXd& residuals);
-  // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
-  void FitHorizonScales(const std::vector<LinkSequence>& fit);
-  // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
-  void FitContexts(const std::vector<LinkSequence>& fit);
+  friend class DynamicsFitter;  // Fit: builds the model it returns (models/dynamics_model.cc)
 
   MessageSchema schema_;
   DynamicsOptions options_;
@@ -390,8 +374,6 @@ class DynamicsModel {
   std::vector<double> aided_scale_;    // [k - 1] for k aided steps
   std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
-  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
-  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
   double score_spread_ = 1;
   // The upper quartile of clean calibration messages' log distances, and how far above it a window's
   // level went in calibration (its upper quantile): the condition scale's reference and trigger.
