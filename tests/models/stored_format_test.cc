@@ -7,9 +7,17 @@
 // loaded by those readers to record the trace. A change to a reader or writer must keep every
 // trace identical; a change of format adds a fixture, it never rewrites one.
 //
-// Regenerate (only when adding a format version, never to make a failing test pass):
-//   TIF_WRITE_FORMAT_FIXTURES=1 build/bin/models_test \
-//       --gtest_also_run_disabled_tests --gtest_filter='*DISABLED_WriteFixtures*'
+// The fixture bytes are never rewritten: they are what older builds wrote. Two ways to write:
+//   * A new format version adds fixtures (and the generator below learns to write them):
+//       TIF_WRITE_FORMAT_FIXTURES=1 build/bin/models_test \
+//           --gtest_also_run_disabled_tests --gtest_filter='*DISABLED_WriteFixtures*'
+//     (it refits every model, so on an unchanged build it gives the committed bytes again: a
+//     check that fitting did not change).
+//   * A deliberate change of detection (its commit says so) re-records the traces only, from
+//     the committed bytes:
+//       TIF_WRITE_FORMAT_FIXTURES=1 build/bin/models_test \
+//           --gtest_also_run_disabled_tests --gtest_filter='*DISABLED_WriteTraces*'
+//   A refactoring changes neither.
 #include <cinttypes>
 #include <cstdio>
 #include <cstdlib>
@@ -451,6 +459,23 @@ std::shared_ptr<const FilterModel> FitOrDie(const std::vector<Episode>& baseline
   auto model = FilterModel::Fit(baseline, spec);
   EXPECT_TRUE(model.ok()) << model.status();
   return model.ok() ? *model : nullptr;
+}
+
+TEST(StoredFormatFixtures, DISABLED_WriteTraces) {
+  if (std::getenv("TIF_WRITE_FORMAT_FIXTURES") == nullptr) {
+    GTEST_SKIP() << "set TIF_WRITE_FORMAT_FIXTURES=1 to write the traces";
+  }
+  for (const FilterFixture& f : kFilterFixtures) {
+    auto model = FilterModel::FromBytes(ReadFixture(f.file));
+    ASSERT_TRUE(model.ok()) << f.file << ": " << model.status();
+    WriteFixture(absl::StrCat(f.file, ".trace"), FilterTrace(**model, f.dims));
+  }
+  for (const char* file :
+       {"trust_lof.v1.tifdet", "trust_iforest.v1.tifdet", "trust_autoencoder.v1.tifdet"}) {
+    auto model = TrustModel::FromBytes(ReadFixture(file));
+    ASSERT_TRUE(model.ok()) << file << ": " << model.status();
+    WriteFixture(absl::StrCat(file, ".trace"), TrustTrace(**model));
+  }
 }
 
 TEST(StoredFormatFixtures, DISABLED_WriteFixtures) {
