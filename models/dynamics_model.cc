@@ -930,31 +930,85 @@ absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all) {
   return absl::OkStatus();
 }
 
+namespace {
+
+// Per calibration flight, per step, the levels the condition scale reads (each window's before
+// that step's message).
+using FlightLevels = std::map<int, std::map<int64_t, std::vector<double>>>;
+
+// Runs one link's track as in service (the draft's threshold deciding) with its window, adding
+// the window's levels to `at` by step and, when `logs` is given, the log distances to it.
+void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
+                    std::map<int64_t, std::vector<double>>& at, std::vector<double>* logs) {
+  const Eigen::VectorXd no_own;
+  SenderTrack track;
+  ResidualWindow window;
+  for (size_t i = 0; i < s.messages.size(); ++i) {
+    const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+    const bool first = !track.initialized();
+    const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                           CommitPlan::kAsAssessed);
+    if (!first) {
+      // The level the scale reads at this step is the window's before this message.
+      if (window.settled()) at[s.steps[i]].push_back(window.Level());
+      window.Add(a.distance, m.WindowCap(1));
+      if (logs != nullptr) logs->push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
+    }
+    track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
+  }
+}
+
+// With one link of the receiver's compromised (its level as high as it likes) the statistic
+// is that of the others: the trigger is set on it, so that one compromised sender makes the
+// gates widen no more often than the budget of the trigger says (a larger minority cannot
+// lift the statistic above an honest link's level either).
+std::vector<double> StatisticsWithOneLinkLost(const FlightLevels& flights) {
+  std::vector<double> levels;
+  for (const auto& [flight, steps] : flights) {
+    for (auto [step, at] : steps) {
+      if (at.size() >= 2) {
+        at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
+      }
+      levels.push_back(ConditionLevels::Statistic(std::move(at)));
+    }
+  }
+  return levels;
+}
+
+}  // namespace
+
 void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
   DynamicsModel& m = *draft_;
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
-  // over its flight: the reference is the upper quartile of the log distances, the trigger the 99.5th
-  // percentile of the windows' levels above it. A lower median over several links rarely
-  // reaches what one link's window reaches, so in baseline conditions the scale stays 1.
-  std::vector<double> logs, levels;
-  const Eigen::VectorXd no_own;
+  // over its flight, and the receiver's own. In service the scale reads the Statistic of all of
+  // a receiver's windows at each step, so the trigger is set on that same statistic, step by
+  // step over each calibration flight. The links of one flight move together (the whole swarm
+  // turns, speeds up) and so does their median: a trigger set on single windows, which wander
+  // much more than the median does, let a change that every link shows pass unadapted.
+  std::vector<double> logs;
+  FlightLevels flights;  // flight -> step -> levels
+  std::map<int, std::map<int64_t, const Eigen::VectorXd*>> own_states;
+  int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
   for (const LinkSequence* sequence : calibration) {
-    const LinkSequence& s = *sequence;
-    SenderTrack track;
-    ResidualWindow window;
-    for (size_t i = 0; i < s.messages.size(); ++i) {
-      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-      const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
-                                             CommitPlan::kAsAssessed);
-      if (!first) {
-        window.Add(a.distance, m.WindowCap(1));
-        logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
-        if (window.ready()) levels.push_back(window.Level());
+    const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
+    RunLevelWindow(m, *sequence, flights[flight], &logs);
+    for (size_t i = 0; i < sequence->messages.size(); ++i) {
+      if (i < sequence->own.size() && sequence->own[i] != nullptr &&
+          sequence->own[i]->size() > 0) {
+        own_states[flight].emplace(sequence->steps[i], sequence->own[i]);
       }
-      track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
     }
   }
+  // The receiver's own states, as its own track sees them in service (no context of its own).
+  for (const auto& [flight, states] : own_states) {
+    LinkSequence own;
+    for (const auto& [step, state] : states) {
+      own.steps.push_back(step);
+      own.messages.push_back(*state);
+    }
+    RunLevelWindow(m, own, flights[flight], nullptr);
+  }
+  std::vector<double> levels = StatisticsWithOneLinkLost(flights);
   if (logs.size() < 100 || levels.size() < 100) return;
   const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), std::move(levels));
   m.baseline_level_ = fitted.reference;

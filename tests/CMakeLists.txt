@@ -32,7 +32,7 @@ tif_test(server_store_test
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
-    server/service_core_test.cc
+    server/service_core_test.cc server/rest_offload_test.cc server/rest_routes_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common PkgConfig::HTTPLIB)
 target_compile_definitions(server_test PRIVATE TIF_HEALTH_BIN="$<TARGET_FILE:tif-health>")
 add_dependencies(server_test tif-health)
@@ -45,7 +45,8 @@ target_compile_definitions(integration_test PRIVATE TIF_SERVER_BIN="$<TARGET_FIL
 add_dependencies(integration_test tif-server)
 
 tif_test(client_test
-  SOURCES client/evaluation_test.cc client/grid_test.cc client/kalman_calibration_test.cc
+  SOURCES client/adaptive_attack_test.cc client/evaluation_test.cc client/grid_test.cc
+          client/kalman_calibration_test.cc
   LIBS tif_client tif_embedded_server)
 
 add_test(NAME deployment_check
