@@ -3,9 +3,11 @@ add_library(tif_models
   agent_filter.cc
   autoencoder.cc
   byte_io.cc
+  stored_format.cc
   detector.cc
   dynamics_model.cc
   features.cc
+  filter_engines.cc
   formation_frame.cc
   isolation_forest.cc
   knn_index.cc

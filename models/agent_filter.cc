@@ -5,6 +5,8 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "models/filter_engines.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -96,14 +98,10 @@ void FeatureTracker::Commit(const Frame& frame, const std::vector<bool>& becomes
   }
 }
 
-absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
-    const std::vector<Episode>& baseline, const FilterSpec& spec,
-    const std::vector<Episode>& calibration) {
-  const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
-  absl::StatusOr<FeatureConfiguration> configuration =
-      dynamics ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
-               : ConfigurationByName(spec.configuration);
-  if (!configuration.ok()) return configuration.status();
+namespace {
+
+// Why `spec` cannot be fitted, before any frame is looked at.
+absl::Status ValidateFitSpec(const FilterSpec& spec, bool dynamics) {
   if (dynamics && spec.configuration != kDynamicsConfiguration) {
     return absl::InvalidArgumentError(absl::StrCat("the dynamics detector uses no feature "
                                                    "configuration; got '", spec.configuration,
@@ -131,6 +129,17 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
     return absl::InvalidArgumentError(
         "motion_model recovery needs schema.position_offset and schema.velocity_offset");
   }
+  return absl::OkStatus();
+}
+
+// What every frame fitted on must look like, taken from the baseline's first frame.
+struct BaselineShape {
+  // The first frame's sender count (feature detectors), or the most any frame had (dynamics).
+  int num_senders = 0;
+  bool has_own = false;
+};
+
+absl::StatusOr<BaselineShape> BaselineShapeOf(const std::vector<Episode>& baseline, bool dynamics) {
   const Frame* first = nullptr;
   int num_senders = 0;  // the most any frame had
   for (const Episode& e : baseline) {
@@ -143,51 +152,59 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   if (num_senders == 0) return absl::InvalidArgumentError("baseline frames hold no messages");
   if (!dynamics) num_senders = static_cast<int>(first->senders.size());
   if (num_senders == 0) return absl::InvalidArgumentError("the first baseline frame is empty");
-  const bool has_own = first->own.size() > 0;
-  // Every episode, baseline and calibration, must have the first frame's shape.
-  for (int part = 0; part < 2; ++part) {
-    const std::vector<Episode>& episodes = part == 0 ? baseline : calibration;
-    for (size_t e = 0; e < episodes.size(); ++e) {
-      for (size_t t = 0; t < episodes[e].size(); ++t) {
-        const Frame& frame = episodes[e][t];
-        const std::string where = absl::StrCat(part == 0 ? "baseline" : "calibration",
-                                               " episode ", e, " frame ", t, ": ");
-        if (dynamics && frame.senders.empty()) continue;
-        if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
-        // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
-        // feature detectors' fixed-width inter-agent features need every sender at fit time.
-        const bool count_ok = dynamics
-                                  ? static_cast<int>(frame.senders.size()) <= num_senders
-                                  : static_cast<int>(frame.senders.size()) == num_senders;
-        if (!count_ok || (frame.own.size() > 0) != has_own) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              where, "has ", frame.senders.size(), " senders",
-              frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
-              num_senders, has_own ? " and" : " and no", " own state"));
-        }
-        if (t > 0 && frame.step <= episodes[e][t - 1].step) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
-        }
+  return BaselineShape{num_senders, first->own.size() > 0};
+}
+
+// Every frame of `episodes` ("baseline" or "calibration", for errors) must have `shape`.
+absl::Status ValidateEpisodes(const std::vector<Episode>& episodes, const char* what,
+                              const BaselineShape& shape, const FilterSpec& spec, bool dynamics) {
+  for (size_t e = 0; e < episodes.size(); ++e) {
+    for (size_t t = 0; t < episodes[e].size(); ++t) {
+      const Frame& frame = episodes[e][t];
+      const std::string where = absl::StrCat(what, " episode ", e, " frame ", t, ": ");
+      if (dynamics && frame.senders.empty()) continue;
+      if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
+      // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
+      // feature detectors' fixed-width inter-agent features need every sender at fit time.
+      const int senders = static_cast<int>(frame.senders.size());
+      const bool count_ok = dynamics ? senders <= shape.num_senders : senders == shape.num_senders;
+      if (!count_ok || (frame.own.size() > 0) != shape.has_own) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            where, "has ", frame.senders.size(), " senders",
+            frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
+            shape.num_senders, shape.has_own ? " and" : " and no", " own state"));
+      }
+      if (t > 0 && frame.step <= episodes[e][t - 1].step) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
       }
     }
   }
+  return absl::OkStatus();
+}
 
-  // Without calibration episodes, episodes at the end are held out for the threshold.
+// Without calibration episodes, episodes at the end of the baseline are held out for the
+// threshold: how many.
+int HeldOutEpisodes(int episodes, bool has_calibration, double calibration_fraction) {
+  if (has_calibration || !(calibration_fraction > 0) || episodes < 2) return 0;
+  return std::clamp(static_cast<int>(std::lround(episodes * calibration_fraction)), 1,
+                    episodes - 1);
+}
+
+// The feature rows of every message, every message trusted: those fitted on, and those that set
+// the threshold (the held-out baseline episodes, then the calibration episodes).
+struct FeatureRows {
+  Eigen::MatrixXd fit;
+  Eigen::MatrixXd held;
+};
+
+FeatureRows ExtractFeatureRows(const FeatureExtractor& extractor,
+                               const std::vector<Episode>& baseline,
+                               const std::vector<Episode>& calibration, int held_out) {
   const int episodes = static_cast<int>(baseline.size());
-  int held_out = 0;
-  if (calibration.empty() && spec.calibration_fraction > 0 && episodes >= 2) {
-    held_out = std::clamp(static_cast<int>(std::lround(episodes * spec.calibration_fraction)), 1,
-                          episodes - 1);
-  }
-  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
-  auto extractor =
-      FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
-  if (!extractor.ok()) return extractor.status();
-
   std::vector<Eigen::MatrixXd> blocks[2];  // [0] fit, [1] calibration
   int64_t rows[2] = {0, 0};
-  FeatureTracker tracker(&*extractor);
+  FeatureTracker tracker(&extractor);
   const int total = episodes + static_cast<int>(calibration.size());
   for (int e = 0; e < total; ++e) {
     tracker.Reset();
@@ -200,22 +217,52 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
       tracker.Commit(frame, std::vector<bool>(frame.messages.size(), true));
     }
   }
-  Eigen::MatrixXd fit(rows[0], extractor->dimension());
-  Eigen::MatrixXd held(rows[1], extractor->dimension());
+  FeatureRows out{Eigen::MatrixXd(rows[0], extractor.dimension()),
+                  Eigen::MatrixXd(rows[1], extractor.dimension())};
   for (int part = 0; part < 2; ++part) {
-    Eigen::MatrixXd& target = part == 0 ? fit : held;
+    Eigen::MatrixXd& target = part == 0 ? out.fit : out.held;
     int64_t at = 0;
     for (const auto& b : blocks[part]) {
       target.middleRows(at, b.rows()) = b;
       at += b.rows();
     }
   }
-  auto trust = TrustModel::Fit(fit, held, spec.detector);
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
+    const std::vector<Episode>& baseline, const FilterSpec& spec,
+    const std::vector<Episode>& calibration) {
+  const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
+  absl::StatusOr<FeatureConfiguration> configuration =
+      dynamics
+          ? absl::StatusOr<FeatureConfiguration>(FeatureConfiguration{kDynamicsConfiguration, 0})
+          : ConfigurationByName(spec.configuration);
+  if (!configuration.ok()) return configuration.status();
+  if (auto s = ValidateFitSpec(spec, dynamics); !s.ok()) return s;
+  auto shape = BaselineShapeOf(baseline, dynamics);
+  if (!shape.ok()) return shape.status();
+  if (auto s = ValidateEpisodes(baseline, "baseline", *shape, spec, dynamics); !s.ok()) return s;
+  if (auto s = ValidateEpisodes(calibration, "calibration", *shape, spec, dynamics); !s.ok()) {
+    return s;
+  }
+  const int episodes = static_cast<int>(baseline.size());
+  const int held_out = HeldOutEpisodes(episodes, !calibration.empty(), spec.calibration_fraction);
+  const int num_senders = shape->num_senders;
+  const bool has_own = shape->has_own;
+  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
+  auto extractor =
+      FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
+  if (!extractor.ok()) return extractor.status();
+  const FeatureRows rows = ExtractFeatureRows(*extractor, baseline, calibration, held_out);
+  auto trust = TrustModel::Fit(rows.fit, rows.held, spec.detector);
   if (!trust.ok()) {
-    return absl::Status(trust.status().code(),
-                        absl::StrCat("fitting on ", fit.rows(), " baseline vectors from ",
-                                     episodes - held_out, " of ", episodes,
-                                     " episodes: ", trust.status().message()));
+    return absl::Status(
+        trust.status().code(),
+        absl::StrCat("fitting on ", rows.fit.rows(), " baseline vectors from ", episodes - held_out,
+                     " of ", episodes, " episodes: ", trust.status().message()));
   }
   return std::shared_ptr<const FilterModel>(new FilterModel(
       spec, *std::move(extractor), num_senders, has_own, *std::move(trust), nullptr));
@@ -324,153 +371,116 @@ absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
   return absl::OkStatus();
 }
 
-std::string FilterModel::ToBytes() const {
-  ByteWriter w;
-  w.U32(kFormatVersion);
-  w.Bytes(spec_.configuration);
-  spec_.schema.Serialize(w);
-  w.F64(spec_.calibration_fraction);
-  w.U32(static_cast<uint32_t>(spec_.temporal_reference));
-  w.U32(static_cast<uint32_t>(spec_.recovery));
-  w.U32(static_cast<uint32_t>(spec_.history_window));
-  w.U32(static_cast<uint32_t>(spec_.resync_after));
-  w.U32(static_cast<uint32_t>(num_senders_));
-  w.U32(has_own_ ? 1 : 0);
-  w.U32(dynamics_ ? 1 : 0);
-  if (dynamics_) {
-    dynamics_->Serialize(w);
-  } else {
-    trust_->Serialize(w);
-  }
-  return SealWithChecksum(std::string(kMagic) + w.data());
-}
-
-absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::string_view bytes) {
-  auto body = OpenSealed(bytes, "filter model");
-  if (!body.ok()) return body.status();
-  ByteReader r(*body, "filter model");
-  if (auto s = r.ExpectMagic(kMagic); !s.ok()) return s;
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version != 1 && *version != kFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat("filter model has format version ", *version,
-                                                      ", this build reads 1 to ", kFormatVersion));
-  }
+struct FilterModel::Stored {
   FilterSpec spec;
-  auto configuration = r.Bytes();
-  if (!configuration.ok()) return configuration.status();
-  spec.configuration = *configuration;
-  auto schema = MessageSchema::Deserialize(r);
-  if (!schema.ok()) return schema.status();
-  spec.schema = *schema;
-  auto fraction = r.F64();
-  if (!fraction.ok()) return fraction.status();
-  auto reference = r.U32();
-  if (!reference.ok()) return reference.status();
-  auto recovery = r.U32();
-  if (!recovery.ok()) return recovery.status();
-  auto window = r.U32();
-  if (!window.ok()) return window.status();
-  auto resync = r.U32();
-  if (!resync.ok()) return resync.status();
-  auto senders = r.U32();
-  if (!senders.ok()) return senders.status();
-  auto has_own = r.U32();
-  if (!has_own.ok()) return has_own.status();
-  uint32_t uses_dynamics = 0;
-  if (*version >= 2) {
-    auto flag = r.U32();
-    if (!flag.ok()) return flag.status();
-    if (*flag > 1) return r.Error("detector family is out of range");
-    uses_dynamics = *flag;
-  }
+  int num_senders = 0;
+  bool has_own = false;
+  bool uses_dynamics = false;  // the detector family; version 1 had feature detectors only
   std::shared_ptr<const TrustModel> trust;
   std::shared_ptr<const DynamicsModel> dynamics;
-  if (uses_dynamics) {
-    auto d = DynamicsModel::Deserialize(r);
-    if (!d.ok()) return d.status();
-    dynamics = *std::move(d);
+};
+
+namespace {
+constexpr SealedFormat kFilterFile{kMagic, "filter model", FilterModel::kFormatVersion, 1};
+}  // namespace
+
+template <typename Fields, typename Self>
+void FilterModel::StoredFields(Fields& f, Self& self) {
+  f.Field("configuration", self.spec.configuration);
+  f.Part("schema", self.spec.schema);
+  f.Field("calibration fraction", self.spec.calibration_fraction);
+  f.Field("temporal reference", self.spec.temporal_reference, TemporalReference::kLastReceived);
+  f.Field("recovery", self.spec.recovery, RecoveryMethod::kModel);
+  f.Field("history window", self.spec.history_window);
+  f.Field("resync after", self.spec.resync_after);
+  f.Field("senders", self.num_senders);
+  f.Field("own state", self.has_own);
+  if (f.version() >= 2) f.Field("detector family", self.uses_dynamics);
+  if (self.uses_dynamics) {
+    f.Part("dynamics detector", self.dynamics);
   } else {
-    auto t = TrustModel::Deserialize(r);
-    if (!t.ok()) return t.status();
-    trust = *std::move(t);
+    f.Part("feature detector", self.trust);
   }
-  if (auto s = r.ExpectEnd(); !s.ok()) return s;
-  if (*reference > 1 || *recovery > static_cast<uint32_t>(RecoveryMethod::kModel) ||
-      *window < 2 || *resync > 1000000 || *senders < 1 || *senders > 4096) {
+}
+
+std::string FilterModel::ToBytes() const {
+  const Stored stored{spec_, num_senders_, has_own_, dynamics_ != nullptr, trust_, dynamics_};
+  return Seal(kFilterFile, [&stored](FieldWriter& f) { StoredFields(f, stored); });
+}
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Stored s,
+                                                                           ByteReader& r) {
+  FilterSpec& spec = s.spec;
+  if (spec.history_window < 2 || spec.resync_after > 1000000 || s.num_senders < 1 ||
+      s.num_senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }
-  spec.calibration_fraction = *fraction;
-  spec.temporal_reference = static_cast<TemporalReference>(*reference);
-  spec.recovery = static_cast<RecoveryMethod>(*recovery);
-  spec.history_window = static_cast<int>(*window);
-  spec.resync_after = static_cast<int>(*resync);
-  if (dynamics) {
+  if (s.dynamics) {
+    const DynamicsModel& dynamics = *s.dynamics;
     if (spec.configuration != kDynamicsConfiguration ||
-        !(dynamics->schema().message_size == spec.schema.message_size)) {
+        !(dynamics.schema().message_size == spec.schema.message_size)) {
       return r.Error("dynamics detector does not match its filter spec");
     }
     spec.detector.kind = DetectorKind::kDynamics;
-    spec.detector.false_alarm_budget = dynamics->options().false_alarm_budget;
-    spec.detector.max_condition_scale = dynamics->options().max_condition_scale;
-    spec.detector.placement_share = dynamics->options().placement_share;
-    return std::shared_ptr<const FilterModel>(
-        new FilterModel(spec, std::nullopt, static_cast<int>(*senders), *has_own != 0, nullptr,
-                        std::move(dynamics)));
+    spec.detector.false_alarm_budget = dynamics.options().false_alarm_budget;
+    spec.detector.max_condition_scale = dynamics.options().max_condition_scale;
+    spec.detector.placement_share = dynamics.options().placement_share;
+    return std::shared_ptr<const FilterModel>(new FilterModel(
+        spec, std::nullopt, s.num_senders, s.has_own, nullptr, std::move(s.dynamics)));
   }
   if (spec.recovery == RecoveryMethod::kModel) {
     return r.Error("recovery 'model' without the dynamics detector");
   }
-  spec.detector = trust->spec();
+  spec.detector = s.trust->spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
-  auto extractor = FeatureExtractor::Create(
-      *cfg, spec.schema, NumOthers(static_cast<int>(*senders), *has_own != 0));
+  auto extractor = FeatureExtractor::Create(*cfg, spec.schema, NumOthers(s.num_senders, s.has_own));
   if (!extractor.ok()) return r.Error(extractor.status().message());
-  if (extractor->dimension() != trust->dimension()) {
+  if (extractor->dimension() != s.trust->dimension()) {
     return r.Error(absl::StrCat("features have ", extractor->dimension(),
-                                " dimensions, the detector ", trust->dimension()));
+                                " dimensions, the detector ", s.trust->dimension()));
   }
-  return std::shared_ptr<const FilterModel>(
-      new FilterModel(spec, *std::move(extractor), static_cast<int>(*senders), *has_own != 0,
-                      std::move(trust), nullptr));
+  return std::shared_ptr<const FilterModel>(new FilterModel(
+      spec, *std::move(extractor), s.num_senders, s.has_own, std::move(s.trust), nullptr));
+}
+
+absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::string_view bytes) {
+  std::shared_ptr<const FilterModel> model;
+  auto status = Unseal(kFilterFile, bytes, [&model](FieldReader& f) -> absl::Status {
+    Stored stored;
+    StoredFields(f, stored);
+    if (!f.ok()) return f.status();
+    auto built = FromStored(std::move(stored), f.bytes());
+    if (!built.ok()) return built.status();
+    model = *std::move(built);
+    return absl::OkStatus();
+  });
+  if (!status.ok()) return status;
+  return model;
 }
 
 AgentFilter::AgentFilter(std::shared_ptr<const FilterModel> model) { set_model(std::move(model)); }
+AgentFilter::~AgentFilter() = default;
+AgentFilter::AgentFilter(AgentFilter&&) noexcept = default;
+AgentFilter& AgentFilter::operator=(AgentFilter&&) noexcept = default;
 
 void AgentFilter::set_model(std::shared_ptr<const FilterModel> model) {
   model_ = std::move(model);
   recovery_ = model_->spec().recovery;
-  tracker_.reset();
-  if (model_->dynamics() == nullptr) tracker_.emplace(&model_->extractor());
+  engine_ = MakeFilterEngine(*model_);
   Reset();
 }
 
 void AgentFilter::Reset() {
-  if (tracker_) tracker_->Reset();
-  tracks_.clear();
+  engine_->Reset();
   histories_.clear();
-  untrusted_run_.clear();
   last_heard_.clear();
-  windows_.clear();
-  placement_windows_.clear();
-  own_track_ = SenderTrack();
-  own_window_.Clear();
   last_step_ = -1;
   started_ = false;
 }
 
-void AgentFilter::RecoverFromHistory(int64_t step, MessageVerdict& v) const {
-  const auto it = histories_.find(v.sender);
-  if (it != histories_.end()) {
-    if (auto recovered = it->second.Recover(recovery_, step, model_->spec().schema)) {
-      v.output = *std::move(recovered);
-      v.recovered = true;
-      return;
-    }
-  }
-  v.output.resize(0);
-  v.withheld = true;
+FilterContext AgentFilter::Context() const {
+  return FilterContext{*model_, recovery_, histories_, last_heard_};
 }
 
 absl::Status AgentFilter::CheckFrame(const Frame& frame) const {
@@ -486,174 +496,30 @@ absl::Status AgentFilter::CheckFrame(const Frame& frame) const {
 absl::StatusOr<FrameVerdict> AgentFilter::Evaluate(
     const Frame& frame, std::vector<TrackAssessment>* assessments) const {
   if (auto s = CheckFrame(frame); !s.ok()) return s;
-  if (model_->dynamics() != nullptr) return EvaluateDynamics(frame, assessments);
-  const size_t n = frame.messages.size();
-  // Fixed-width features need every fitted sender: missing ones stand in as recovered.
-  Frame completed;
-  const bool partial = static_cast<int>(n) < model_->num_senders();
-  if (partial) completed = CompleteForFeatures(frame);
-  const Frame& full = partial ? completed : frame;
-  Eigen::MatrixXd features = tracker_->Extract(full);
-  std::vector<TrustDecision> decisions(n);
-  Eigen::VectorXd row(features.cols());
-  auto decide_all = [&] {
-    bool any_flagged = false;
-    for (size_t k = 0; k < n; ++k) {
-      row = features.row(static_cast<Eigen::Index>(k)).transpose();
-      decisions[k] = model_->trust_model().Decide(row);
-      any_flagged |= !decisions[k].trusted;
-    }
-    return any_flagged;
-  };
-  const uint32_t groups = model_->extractor().configuration().groups;
-  if (decide_all() && (groups & (kInterAgent | kFormation)) && n > 1) {
-    // Consensus pass: flagged messages appear to the others as their recovered values.
-    std::vector<Eigen::VectorXd> as_other = full.messages;
-    for (size_t k = 0; k < n; ++k) {
-      if (decisions[k].trusted) continue;
-      const auto it = histories_.find(frame.senders[k]);
-      if (it == histories_.end()) continue;
-      if (auto recovered = it->second.Recover(recovery_, frame.step, model_->spec().schema)) {
-        as_other[k] = *std::move(recovered);
-      }
-    }
-    // A second look can only clear a message: one flagged because another corrupted message
-    // distorted its comparisons is trusted when that one no longer counts; a message trusted
-    // in the first pass stays trusted. Each keeps its better-scoring decision.
-    const std::vector<TrustDecision> first = decisions;
-    features = tracker_->Extract(full, as_other);
-    decide_all();
-    for (size_t k = 0; k < n; ++k) {
-      if (first[k].score > decisions[k].score) decisions[k] = first[k];
-    }
-  }
   FrameVerdict verdict;
   verdict.step = frame.step;
-  verdict.messages.resize(n);
-  for (size_t k = 0; k < n; ++k) {
-    const TrustDecision& d = decisions[k];
-    MessageVerdict& v = verdict.messages[k];
-    v.sender = frame.senders[k];
-    v.score = d.score;
-    v.trust = d.trust;
-    v.trusted = d.trusted;
-    v.output = frame.messages[k];
-    if (!d.trusted) RecoverFromHistory(frame.step, v);
-  }
+  engine_->Evaluate(frame, Context(), verdict, assessments);
   PredictAbsent(frame, verdict);
   return verdict;
 }
 
-std::vector<int> AgentFilter::AbsentSenders(const Frame& frame) const {
-  std::vector<int> absent;
-  for (const auto& [sender, step] : last_heard_) {
-    if (frame.step - step > kMaxAbsentSteps) continue;
-    if (std::find(frame.senders.begin(), frame.senders.end(), sender) == frame.senders.end()) {
-      absent.push_back(sender);
-    }
-  }
-  return absent;
-}
-
 void AgentFilter::PredictAbsent(const Frame& frame, FrameVerdict& verdict) const {
-  for (const int sender : AbsentSenders(frame)) {
+  const FilterContext context = Context();
+  for (const int sender : context.AbsentSenders(frame)) {
     MessageVerdict v;
     v.sender = sender;
     v.score = 0;
     v.trust = 0;
     v.trusted = false;
     v.missing = true;
-    const auto track = tracks_.find(sender);
-    if (model_->dynamics() != nullptr && recovery_ == RecoveryMethod::kModel &&
-        track != tracks_.end() && track->second.initialized()) {
-      v.output = track->second.Predicted(*model_->dynamics(), frame.step);
+    if (auto predicted = engine_->PredictAbsent(sender, frame, context)) {
+      v.output = *std::move(predicted);
       v.recovered = true;
     } else {
-      RecoverFromHistory(frame.step, v);
+      context.RecoverFromHistory(frame.step, v);
     }
     verdict.absent.push_back(std::move(v));
   }
-}
-
-Frame AgentFilter::CompleteForFeatures(const Frame& frame) const {
-  Frame full = frame;
-  const MessageSchema& schema = model_->spec().schema;
-  for (const int sender : AbsentSenders(frame)) {
-    if (static_cast<int>(full.messages.size()) >= model_->num_senders()) break;
-    const auto it = histories_.find(sender);
-    if (it == histories_.end()) continue;
-    if (auto recovered = it->second.Recover(recovery_, frame.step, schema)) {
-      full.senders.push_back(sender);
-      full.messages.push_back(*std::move(recovered));
-    }
-  }
-  // Nothing known of the rest: the mean of what is there (or the receiver's own state) is the
-  // value that least distorts the others' inter-agent features. Negative ids: no reference.
-  Eigen::VectorXd fill = frame.own.size() > 0 ? frame.own : Eigen::VectorXd();
-  if (!frame.messages.empty()) {
-    fill = Eigen::VectorXd::Zero(schema.message_size);
-    for (const auto& m : frame.messages) fill += m;
-    fill /= static_cast<double>(frame.messages.size());
-  }
-  if (fill.size() == 0) fill = Eigen::VectorXd::Zero(schema.message_size);
-  for (int id = -1; static_cast<int>(full.messages.size()) < model_->num_senders(); --id) {
-    full.senders.push_back(id);
-    full.messages.push_back(fill);
-  }
-  return full;
-}
-
-absl::StatusOr<FrameVerdict> AgentFilter::EvaluateDynamics(
-    const Frame& frame, std::vector<TrackAssessment>* assessments) const {
-  const DynamicsModel& dynamics = *model_->dynamics();
-  const size_t n = frame.messages.size();
-  FrameVerdict verdict;
-  verdict.step = frame.step;
-  verdict.messages.resize(n);
-  if (assessments != nullptr) assessments->resize(n);
-  std::vector<double> levels;
-  for (const auto& [sender, window] : windows_) {
-    if (window.ready()) levels.push_back(window.Level());
-  }
-  if (own_window_.ready()) levels.push_back(own_window_.Level());
-  const double scale = dynamics.ConditionScale(std::move(levels));
-  verdict.condition_scale = scale;
-  std::vector<double> placement_levels;
-  for (const auto& [sender, window] : placement_windows_) {
-    if (window.ready()) placement_levels.push_back(window.Level());
-  }
-  const double placement_scale = dynamics.placement().ConditionScale(
-      std::move(placement_levels), dynamics.options().max_condition_scale);
-  const SenderTrack none;
-  for (size_t k = 0; k < n; ++k) {
-    MessageVerdict& v = verdict.messages[k];
-    v.sender = frame.senders[k];
-    const auto it = tracks_.find(v.sender);
-    const SenderTrack& track = it == tracks_.end() ? none : it->second;
-    TrackAssessment a = track.Assess(dynamics, v.sender, frame.step, frame.messages[k],
-                                     frame.own, nullptr, CommitPlan::kEither, scale,
-                                     placement_scale);
-    v.score = DynamicsModel::ScoreOf(dynamics.EvidenceDistance(a, scale));
-    // The score is finite or -inf (an overflowed distance); trust is then exactly 0.
-    const double z = (v.score - dynamics.score_threshold()) / dynamics.score_spread();
-    v.trust = std::isfinite(z) ? 1 / (1 + std::exp(-z)) : (z > 0 ? 1.0 : 0.0);
-    v.trusted = a.trusted;
-    v.output = frame.messages[k];
-    if (!a.trusted) {
-      if (recovery_ != RecoveryMethod::kModel) {
-        RecoverFromHistory(frame.step, v);
-      } else if (a.recoverable) {
-        v.output = a.estimate;
-        v.recovered = true;
-      } else {
-        v.output.resize(0);
-        v.withheld = true;
-      }
-    }
-    if (assessments != nullptr) (*assessments)[k] = std::move(a);
-  }
-  PredictAbsent(frame, verdict);
-  return verdict;
 }
 
 absl::StatusOr<FrameVerdict> AgentFilter::Score(const Frame& frame) const {
@@ -664,9 +530,6 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
   std::vector<TrackAssessment> assessments;
   auto verdict = Evaluate(frame, &assessments);
   if (!verdict.ok()) return verdict.status();
-  const bool dynamics = model_->dynamics() != nullptr;
-  const bool last_received = model_->spec().temporal_reference == TemporalReference::kLastReceived;
-  std::vector<bool> becomes_reference(frame.messages.size());
   for (size_t k = 0; k < frame.messages.size(); ++k) {
     const MessageVerdict& v = verdict->messages[k];
     if (v.trusted) {
@@ -674,37 +537,8 @@ absl::StatusOr<FrameVerdict> AgentFilter::Filter(const Frame& frame) {
       it->second.AddTrusted(frame.step, frame.messages[k]);
     }
     last_heard_[v.sender] = frame.step;
-    if (dynamics) {  // the track keeps its own re-acquisition rule
-      SenderTrack& track = tracks_[v.sender];
-      if (track.initialized()) {
-        windows_[v.sender].Add(assessments[k].distance,
-                               model_->dynamics()->WindowCap(verdict->condition_scale));
-        if (assessments[k].placement_distance >= 0) {
-          placement_windows_[v.sender].Add(assessments[k].placement_distance,
-                                           model_->dynamics()->placement().WindowCap());
-        }
-      }
-      track.Commit(*model_->dynamics(), frame.step, frame.messages[k], assessments[k],
-                   v.trusted);
-      continue;
-    }
-    int& run = untrusted_run_[v.sender];
-    run = v.trusted ? 0 : run + 1;
-    const int resync = model_->spec().resync_after;
-    const bool resynchronise = resync > 0 && run >= resync;
-    if (resynchronise) run = 0;
-    becomes_reference[k] = v.trusted || last_received || resynchronise;
   }
-  if (tracker_) tracker_->Commit(frame, becomes_reference);
-  if (dynamics && frame.own.size() > 0) {
-    // The receiver's own state: always believed, its residuals are conditions, not attacks.
-    const DynamicsModel& model = *model_->dynamics();
-    const bool first = !own_track_.initialized();
-    const TrackAssessment a = own_track_.Assess(model, -1, frame.step, frame.own,
-                                                Eigen::VectorXd(), nullptr, CommitPlan::kEither);
-    if (!first) own_window_.Add(a.distance, model.WindowCap(verdict->condition_scale));
-    own_track_.Commit(model, frame.step, frame.own, a, true);
-  }
+  engine_->Commit(frame, *verdict, assessments);
   last_step_ = frame.step;
   started_ = true;
   return verdict;

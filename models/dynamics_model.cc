@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -11,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "models/formation_frame.h"
 #include "models/order_statistics.h"
+#include "models/stored_format.h"
 
 namespace tif {
 namespace {
@@ -168,6 +170,78 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
   return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), message - mean);
 }
 
+namespace {
+
+// A sender's first message has no track to be compared with: only the context bound judges it
+// (how far from the receiver any sender was in the baseline).
+TrackAssessment AssessFirstMessage(const DynamicsModel& model, const Eigen::VectorXd& message,
+                                   const Eigen::VectorXd& own, TrackAssessment a) {
+  const MessageSchema& schema = model.schema();
+  a.recoverable = false;
+  a.estimate = message;
+  if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
+    const double d =
+        (schema.Position(message) - schema.Position(own)).norm() / model.context_bound();
+    a.distance = std::isfinite(d) ? model.threshold() * d * d : std::numeric_limits<double>::max();
+    a.trusted = d <= 1;
+  }
+  return a;
+}
+
+// Moves a.prediction and a.covariance by the velocity block of the message (innovation `r`
+// against the prediction `mean`, `cov`) when it passes the one-step velocity gate.
+void AidWithVelocity(const DynamicsModel& model, double condition_scale,
+                     const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov,
+                     const Eigen::VectorXd& r, TrackAssessment& a) {
+  // The velocity block of an untrusted message that follows from the previous one (a
+  // position-only compromise such as an offset keeps the chain; noise, replays and random
+  // values break it) measures the state, so the track stays on the sender's true path. Only
+  // while the track is anchored: on the sender one step before the untrusted run began and
+  // aided at every step since. A track that drifted on predictions alone could be the one
+  // that is off, and aiding it with true velocities would keep it off for ever.
+  const MessageSchema& schema = model.schema();
+  const int v = schema.velocity_offset;
+  const int p = schema.spatial_dims;
+  const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
+  const Eigen::VectorXd r_v = r.segment(v, p);
+  // Gated on one step's change, however long the sender has been untrusted: the prediction's
+  // own (growing) spread would let any velocity in after a long compromise.
+  const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
+  const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
+  if (d2_v <= model.velocity_threshold() * condition_scale) {
+    // A robust measurement: the farther the velocity is from the prediction, the noisier it is
+    // taken to be, so a corrupted velocity that slips through barely moves the state.
+    const Eigen::MatrixXd s =
+        cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
+    const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
+    a.prediction = mean + gain * r_v;
+    a.covariance = cov - gain * cov.middleRows(v, p);
+    a.aided = true;
+  }
+}
+
+}  // namespace
+
+void SenderTrack::AssessPlacement(const DynamicsModel& model, int sender, int64_t step,
+                                  const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                  double condition_scale, double placement_scale,
+                                  TrackAssessment& a) const {
+  const PlacementEvidence& placement = model.placement();
+  if (!placement.enabled() || sender < 0) return;
+  // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
+  // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
+  // over the alarm for the genuine messages after it. Changed conditions widen the slot as
+  // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
+  // place), by the larger of the one-step condition scale and the placement distances' own.
+  const double distance =
+      a.trusted ? placement.Distance(model.schema(), sender, step - first_step_, message, own) : -1;
+  a.placement_distance = distance;
+  const double scale = std::max(condition_scale, placement_scale);
+  a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
+  a.displaced = placement.Displaced(a.placement);
+  a.trusted = a.trusted && !a.displaced;
+}
+
 TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int64_t step,
                                     const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                                     TrackPrediction* continued, CommitPlan plan,
@@ -182,18 +256,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
                                        message - model.transition() * last_received_) <=
                                model.threshold() * condition_scale;
   }
-  if (!initialized_) {
-    a.recoverable = false;
-    a.estimate = message;
-    if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
-      const double d = (schema.Position(message) - schema.Position(own)).norm() /
-                       model.context_bound();
-      a.distance = std::isfinite(d) ? model.threshold() * d * d
-                                    : std::numeric_limits<double>::max();
-      a.trusted = d <= 1;
-    }
-    return a;
-  }
+  if (!initialized_) return AssessFirstMessage(model, message, own, std::move(a));
   // Scratch per thread (see Predict): reused, not reallocated, message after message.
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;
@@ -205,21 +268,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
   a.trusted = a.distance <= threshold;
-  const PlacementEvidence& placement = model.placement();
-  if (placement.enabled() && sender >= 0) {
-    // Only messages the one-step test trusts add to (or drain) the sum: one that fails it is
-    // flagged already, and a burst of gross outliers on a link would otherwise leave the sum
-    // over the alarm for the genuine messages after it. Changed conditions widen the slot as
-    // they widen the one-step gate (noisier sensors make a genuine sender look farther from its
-    // place), by the larger of the one-step condition scale and the placement distances' own.
-    const double distance =
-        a.trusted ? placement.Distance(schema, sender, step - first_step_, message, own) : -1;
-    a.placement_distance = distance;
-    const double scale = std::max(condition_scale, placement_scale);
-    a.placement = placement.Next(placement_, distance < 0 ? distance : distance / scale);
-    a.displaced = placement.Displaced(a.placement);
-    a.trusted = a.trusted && !a.displaced;
-  }
+  AssessPlacement(model, sender, step, message, own, condition_scale, placement_scale, a);
   // What the commit will need: with kAsAssessed, only the state of the decision taken.
   const bool may_trust = plan == CommitPlan::kEither || a.trusted;
   const bool may_reject = plan == CommitPlan::kEither || !a.trusted;
@@ -239,30 +288,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   // A displaced sender's velocity is part of the lie (a spoof's bias): it must not carry the track.
   if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay &&
       !a.displaced) {
-    // The velocity block of an untrusted message that follows from the previous one (a
-    // position-only compromise such as an offset keeps the chain; noise, replays and random
-    // values break it) measures the state, so the track stays on the sender's true path. Only
-    // while the track is anchored: on the sender one step before the untrusted run began and
-    // aided at every step since. A track that drifted on predictions alone could be the one
-    // that is off, and aiding it with true velocities would keep it off for ever.
-    const int v = schema.velocity_offset;
-    const int p = schema.spatial_dims;
-    const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
-    const Eigen::VectorXd r_v = r.segment(v, p);
-    // Gated on one step's change, however long the sender has been untrusted: the prediction's
-    // own (growing) spread would let any velocity in after a long compromise.
-    const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
-    const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
-    if (d2_v <= model.velocity_threshold() * condition_scale) {
-      // A robust measurement: the farther the velocity is from the prediction, the noisier it is
-      // taken to be, so a corrupted velocity that slips through barely moves the state.
-      const Eigen::MatrixXd s =
-          cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
-      const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
-      a.prediction = mean + gain * r_v;
-      a.covariance = cov - gain * cov.middleRows(v, p);
-      a.aided = true;
-    }
+    AidWithVelocity(model, condition_scale, mean, cov, r, a);
   }
   if (!a.trusted && model.options().context_after > 0) {
     a.context_message = model.ContextDistance(sender, message, own);
@@ -345,9 +371,9 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   step_ = step;
 }
 
-absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
-    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
-    const MessageSchema& schema, const DynamicsOptions& options) {
+namespace {
+
+absl::Status ValidateDynamicsOptions(const DynamicsOptions& options) {
   if (!(options.false_alarm_budget > 0 && options.false_alarm_budget <= 0.5)) {
     return absl::InvalidArgumentError(absl::StrCat("false_alarm_budget is ",
                                                    options.false_alarm_budget,
@@ -371,37 +397,57 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
     return absl::InvalidArgumentError(absl::StrCat(
         "max_condition_scale is ", options.max_condition_scale, ", expected 1 to 1e6"));
   }
-  const int d = schema.message_size;
-  const bool has_v = schema.has_velocity();
-  const int p = has_v ? schema.spatial_dims : 0;
-  // One-step pairs: x = m_{t-1}, y = m_t.
-  std::vector<OneStepPair> pairs;
+  return absl::OkStatus();
+}
+
+// The baseline's one-step pairs (x = m_{t-1}, y = m_t) and the farthest any sender was from
+// the receiver's own position in it.
+struct BaselinePairs {
+  std::vector<std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>> pairs;
   double max_context = 0;
+};
+
+absl::StatusOr<BaselinePairs> CollectPairs(const std::vector<LinkSequence>& fit,
+                                           const MessageSchema& schema) {
+  const int d = schema.message_size;
+  BaselinePairs out;
   for (const LinkSequence& s : fit) {
     for (size_t i = 0; i < s.messages.size(); ++i) {
       if (!s.messages[i].allFinite()) {
         return absl::InvalidArgumentError("dynamics baseline holds a non-finite value");
       }
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
-        pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
+        out.pairs.emplace_back(&s.messages[i - 1], &s.messages[i]);
       }
       if (i < s.own.size() && s.own[i] != nullptr && s.own[i]->size() == d &&
           schema.has_position()) {
-        max_context = std::max(
-            max_context, (schema.Position(s.messages[i]) - schema.Position(*s.own[i])).norm());
+        out.max_context = std::max(
+            out.max_context, (schema.Position(s.messages[i]) - schema.Position(*s.own[i])).norm());
       }
     }
   }
-  if (static_cast<int64_t>(pairs.size()) < 10 * static_cast<int64_t>(d)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the dynamics model needs at least ", 10 * d,
-                     " pairs of consecutive baseline messages, got ", pairs.size()));
+  if (static_cast<int64_t>(out.pairs.size()) < 10 * static_cast<int64_t>(d)) {
+    return absl::InvalidArgumentError(absl::StrCat("the dynamics model needs at least ", 10 * d,
+                                                   " pairs of consecutive baseline messages, got ",
+                                                   out.pairs.size()));
   }
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
-  model->schema_ = schema;
-  model->options_ = options;
-  model->fit_pairs_ = static_cast<int64_t>(pairs.size());
-  model->context_bound_ = 1.25 * max_context;
+  return out;
+}
+
+// The one-step model learned from the pairs: F, the residuals next - F previous (a column each,
+// in the pairs' order), their covariance Q, and whether a message ever repeated bit for bit.
+struct OneStepFit {
+  Eigen::MatrixXd transition;
+  Eigen::MatrixXd residuals;
+  Eigen::MatrixXd noise;
+  bool repeats = false;
+};
+
+OneStepFit FitOneStep(const BaselinePairs& baseline, const MessageSchema& schema) {
+  const auto& pairs = baseline.pairs;
+  const int d = schema.message_size;
+  const bool has_v = schema.has_velocity();
+  const int p = has_v ? schema.spatial_dims : 0;
   // F = I + G S: the change regressed on the previous velocity (least squares, no intercept).
   Eigen::MatrixXd f = Eigen::MatrixXd::Identity(d, d);
   const int v = schema.velocity_offset;
@@ -428,26 +474,97 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
   Eigen::MatrixXd q = residuals * residuals.transpose();
   q /= static_cast<double>(n);
   q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
-  model->transition_ = f;
-  model->SetNoise(q);
-  model->IdentifyMeasurementNoise(pairs, residuals);
-  model->repeats_are_normal_ = repeats > 0;
-  if (has_v) {
-    const auto velocity = residuals.middleRows(v, p);
-    const Eigen::MatrixXd solved = model->velocity_noise_ldlt().solve(velocity);
-    const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
-    std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
-    for (double& x : v_distances) x = Saturated(x);
-    model->velocity_threshold_ = ConformalQuantile(v_distances, 1 - options.velocity_gate_quantile);
+  return OneStepFit{std::move(f), std::move(residuals), std::move(q), repeats > 0};
+}
+
+// The velocity gate: the `quantile` of the velocity block's one-step distances.
+double FitVelocityThreshold(const Eigen::MatrixXd& residuals, const MessageSchema& schema,
+                            const Eigen::LDLT<Eigen::MatrixXd>& velocity_noise, double quantile) {
+  const auto velocity = residuals.middleRows(schema.velocity_offset, schema.spatial_dims);
+  const Eigen::MatrixXd solved = velocity_noise.solve(velocity);
+  const Eigen::VectorXd d2 = velocity.cwiseProduct(solved).colwise().sum().transpose();
+  std::vector<double> v_distances(d2.data(), d2.data() + d2.size());
+  for (double& x : v_distances) x = Saturated(x);
+  return ConformalQuantile(v_distances, 1 - quantile);
+}
+
+}  // namespace
+
+// Fits a DynamicsModel (DynamicsModel::Fit). It builds a draft that nothing else sees, step by
+// step from the baseline (the one-step model, the measurement noise, the contexts, the horizon
+// scales, the placement evidence), calibrates the threshold and the condition levels by running
+// tracks over the calibration sequences with the draft deciding (the draft's threshold set for
+// each run, no copy of the model), and hands the draft over as the immutable model. Single use.
+class DynamicsFitter {
+ public:
+  DynamicsFitter(const MessageSchema& schema, const DynamicsOptions& options)
+      : draft_(new DynamicsModel()) {
+    draft_->schema_ = schema;
+    draft_->options_ = options;
   }
-  model->FitContexts(fit);
-  model->FitHorizonScales(fit);
+
+  // REQUIRES: the options are valid (ValidateDynamicsOptions).
+  absl::StatusOr<std::shared_ptr<const DynamicsModel>> Fit(
+      const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration);
+
+ private:
+  using OneStepPair = std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>;
+  // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
+  void IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                const Eigen::MatrixXd& residuals);
+  // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
+  void FitContexts(const std::vector<LinkSequence>& fit);
+  // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
+  void FitHorizonScales(const std::vector<LinkSequence>& fit);
+  // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
+  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
+  // Tracks run over `calibration` with the draft's threshold set to `threshold`: the number
+  // flagged, and `distances`; the run stops (with `distances` incomplete) as soon as more than
+  // `stop_above` are flagged.
+  int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
+                         std::vector<double>& distances,
+                         int64_t stop_above = std::numeric_limits<int64_t>::max());
+  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
+  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
+
+  std::shared_ptr<DynamicsModel> draft_;
+};
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Fit(
+    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration,
+    const MessageSchema& schema, const DynamicsOptions& options) {
+  if (auto s = ValidateDynamicsOptions(options); !s.ok()) return s;
+  return DynamicsFitter(schema, options).Fit(fit, calibration);
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsFitter::Fit(
+    const std::vector<LinkSequence>& fit, const std::vector<LinkSequence>& calibration) {
+  DynamicsModel& m = *draft_;
+  const MessageSchema& schema = m.schema_;
+  const DynamicsOptions& options = m.options_;
+  auto baseline = CollectPairs(fit, schema);
+  if (!baseline.ok()) return baseline.status();
+  m.fit_pairs_ = static_cast<int64_t>(baseline->pairs.size());
+  m.context_bound_ = 1.25 * baseline->max_context;
+  OneStepFit one_step = FitOneStep(*baseline, schema);
+  m.transition_ = one_step.transition;
+  m.SetNoise(one_step.noise);
+  IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
+  m.repeats_are_normal_ = one_step.repeats;
+  if (schema.has_velocity()) {
+    m.velocity_threshold_ = FitVelocityThreshold(
+        one_step.residuals, schema, m.velocity_noise_ldlt(), options.velocity_gate_quantile);
+  }
+  FitContexts(fit);
+  FitHorizonScales(fit);
   std::vector<std::pair<int, bool>> frames;
-  for (const SenderContext& c : model->contexts_) frames.emplace_back(c.sender, c.world_frame);
-  model->placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
-                                             options.placement_share * options.false_alarm_budget);
-  if (auto s = model->Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
-  return std::shared_ptr<const DynamicsModel>(std::move(model));
+  for (const DynamicsModel::SenderContext& c : m.contexts_) {
+    frames.emplace_back(c.sender, c.world_frame);
+  }
+  m.placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
+                                        options.placement_share * options.false_alarm_budget);
+  if (auto s = Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
+  return std::shared_ptr<const DynamicsModel>(std::move(draft_));
 }
 
 void DynamicsModel::SetNoise(Eigen::MatrixXd q) {
@@ -472,35 +589,45 @@ double DynamicsModel::HorizonScale(int64_t steps) const { return ScaleAt(horizon
 double DynamicsModel::AidedScale(int64_t steps) const { return ScaleAt(aided_scale_, steps); }
 double DynamicsModel::StartScale(int64_t age) const { return ScaleAt(start_scale_, age); }
 
-void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
-  // The k-step prediction's distance to where the sender really went, from many starting
-  // points of the baseline; its 99th percentile against the one-step one is the scale. Twice:
-  // once predicting only, once with every message in between untrusted but aiding the track
-  // (as it does through an offset).
-  constexpr int kHorizon = 30;
-  constexpr size_t kStride = 3;
-  horizon_scale_.clear();
-  aided_scale_.clear();
-  start_scale_.clear();
-  threshold_ = std::numeric_limits<double>::infinity();
-  std::vector<std::vector<double>> predicted(kHorizon), aided(kHorizon), started(kHorizon);
-  std::vector<double> settled;  // one-step distances past the first kHorizon steps
+namespace {
+
+constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
+constexpr size_t kStride = 3;  // steps between the horizon runs' starting points
+
+// Distances by steps ahead ([k - 1] for k) and the one-step distances past kHorizon steps.
+struct HorizonDistances {
+  std::vector<std::vector<double>> predicted = std::vector<std::vector<double>>(kHorizon);
+  std::vector<std::vector<double>> aided = std::vector<std::vector<double>>(kHorizon);
+  std::vector<std::vector<double>> started = std::vector<std::vector<double>>(kHorizon);
+  std::vector<double> settled;
+};
+
+// The one-step distances of fresh flights, every message trusted from the first on, by the
+// message's age (started) or past kHorizon (settled).
+void CollectStartDistances(const DynamicsModel& model, const std::vector<LinkSequence>& fit,
+                           HorizonDistances& out) {
   const Eigen::VectorXd no_own;
   for (const size_t index : SampleIndices(fit.size(), kMaxStartSequences)) {
     const LinkSequence& s = fit[index];
-    // Every message trusted from the first on, as the steps of a fresh flight are.
     SenderTrack track;
     for (size_t i = 0; i < s.messages.size(); ++i) {
       // (The threshold is infinite here: every message is trusted, as the plan says.)
-      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], no_own,
+      const TrackAssessment a = track.Assess(model, s.sender, s.steps[i], s.messages[i], no_own,
                                              nullptr, CommitPlan::kAsAssessed);
       if (i > 0 && s.steps[i] == s.steps[i - 1] + 1) {
         const int64_t age = s.steps[i] - s.steps[0];
-        (age <= kHorizon ? started[age - 1] : settled).push_back(a.distance);
+        (age <= kHorizon ? out.started[age - 1] : out.settled).push_back(a.distance);
       }
-      track.Commit(*this, s.steps[i], s.messages[i], a, true);
+      track.Commit(model, s.steps[i], s.messages[i], a, true);
     }
   }
+}
+
+// From starting points of the baseline, the k-step prediction's distance to where the sender
+// went: predicting only (predicted), and with every message in between untrusted but aiding the
+// track, as it does through an offset (aided).
+void CollectHorizonDistances(const DynamicsModel& model, const std::vector<LinkSequence>& fit,
+                             HorizonDistances& out) {
   // The starting points: every kStride-th step of every sequence with kHorizon steps after it.
   std::vector<std::pair<size_t, size_t>> windows;  // (sequence, first message)
   for (size_t index = 0; index < fit.size(); ++index) {
@@ -509,61 +636,160 @@ void DynamicsModel::FitHorizonScales(const std::vector<LinkSequence>& fit) {
       if (s.steps[t + kHorizon] == s.steps[t] + kHorizon) windows.emplace_back(index, t);
     }
   }
+  const Eigen::VectorXd no_own;
   for (const size_t w : SampleIndices(windows.size(), kMaxHorizonWindows)) {
     const LinkSequence& s = fit[windows[w].first];
     const size_t t = windows[w].second;
     SenderTrack pure, carried;
-    const TrackAssessment first = pure.Assess(*this, s.sender, s.steps[t], s.messages[t], no_own);
-    pure.Commit(*this, s.steps[t], s.messages[t], first, true);
-    carried.Commit(*this, s.steps[t], s.messages[t], first, true);
+    const TrackAssessment first = pure.Assess(model, s.sender, s.steps[t], s.messages[t], no_own);
+    pure.Commit(model, s.steps[t], s.messages[t], first, true);
+    carried.Commit(model, s.steps[t], s.messages[t], first, true);
     // The pure track never commits again: each prediction continues from the one before
     // (k steps, not 1 + 2 + ... + k, of matrix products).
     TrackPrediction ahead;
     for (int k = 1; k <= kHorizon; ++k) {
       const int64_t step = s.steps[t + k];
       const Eigen::VectorXd& message = s.messages[t + k];
-      predicted[k - 1].push_back(pure.PredictedDistance(*this, step, message, &ahead));
-      const TrackAssessment a = carried.Assess(*this, s.sender, step, message, no_own);
-      aided[k - 1].push_back(a.distance);
-      carried.Commit(*this, step, message, a, false);
-    }
-  }
-  if (predicted[0].size() < 100) return;
-  const double one_step = ConformalQuantile(predicted[0], 0.01);
-  if (!(one_step > 0) || !std::isfinite(one_step)) return;
-  auto scales = [&](const std::vector<std::vector<double>>& distances) {
-    std::vector<double> out;
-    double previous = 1;
-    for (int k = 0; k < kHorizon; ++k) {
-      const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
-      out.push_back(std::isfinite(scale) ? scale : previous);
-      previous = out.back();
-    }
-    return out;
-  };
-  horizon_scale_ = scales(predicted);
-  horizon_scale_[0] = 1;
-  aided_scale_ = scales(aided);
-  aided_scale_[0] = 1;
-  if (settled.size() >= 100) {
-    const double steady = ConformalQuantile(settled, 0.01);
-    if (steady > 0 && std::isfinite(steady)) {
-      for (int k = 0; k < kHorizon; ++k) {
-        // Few flights (under 99) give no conformal 99th percentile: their largest then.
-        double upper = ConformalQuantile(started[k], 0.01);
-        if (!std::isfinite(upper) && !started[k].empty()) {
-          upper = *std::max_element(started[k].begin(), started[k].end());
-        }
-        const double scale = started[k].empty() ? 1 : upper / steady;
-        start_scale_.push_back(std::isfinite(scale) ? std::max(1.0, scale) : 1.0);
-      }
-      // Past the last learned age the flight has settled.
-      start_scale_.push_back(1);
+      out.predicted[k - 1].push_back(pure.PredictedDistance(model, step, message, &ahead));
+      const TrackAssessment a = carried.Assess(model, s.sender, step, message, no_own);
+      out.aided[k - 1].push_back(a.distance);
+      carried.Commit(model, step, message, a, false);
     }
   }
 }
 
-void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
+// The 99th percentile of each horizon's distances over the one-step one, non-decreasing, at
+// least 1; 1 at one step.
+std::vector<double> MonotoneScales(const std::vector<std::vector<double>>& distances,
+                                   double one_step) {
+  std::vector<double> out;
+  double previous = 1;
+  for (int k = 0; k < kHorizon; ++k) {
+    const double scale = std::max(previous, ConformalQuantile(distances[k], 0.01) / one_step);
+    out.push_back(std::isfinite(scale) ? scale : previous);
+    previous = out.back();
+  }
+  out[0] = 1;
+  return out;
+}
+
+// The first steps' 99th percentiles over the settled one (at least 1), then 1; empty when
+// there are too few settled distances.
+std::vector<double> StartScales(const HorizonDistances& d) {
+  std::vector<double> out;
+  if (d.settled.size() < 100) return out;
+  const double steady = ConformalQuantile(d.settled, 0.01);
+  if (!(steady > 0 && std::isfinite(steady))) return out;
+  for (int k = 0; k < kHorizon; ++k) {
+    const std::vector<double>& started = d.started[k];
+    // Few flights (under 99) give no conformal 99th percentile: their largest then.
+    double upper = ConformalQuantile(started, 0.01);
+    if (!std::isfinite(upper) && !started.empty()) {
+      upper = *std::max_element(started.begin(), started.end());
+    }
+    const double scale = started.empty() ? 1 : upper / steady;
+    out.push_back(std::isfinite(scale) ? std::max(1.0, scale) : 1.0);
+  }
+  // Past the last learned age the flight has settled.
+  out.push_back(1);
+  return out;
+}
+
+}  // namespace
+
+namespace {
+
+// The symmetric part of m with negative eigenvalues set to zero.
+Eigen::MatrixXd PositivePart(const Eigen::MatrixXd& m) {
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(0.5 * (m + m.transpose()));
+  const Eigen::VectorXd values = eigen.eigenvalues().cwiseMax(0.0);
+  return eigen.eigenvectors() * values.asDiagonal() * eigen.eigenvectors().transpose();
+}
+
+}  // namespace
+
+namespace {
+
+// Whole sequences (a track runs through its sender's flight), drawn at random until
+// kMaxCalibrationMessages: each of the bisection's runs goes over all of them.
+std::vector<const LinkSequence*> CalibrationSample(const std::vector<LinkSequence>& all) {
+  std::vector<const LinkSequence*> calibration;
+  int64_t total = 0;
+  for (const LinkSequence& s : all) total += static_cast<int64_t>(s.messages.size());
+  if (total <= kMaxCalibrationMessages) {
+    for (const LinkSequence& s : all) calibration.push_back(&s);
+    return calibration;
+  }
+  std::vector<size_t> order = RandomOrder(all.size(), 0x63616c6962726174ULL);
+  int64_t taken = 0;
+  size_t count = 0;
+  while (count < order.size() && taken < kMaxCalibrationMessages) {
+    taken += static_cast<int64_t>(all[order[count++]].messages.size());
+  }
+  order.resize(count);
+  std::sort(order.begin(), order.end());
+  for (const size_t i : order) calibration.push_back(&all[i]);
+  return calibration;
+}
+
+// A robust spread of the scores of `distances` (1.4826 median absolute deviations, at least
+// 1e-6): the trust's scale around the threshold.
+double ScoreSpread(const std::vector<double>& distances) {
+  std::vector<double> scores(distances.size());
+  for (size_t i = 0; i < distances.size(); ++i) scores[i] = DynamicsModel::ScoreOf(distances[i]);
+  const double median = Median(scores);
+  for (double& s : scores) s = std::abs(s - median);
+  return std::max(1e-6, 1.4826 * Median(scores));
+}
+
+// The smallest k in [0, count) with within_budget(k), assuming it holds from some k on (a
+// bisection); count - 1 when it does not hold even there. REQUIRES: count > 0.
+size_t SmallestWithinBudget(size_t count, const std::function<bool(size_t)>& within_budget) {
+  size_t lo = 0, hi = count - 1;
+  if (!within_budget(hi)) return hi;
+  while (lo < hi) {
+    const size_t mid = lo + (hi - lo) / 2;
+    if (within_budget(mid)) {
+      hi = mid;
+    } else {
+      lo = mid + 1;
+    }
+  }
+  return hi;
+}
+
+}  // namespace
+
+void DynamicsFitter::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
+                                              const Eigen::MatrixXd& residuals) {
+  DynamicsModel& m = *draft_;
+  // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
+  // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
+  // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
+  const int d = m.schema_.message_size;
+  // Successive residuals: pair i follows pair i - 1 when the message between them is the same.
+  Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
+  int64_t count = 0;
+  for (size_t i = 1; i < pairs.size(); ++i) {
+    if (pairs[i].first != pairs[i - 1].second) continue;
+    const Eigen::Index at = static_cast<Eigen::Index>(i);
+    lag1.noalias() += residuals.col(at) * residuals.col(at - 1).transpose();
+    ++count;
+  }
+  m.measurement_ = Eigen::MatrixXd::Zero(d, d);
+  m.process_ = m.noise_;
+  if (count < 10 * d) return;
+  lag1 /= static_cast<double>(count);
+  const Eigen::MatrixXd r = PositivePart(-m.transition_.inverse() * lag1);
+  // Below a millionth of the residual's variance the noise is rounding, not a sensor.
+  if (!(r.trace() > 1e-6 * m.noise_.trace())) return;
+  m.measurement_ = r;
+  m.process_ = PositivePart(m.noise_ - r - m.transition_ * r * m.transition_.transpose());
+  m.process_.diagonal().array() += std::max(1e-12 * m.noise_.trace() / d, 1e-24);
+}
+
+void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
+  DynamicsModel& m = *draft_;
   // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
   // receiver's heading frame, one that keeps its axes (a grid over a field) in the world's.
   // Each sender keeps the frame in which its baseline positions spread least.
@@ -574,16 +800,16 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
       if (s.own[i] == nullptr) continue;
       for (int world = 0; world < 2; ++world) {
-        if (!RelativePosition(schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
+        if (!RelativePosition(m.schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
         samples[world][s.sender].push_back(r);
-        if (RelativeVelocity(schema_, s.messages[i], *s.own[i], world == 1, rv)) {
+        if (RelativeVelocity(m.schema_, s.messages[i], *s.own[i], world == 1, rv)) {
           velocities[world][s.sender].push_back(rv);
         }
       }
     }
   }
-  auto moments = [p = schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
-                                            Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
+  auto moments = [p = m.schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
+                                              Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
     mean = Eigen::VectorXd::Zero(p);
     for (const auto& x : xs) mean += x;
     mean /= static_cast<double>(xs.size());
@@ -593,10 +819,10 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
     cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
   };
   std::vector<double> distances;
-  const int p = schema_.spatial_dims;
+  const int p = m.schema_.spatial_dims;
   for (const auto& [sender, heading_samples] : samples[0]) {
     if (static_cast<int>(heading_samples.size()) < 10 * p) continue;
-    SenderContext context;
+    DynamicsModel::SenderContext context;
     context.sender = sender;
     moments(heading_samples, context.mean, context.covariance);
     Eigen::VectorXd world_mean;
@@ -614,57 +840,36 @@ void DynamicsModel::FitContexts(const std::vector<LinkSequence>& fit) {
       moments(vs, context.velocity_mean, context.velocity_covariance);
     }
     for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
-    contexts_.push_back(std::move(context));
+    m.contexts_.push_back(std::move(context));
   }
-  context_threshold_ =
-      distances.empty() ? 0 : ConformalQuantile(distances, 1 - options_.context_quantile);
+  m.context_threshold_ =
+      distances.empty() ? 0 : ConformalQuantile(distances, 1 - m.options_.context_quantile);
 }
 
-namespace {
-
-// The symmetric part of m with negative eigenvalues set to zero.
-Eigen::MatrixXd PositivePart(const Eigen::MatrixXd& m) {
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(0.5 * (m + m.transpose()));
-  const Eigen::VectorXd values = eigen.eigenvalues().cwiseMax(0.0);
-  return eigen.eigenvectors() * values.asDiagonal() * eigen.eigenvectors().transpose();
-}
-
-}  // namespace
-
-void DynamicsModel::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
-                                             const Eigen::MatrixXd& residuals) {
-  // Messages m = s + n of a state s_t = F s_{t-1} + w_t: the one-step residual
-  // e_t = m_t - F m_{t-1} = w_t + n_t - F n_{t-1} has E[e_t e_{t-1}'] = -F R when w and n are
-  // white, so R = -F^-1 E[e_t e_{t-1}'] (its positive part) and W = Q - R - F R F'.
-  const int d = schema_.message_size;
-  // Successive residuals: pair i follows pair i - 1 when the message between them is the same.
-  Eigen::MatrixXd lag1 = Eigen::MatrixXd::Zero(d, d);
-  int64_t count = 0;
-  for (size_t i = 1; i < pairs.size(); ++i) {
-    if (pairs[i].first != pairs[i - 1].second) continue;
-    const Eigen::Index at = static_cast<Eigen::Index>(i);
-    lag1.noalias() += residuals.col(at) * residuals.col(at - 1).transpose();
-    ++count;
-  }
-  measurement_ = Eigen::MatrixXd::Zero(d, d);
-  process_ = noise_;
-  if (count < 10 * d) return;
-  lag1 /= static_cast<double>(count);
-  const Eigen::MatrixXd r = PositivePart(-transition_.inverse() * lag1);
-  // Below a millionth of the residual's variance the noise is rounding, not a sensor.
-  if (!(r.trace() > 1e-6 * noise_.trace())) return;
-  measurement_ = r;
-  process_ = PositivePart(noise_ - r - transition_ * r * transition_.transpose());
-  process_.diagonal().array() += std::max(1e-12 * noise_.trace() / d, 1e-24);
+void DynamicsFitter::FitHorizonScales(const std::vector<LinkSequence>& fit) {
+  DynamicsModel& m = *draft_;
+  m.horizon_scale_.clear();
+  m.aided_scale_.clear();
+  m.start_scale_.clear();
+  m.threshold_ = std::numeric_limits<double>::infinity();
+  HorizonDistances distances;
+  CollectStartDistances(m, fit, distances);
+  CollectHorizonDistances(m, fit, distances);
+  if (distances.predicted[0].size() < 100) return;
+  const double one_step = ConformalQuantile(distances.predicted[0], 0.01);
+  if (!(one_step > 0) || !std::isfinite(one_step)) return;
+  m.horizon_scale_ = MonotoneScales(distances.predicted, one_step);
+  m.aided_scale_ = MonotoneScales(distances.aided, one_step);
+  m.start_scale_ = StartScales(distances);
 }
 
 // Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
 // judged against a track (first messages are judged by context instead) and how many were flagged.
-int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& calibration,
-                                      double threshold, std::vector<double>& distances,
-                                      int64_t stop_above) const {
-  DynamicsModel probe(*this);
-  probe.threshold_ = threshold;
+int64_t DynamicsFitter::RunCalibration(const std::vector<const LinkSequence*>& calibration,
+                                       double threshold, std::vector<double>& distances,
+                                       int64_t stop_above) {
+  DynamicsModel& m = *draft_;
+  m.threshold_ = threshold;
   distances.clear();
   int64_t flagged = 0;
   const Eigen::VectorXd no_own;
@@ -674,45 +879,29 @@ int64_t DynamicsModel::RunCalibration(const std::vector<const LinkSequence*>& ca
     for (size_t i = 0; i < s.messages.size(); ++i) {
       const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
       const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(probe, s.sender, s.steps[i], s.messages[i], own,
-                                             nullptr, CommitPlan::kAsAssessed);
+      const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                             CommitPlan::kAsAssessed);
       if (!first) {
         distances.push_back(a.distance);
         flagged += a.trusted ? 0 : 1;
         if (flagged > stop_above) return flagged;
       }
-      track.Commit(probe, s.steps[i], s.messages[i], a, a.trusted);
+      track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
     }
   }
   return flagged;
 }
 
-absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
-  // Whole sequences (a track runs through its sender's flight), drawn at random until
-  // kMaxCalibrationMessages: each of the bisection's runs goes over all of them.
-  std::vector<const LinkSequence*> calibration;
-  int64_t total = 0;
-  for (const LinkSequence& s : all) total += static_cast<int64_t>(s.messages.size());
-  if (total <= kMaxCalibrationMessages) {
-    for (const LinkSequence& s : all) calibration.push_back(&s);
-  } else {
-    std::vector<size_t> order = RandomOrder(all.size(), 0x63616c6962726174ULL);
-    int64_t taken = 0;
-    size_t count = 0;
-    while (count < order.size() && taken < kMaxCalibrationMessages) {
-      taken += static_cast<int64_t>(all[order[count++]].messages.size());
-    }
-    order.resize(count);
-    std::sort(order.begin(), order.end());
-    for (const size_t i : order) calibration.push_back(&all[i]);
-  }
+absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all) {
+  DynamicsModel& m = *draft_;
+  const std::vector<const LinkSequence*> calibration = CalibrationSample(all);
   // Candidates: the distances with every message trusted. Decisions change what later messages
   // are compared with, so each candidate is judged by running the tracks with it in the loop;
   // the threshold is the smallest candidate whose run flags at most the budget, with the
   // split-conformal correction: (flagged + 1) / (n + 1) <= budget.
   std::vector<double> distances;
   RunCalibration(calibration, std::numeric_limits<double>::infinity(), distances);
-  const double budget = options_.false_alarm_budget;
+  const double budget = m.options_.false_alarm_budget;
   const int64_t n = static_cast<int64_t>(distances.size());
   if (n == 0 || (n + 1) * budget < 1) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -728,38 +917,68 @@ absl::Status DynamicsModel::Calibrate(const std::vector<LinkSequence>& all) {
   int64_t most_flagged = 0;  // the largest count within the budget
   while (within(most_flagged + 1)) ++most_flagged;
   // A run that has flagged more than that has failed: it stops there (most runs of the
-  // bisection below the boundary fail within their first sequences).
-  auto within_budget = [&](size_t k) {
+  // bisection below the boundary fail within their first sequences). The run flags fewer
+  // messages as the threshold rises (not strictly: a decision changes the references), so a
+  // bisection finds the boundary.
+  m.threshold_ = candidates[SmallestWithinBudget(candidates.size(), [&](size_t k) {
     return within(RunCalibration(calibration, candidates[k], distances, most_flagged));
-  };
-  // The run flags fewer messages as the threshold rises (not strictly: a decision changes the
-  // references), so a bisection finds the boundary.
-  size_t lo = 0, hi = candidates.size() - 1;
-  if (!within_budget(hi)) {
-    threshold_ = candidates[hi];
-  } else {
-    while (lo < hi) {
-      const size_t mid = lo + (hi - lo) / 2;
-      if (within_budget(mid)) {
-        hi = mid;
-      } else {
-        lo = mid + 1;
-      }
-    }
-    threshold_ = candidates[hi];
-  }
-  RunCalibration(calibration, threshold_, distances);
-  calibration_messages_ = static_cast<int64_t>(distances.size());
+  })];
+  RunCalibration(calibration, m.threshold_, distances);
+  m.calibration_messages_ = static_cast<int64_t>(distances.size());
   FitConditionLevels(calibration);
-  std::vector<double> scores(distances.size());
-  for (size_t i = 0; i < distances.size(); ++i) scores[i] = ScoreOf(distances[i]);
-  const double median = Median(scores);
-  for (double& s : scores) s = std::abs(s - median);
-  score_spread_ = std::max(1e-6, 1.4826 * Median(scores));
+  m.score_spread_ = ScoreSpread(distances);
   return absl::OkStatus();
 }
 
-void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+namespace {
+
+// Per calibration flight, per step, the levels the condition scale reads (each window's before
+// that step's message).
+using FlightLevels = std::map<int, std::map<int64_t, std::vector<double>>>;
+
+// Runs one link's track as in service (the draft's threshold deciding) with its window, adding
+// the window's levels to `at` by step and, when `logs` is given, the log distances to it.
+void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
+                    std::map<int64_t, std::vector<double>>& at, std::vector<double>* logs) {
+  const Eigen::VectorXd no_own;
+  SenderTrack track;
+  ResidualWindow window;
+  for (size_t i = 0; i < s.messages.size(); ++i) {
+    const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+    const bool first = !track.initialized();
+    const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                           CommitPlan::kAsAssessed);
+    if (!first) {
+      // The level the scale reads at this step is the window's before this message.
+      if (window.ready()) at[s.steps[i]].push_back(window.Level());
+      window.Add(a.distance, m.WindowCap(1));
+      if (logs != nullptr) logs->push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
+    }
+    track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
+  }
+}
+
+// With one link of the receiver's compromised (its level as high as it likes) the statistic
+// is that of the others: the trigger is set on it, so that one compromised sender makes the
+// gates widen no more often than the budget of the trigger says (a larger minority cannot
+// lift the statistic above an honest link's level either).
+std::vector<double> StatisticsWithOneLinkLost(const FlightLevels& flights) {
+  std::vector<double> levels;
+  for (const auto& [flight, steps] : flights) {
+    for (auto [step, at] : steps) {
+      if (at.size() >= 2) {
+        at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
+      }
+      levels.push_back(ConditionLevels::Statistic(std::move(at)));
+    }
+  }
+  return levels;
+}
+
+}  // namespace
+
+void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+  DynamicsModel& m = *draft_;
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
   // over its flight, and the receiver's own. In service the scale reads the Statistic of all of
   // a receiver's windows at each step, so the trigger is set on that same statistic, step by
@@ -767,31 +986,12 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
   // turns, speeds up) and so does their median: a trigger set on single windows, which wander
   // much more than the median does, let a change that every link shows pass unadapted.
   std::vector<double> logs;
-  std::map<int, std::map<int64_t, std::vector<double>>> flights;  // flight -> step -> levels
+  FlightLevels flights;  // flight -> step -> levels
   std::map<int, std::map<int64_t, const Eigen::VectorXd*>> own_states;
   int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
-  const Eigen::VectorXd no_own;
-  const auto run = [&](const LinkSequence& s, std::map<int64_t, std::vector<double>>& at,
-                       bool keep_logs) {
-    SenderTrack track;
-    ResidualWindow window;
-    for (size_t i = 0; i < s.messages.size(); ++i) {
-      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-      const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(*this, s.sender, s.steps[i], s.messages[i], own,
-                                             nullptr, CommitPlan::kAsAssessed);
-      if (!first) {
-        // The level the scale reads at this step is the window's before this message.
-        if (window.ready()) at[s.steps[i]].push_back(window.Level());
-        window.Add(a.distance, WindowCap(1));
-        if (keep_logs) logs.push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
-      }
-      track.Commit(*this, s.steps[i], s.messages[i], a, a.trusted);
-    }
-  };
   for (const LinkSequence* sequence : calibration) {
     const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
-    run(*sequence, flights[flight], true);
+    RunLevelWindow(m, *sequence, flights[flight], &logs);
     for (size_t i = 0; i < sequence->messages.size(); ++i) {
       if (i < sequence->own.size() && sequence->own[i] != nullptr &&
           sequence->own[i]->size() > 0) {
@@ -806,26 +1006,14 @@ void DynamicsModel::FitConditionLevels(const std::vector<const LinkSequence*>& c
       own.steps.push_back(step);
       own.messages.push_back(*state);
     }
-    run(own, flights[flight], false);
+    RunLevelWindow(m, own, flights[flight], nullptr);
   }
-  // With one link of the receiver's compromised (its level as high as it likes) the statistic
-  // is that of the others: the trigger is set on it, so that one compromised sender makes the
-  // gates widen no more often than the budget of the trigger says (a larger minority cannot
-  // lift the statistic above an honest link's level either).
-  std::vector<double> levels;
-  for (const auto& [flight, steps] : flights) {
-    for (auto [step, at] : steps) {
-      if (at.size() >= 2) {
-        at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
-      }
-      levels.push_back(ConditionLevels::Statistic(std::move(at)));
-    }
-  }
+  std::vector<double> levels = StatisticsWithOneLinkLost(flights);
   if (logs.size() < 100 || levels.size() < 100) return;
   const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), std::move(levels));
-  baseline_level_ = fitted.reference;
-  condition_trigger_ = fitted.trigger;
-  condition_margin_ = fitted.margin;
+  m.baseline_level_ = fitted.reference;
+  m.condition_trigger_ = fitted.trigger;
+  m.condition_margin_ = fitted.margin;
 }
 
 size_t DynamicsModel::MemoryBytes() const {
@@ -843,231 +1031,165 @@ size_t DynamicsModel::MemoryBytes() const {
          sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
 
-void DynamicsModel::Serialize(ByteWriter& w) const {
-  w.U32(kDynamicsVersion);
-  schema_.Serialize(w);
-  w.F64(options_.false_alarm_budget);
-  w.F64(options_.velocity_gate_quantile);
-  w.U32(options_.velocity_aided ? 1 : 0);
-  w.U32(static_cast<uint32_t>(options_.resync_after));
-  w.Matrix(transition_);
-  w.Matrix(noise_);
-  w.Matrix(process_);
-  w.Matrix(measurement_);
-  w.U32(repeats_are_normal_ ? 1 : 0);
-  w.F64(threshold_);
-  w.F64(velocity_threshold_);
-  w.F64(context_bound_);
-  w.F64(score_spread_);
-  w.U64(static_cast<uint64_t>(fit_pairs_));
-  w.U64(static_cast<uint64_t>(calibration_messages_));
-  w.U32(static_cast<uint32_t>(options_.context_after));
-  w.F64(options_.context_quantile);
-  w.F64(context_threshold_);
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(horizon_scale_.data(),
-                                             static_cast<Eigen::Index>(horizon_scale_.size())));
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(aided_scale_.data(),
-                                             static_cast<Eigen::Index>(aided_scale_.size())));
-  w.Vector(Eigen::Map<const Eigen::VectorXd>(start_scale_.data(),
-                                             static_cast<Eigen::Index>(start_scale_.size())));
-  w.U32(static_cast<uint32_t>(contexts_.size()));
-  for (const SenderContext& c : contexts_) {
-    w.U32(static_cast<uint32_t>(c.sender));
-    w.Vector(c.mean);
-    w.Matrix(c.covariance);
+template <typename Fields, typename Self>
+void DynamicsModel::StoredFields(Fields& f, Self& self) {
+  // Version 2 added the aided and start scales, 3 the condition levels, the context prior and
+  // the velocity contexts, 4 the placement evidence.
+  f.Version("dynamics model", kDynamicsVersion, 1);
+  f.Part("dynamics schema", self.schema_);
+  f.Field("false-alarm budget", self.options_.false_alarm_budget);
+  f.Field("velocity gate quantile", self.options_.velocity_gate_quantile);
+  f.Field("velocity aided", self.options_.velocity_aided);
+  f.Field("resync after", self.options_.resync_after);
+  f.Field("transition", self.transition_);
+  f.Field("noise", self.noise_);
+  f.Field("process noise", self.process_);
+  f.Field("measurement noise", self.measurement_);
+  f.Field("repeats are normal", self.repeats_are_normal_);
+  f.Field("threshold", self.threshold_);
+  f.Field("velocity threshold", self.velocity_threshold_);
+  f.Field("context bound", self.context_bound_);
+  f.Field("score spread", self.score_spread_);
+  f.Field("fit pairs", self.fit_pairs_);
+  f.Field("calibration messages", self.calibration_messages_);
+  f.Field("context after", self.options_.context_after);
+  f.Field("context quantile", self.options_.context_quantile);
+  f.Field("context threshold", self.context_threshold_);
+  f.Field("horizon scales", self.horizon_scale_);
+  if (f.version() >= 2) {
+    f.Field("aided scales", self.aided_scale_);
+    f.Field("start scales", self.start_scale_);
   }
-  w.F64(options_.max_condition_scale);
-  w.F64(baseline_level_);
-  w.F64(condition_trigger_);
-  w.F64(condition_margin_);
-  w.U32(options_.context_prior ? 1 : 0);
-  for (const SenderContext& c : contexts_) {
-    w.U32(c.world_frame ? 1 : 0);
-    w.Vector(c.velocity_mean);
-    w.Matrix(c.velocity_covariance);
+  StoredContexts(f, self);
+  if (f.version() >= 4) {
+    f.Field("placement share", self.options_.placement_share);
+    f.Part("placement evidence", self.placement_,
+           [&self](ByteReader& r) { return PlacementEvidence::Deserialize(r, self.schema_); });
   }
-  w.F64(options_.placement_share);
-  placement_.Serialize(w);
 }
 
-absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
-  auto version = r.U32();
-  if (!version.ok()) return version.status();
-  if (*version < 1 || *version > kDynamicsVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "dynamics model has format version ", *version, ", this build reads 1 to ", kDynamicsVersion));
-  }
-  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
-  auto schema = MessageSchema::Deserialize(r);
-  if (!schema.ok()) return schema.status();
-  model->schema_ = *schema;
-  auto budget = r.F64();
-  auto gate = r.F64();
-  auto aided = r.U32();
-  auto resync = r.U32();
-  if (!budget.ok() || !gate.ok() || !aided.ok() || !resync.ok()) {
-    return r.Error("truncated dynamics options");
-  }
-  auto f = r.Matrix();
-  if (!f.ok()) return f.status();
-  auto q = r.Matrix();
-  if (!q.ok()) return q.status();
-  auto process = r.Matrix();
-  if (!process.ok()) return process.status();
-  auto measurement = r.Matrix();
-  if (!measurement.ok()) return measurement.status();
-  auto repeats = r.U32();
-  if (!repeats.ok()) return repeats.status();
-  double values[4];
-  for (double& v : values) {
-    auto x = r.F64();
-    if (!x.ok()) return x.status();
-    v = *x;
-  }
-  auto pairs = r.U64();
-  if (!pairs.ok()) return pairs.status();
-  auto calibrated = r.U64();
-  if (!calibrated.ok()) return calibrated.status();
-  auto context_after = r.U32();
-  if (!context_after.ok()) return context_after.status();
-  auto context_quantile = r.F64();
-  if (!context_quantile.ok()) return context_quantile.status();
-  auto context_threshold = r.F64();
-  if (!context_threshold.ok()) return context_threshold.status();
+template <typename Fields, typename Self>
+void DynamicsModel::StoredContexts(Fields& f, Self& self) {
+  f.Sequence("sender contexts", self.contexts_, 4096, [&f](auto& c) {
+    f.Field("context sender", c.sender);
+    f.Field("context mean", c.mean);
+    f.Field("context covariance", c.covariance);
+  });
+  if (f.version() < 3) return;
+  f.Field("max condition scale", self.options_.max_condition_scale);
+  f.Field("baseline level", self.baseline_level_);
+  f.Field("condition trigger", self.condition_trigger_);
+  f.Field("condition margin", self.condition_margin_);
+  f.Field("context prior", self.options_.context_prior);
+  f.ForEach(self.contexts_, [&f](auto& c) {
+    f.Field("context world frame", c.world_frame);
+    f.Field("context velocity mean", c.velocity_mean);
+    f.Field("context velocity covariance", c.velocity_covariance);
+  });
+}
 
-  auto horizon = r.Vector();
-  if (!horizon.ok()) return horizon.status();
-  if (horizon->size() > 10000 || !horizon->allFinite() || (horizon->array() < 1).any()) {
-    return r.Error("dynamics horizon scales are out of range");
+void DynamicsModel::Serialize(ByteWriter& w) const {
+  FieldWriter f(w);
+  StoredFields(f, *this);
+}
+
+absl::Status DynamicsModel::CheckStoredOptions(ByteReader& r) const {
+  const DynamicsOptions& o = options_;
+  if (!(o.false_alarm_budget > 0 && o.false_alarm_budget <= 0.5) || o.resync_after > 1000000) {
+    return r.Error("dynamics model fields are out of range");
   }
-  model->horizon_scale_.assign(horizon->data(), horizon->data() + horizon->size());
-  if (*version >= 2) {
-    auto aided = r.Vector();
-    if (!aided.ok()) return aided.status();
-    if (aided->size() > 10000 || !aided->allFinite() || (aided->array() < 1).any()) {
-      return r.Error("dynamics aided scales are out of range");
-    }
-    model->aided_scale_.assign(aided->data(), aided->data() + aided->size());
-    auto start = r.Vector();
-    if (!start.ok()) return start.status();
-    if (start->size() > 10000 || !start->allFinite() || (start->array() < 1).any()) {
-      return r.Error("dynamics start scales are out of range");
-    }
-    model->start_scale_.assign(start->data(), start->data() + start->size());
-  }
-  auto contexts = r.U32();
-  if (!contexts.ok()) return contexts.status();
-  if (*contexts > 4096 || *context_after > 1000000 || !(*context_threshold >= 0) ||
-      !std::isfinite(*context_threshold)) {
+  if (o.context_after > 1000000 || !(context_threshold_ >= 0) ||
+      !std::isfinite(context_threshold_)) {
     return r.Error("dynamics context fields are out of range");
   }
-  const int p = model->schema_.spatial_dims;
-  for (uint32_t k = 0; k < *contexts; ++k) {
-    auto sender = r.U32();
-    if (!sender.ok()) return sender.status();
-    auto mean = r.Vector();
-    if (!mean.ok()) return mean.status();
-    auto cov = r.Matrix();
-    if (!cov.ok()) return cov.status();
-    if (*sender > 0x7fffffffu || mean->size() != p || cov->rows() != p || cov->cols() != p ||
-        !mean->allFinite() || !cov->allFinite() ||
-        (!model->contexts_.empty() && static_cast<int>(*sender) <= model->contexts_.back().sender)) {
+  if (!(o.placement_share >= 0 && o.placement_share < 1)) {
+    return r.Error("dynamics placement share is malformed or out of range");
+  }
+  if (!(threshold_ >= 0) || !(velocity_threshold_ >= 0) || !(context_bound_ >= 0) ||
+      !(score_spread_ > 0) || !std::isfinite(context_bound_) || !std::isfinite(score_spread_)) {
+    return r.Error("dynamics model fields are out of range");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredScales(ByteReader& r) const {
+  const auto in_range = [](const std::vector<double>& scales) {
+    return scales.size() <= 10000 && std::all_of(scales.begin(), scales.end(), [](double s) {
+             return std::isfinite(s) && s >= 1;
+           });
+  };
+  if (!in_range(horizon_scale_)) return r.Error("dynamics horizon scales are out of range");
+  if (!in_range(aided_scale_)) return r.Error("dynamics aided scales are out of range");
+  if (!in_range(start_scale_)) return r.Error("dynamics start scales are out of range");
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredContexts(ByteReader& r) {
+  const int p = schema_.spatial_dims;
+  for (size_t k = 0; k < contexts_.size(); ++k) {
+    SenderContext& c = contexts_[k];
+    if (c.mean.size() != p || c.covariance.rows() != p || c.covariance.cols() != p ||
+        !c.mean.allFinite() || !c.covariance.allFinite() ||
+        (k > 0 && c.sender <= contexts_[k - 1].sender)) {
       return r.Error("dynamics sender context is malformed");
     }
-    SenderContext c;
-    c.sender = static_cast<int>(*sender);
-    c.mean = *std::move(mean);
-    c.covariance = *std::move(cov);
     c.ldlt = c.covariance.ldlt();
     if (c.ldlt.info() != Eigen::Success || !(c.ldlt.vectorD().array() > 0).all()) {
       return r.Error("dynamics sender context covariance is not positive definite");
     }
-    model->contexts_.push_back(std::move(c));
-  }
-  model->context_threshold_ = *context_threshold;
-  if (*version >= 3) {
-    auto bound = r.F64();
-    auto level = r.F64();
-    auto trigger = r.F64();
-    auto margin = r.F64();
-    if (!bound.ok() || !level.ok() || !trigger.ok() || !margin.ok()) {
-      return r.Error("truncated condition levels");
+    const Eigen::VectorXd& vm = c.velocity_mean;
+    const Eigen::MatrixXd& vc = c.velocity_covariance;
+    const bool known = vm.size() == p && vc.rows() == p && vc.cols() == p;
+    const bool empty = vm.size() == 0 && vc.size() == 0;
+    if ((!known && !empty) || !vm.allFinite() || !vc.allFinite() ||
+        (known && vc.llt().info() != Eigen::Success)) {
+      return r.Error("dynamics sender velocity context is malformed");
     }
-    if (!(*bound >= 1 && *bound <= 1e6) || !std::isfinite(*level) || !(*trigger >= 0) ||
-        !(*margin >= 0 && *margin < 100)) {
-      return r.Error("dynamics condition levels are out of range");
-    }
-    model->condition_margin_ = *margin;
-    auto prior = r.U32();
-    if (!prior.ok() || *prior > 1) return r.Error("dynamics context prior flag is malformed");
-    model->options_.context_prior = *prior == 1;
-    for (SenderContext& c : model->contexts_) {
-      auto frame = r.U32();
-      if (!frame.ok() || *frame > 1) return r.Error("dynamics sender context frame is malformed");
-      c.world_frame = *frame == 1;
-      auto mean = r.Vector();
-      if (!mean.ok()) return mean.status();
-      auto cov = r.Matrix();
-      if (!cov.ok()) return cov.status();
-      const int p = model->schema_.spatial_dims;
-      const bool known = mean->size() == p && cov->rows() == p && cov->cols() == p;
-      const bool empty = mean->size() == 0 && cov->size() == 0;
-      if ((!known && !empty) || !mean->allFinite() || !cov->allFinite() ||
-          (known && cov->llt().info() != Eigen::Success)) {
-        return r.Error("dynamics sender velocity context is malformed");
-      }
-      c.velocity_mean = *std::move(mean);
-      c.velocity_covariance = *std::move(cov);
-    }
-    model->options_.max_condition_scale = *bound;
-    model->baseline_level_ = *level;
-    model->condition_trigger_ = *trigger;
-  } else {
-    model->options_.max_condition_scale = 1;  // fitted before adaptation existed: none
-    model->options_.context_prior = false;
   }
-  model->options_.placement_share = 0;  // fitted before the placement evidence existed: none
-  if (*version >= 4) {
-    auto share = r.F64();
-    if (!share.ok() || !(*share >= 0 && *share < 1)) {
-      return r.Error("dynamics placement share is malformed or out of range");
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredConditions(ByteReader& r) const {
+  const double bound = options_.max_condition_scale;
+  if (!(bound >= 1 && bound <= 1e6) || !std::isfinite(baseline_level_) ||
+      !(condition_trigger_ >= 0) || !(condition_margin_ >= 0 && condition_margin_ < 100)) {
+    return r.Error("dynamics condition levels are out of range");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DynamicsModel::CheckStoredMatrices(ByteReader& r) {
+  const int d = schema_.message_size;
+  for (const Eigen::MatrixXd* m : {&transition_, &noise_, &process_, &measurement_}) {
+    if (m->rows() != d || m->cols() != d || !m->allFinite()) {
+      return r.Error("dynamics model fields are out of range");
     }
-    model->options_.placement_share = *share;
-    auto placement = PlacementEvidence::Deserialize(r, model->schema_);
-    if (!placement.ok()) return placement.status();
-    model->placement_ = *std::move(placement);
   }
-  const int d = model->schema_.message_size;
-  if (f->rows() != d || f->cols() != d || q->rows() != d || q->cols() != d || !f->allFinite() ||
-      !q->allFinite() || process->rows() != d || process->cols() != d ||
-      measurement->rows() != d || measurement->cols() != d || !process->allFinite() ||
-      !measurement->allFinite() || *repeats > 1 || !(*budget > 0 && *budget <= 0.5) || *aided > 1 ||
-      *resync > 1000000 || !(values[0] >= 0) || !(values[1] >= 0) || !(values[2] >= 0) ||
-      !(values[3] > 0) || !std::isfinite(values[2]) || !std::isfinite(values[3])) {
-    return r.Error("dynamics model fields are out of range");
+  if (noise_.llt().info() != Eigen::Success) {
+    return r.Error("dynamics noise is not positive definite");
   }
-  Eigen::LLT<Eigen::MatrixXd> llt(*q);
-  if (llt.info() != Eigen::Success) return r.Error("dynamics noise is not positive definite");
-  model->options_.false_alarm_budget = *budget;
-  model->options_.velocity_gate_quantile = *gate;
-  model->options_.velocity_aided = *aided == 1;
-  model->options_.resync_after = static_cast<int>(*resync);
-  model->options_.context_after = static_cast<int>(*context_after);
-  model->options_.context_quantile = *context_quantile;
-  model->transition_ = *std::move(f);
-  model->SetNoise(*std::move(q));
-  model->process_ = *std::move(process);
-  model->measurement_ = *std::move(measurement);
-  model->repeats_are_normal_ = *repeats == 1;
-  if (model->process_.llt().info() != Eigen::Success) {
+  SetNoise(std::move(noise_));
+  if (process_.llt().info() != Eigen::Success) {
     return r.Error("dynamics process noise is not positive definite");
   }
-  model->threshold_ = values[0];
-  model->velocity_threshold_ = values[1];
-  model->context_bound_ = values[2];
-  model->score_spread_ = values[3];
-  model->fit_pairs_ = static_cast<int64_t>(*pairs);
-  model->calibration_messages_ = static_cast<int64_t>(*calibrated);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
+  auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
+  // What a model fitted before a field existed behaves as: no condition adaptation (version
+  // 1 and 2), no placement evidence (before 4).
+  model->options_.max_condition_scale = 1;
+  model->options_.context_prior = false;
+  model->options_.placement_share = 0;
+  FieldReader f(r);
+  StoredFields(f, *model);
+  if (!f.ok()) return f.status();
+  if (auto s = model->CheckStoredOptions(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredScales(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredConditions(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredContexts(r); !s.ok()) return s;
+  if (auto s = model->CheckStoredMatrices(r); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
 

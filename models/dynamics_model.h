@@ -118,7 +118,7 @@ struct DynamicsOptions {
   double false_alarm_budget = defaults::kFalseAlarmBudget;  // (0, 0.5]
   double velocity_gate_quantile = 0.999;  // of one-step velocity distances, for velocity_aided
   bool velocity_aided = true;
-  int resync_after = 50;  // 0: never re-acquire
+  int resync_after = defaults::kDynamicsResyncAfter;  // 0: never re-acquire
   int context_after = 3;   // 0: no context re-acquisition
   double context_quantile = 0.99;  // of baseline context distances: context_threshold
   // Bound of the condition scale (ConditionScale): how much wider than the baseline's the
@@ -206,6 +206,11 @@ class SenderTrack {
               const TrackAssessment& a, bool trusted);
 
  private:
+  // Assess's placement evidence: the sum after `a` (the one-step decision taken) and whether
+  // it displaces the sender, which then is not trusted either.
+  void AssessPlacement(const DynamicsModel& model, int sender, int64_t step,
+                       const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                       double condition_scale, double placement_scale, TrackAssessment& a) const;
   // The innovation's distance divided by the scales of the track's state (horizon or aided,
   // and start).
   double ScaledDistance(const DynamicsModel& model, int64_t step,
@@ -322,25 +327,20 @@ class DynamicsModel {
 
  private:
   DynamicsModel() = default;
+  // The stored fields, in order, by the version that added them (models/stored_format.h).
+  template <typename Fields, typename Self>
+  static void StoredFields(Fields& f, Self& self);
+  template <typename Fields, typename Self>
+  static void StoredContexts(Fields& f, Self& self);
+  // Checks what was read before it is used, and derives the factorisations it implies.
+  absl::Status CheckStoredOptions(ByteReader& r) const;
+  absl::Status CheckStoredScales(ByteReader& r) const;
+  absl::Status CheckStoredContexts(ByteReader& r);
+  absl::Status CheckStoredConditions(ByteReader& r) const;
+  absl::Status CheckStoredMatrices(ByteReader& r);
   // Sets Q and its factorisations (schema_ must be set).
   void SetNoise(Eigen::MatrixXd q);
-  // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
-  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
-  // Tracks run over `calibration` with `threshold` deciding: the number flagged, and `distances`;
-  // the run stops (with `distances` incomplete) as soon as more than `stop_above` are flagged.
-  int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
-                         std::vector<double>& distances,
-                         int64_t stop_above = std::numeric_limits<int64_t>::max()) const;
-  // Consecutive baseline messages of one sender (previous, next), and the one-step residuals
-  // of such pairs (a column each, next - F previous, in the pairs' order).
-  using OneStepPair = std::pair<const Eigen::VectorXd*, const Eigen::VectorXd*>;
-  // Sets measurement_ and process_ from the lag-one autocovariance of the residuals.
-  void IdentifyMeasurementNoise(const std::vector<OneStepPair>& pairs,
-                                const Eigen::MatrixXd& residuals);
-  // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
-  void FitHorizonScales(const std::vector<LinkSequence>& fit);
-  // Sets contexts_ and context_threshold_ from the fit sequences with an own state.
-  void FitContexts(const std::vector<LinkSequence>& fit);
+  friend class DynamicsFitter;  // Fit: builds the model it returns (models/dynamics_model.cc)
 
   MessageSchema schema_;
   DynamicsOptions options_;
@@ -374,8 +374,6 @@ class DynamicsModel {
   std::vector<double> aided_scale_;    // [k - 1] for k aided steps
   std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
-  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
-  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
   double score_spread_ = 1;
   // The upper quartile of clean calibration messages' log distances, and how far above it a window's
   // level went in calibration (its upper quantile): the condition scale's reference and trigger.

@@ -12,15 +12,23 @@ endfunction()
 
 tif_test(models_test
   SOURCES models/mlp_test.cc models/lof_test.cc models/detectors_test.cc models/features_test.cc models/recovery_test.cc models/agent_filter_test.cc models/dynamics_model_test.cc models/placement_test.cc
+    models/stored_format_test.cc
   LIBS tif_models tif_common)
 
 tif_test(sim_test
   SOURCES sim/formation_test.cc sim/swarm_env_test.cc sim/mappo_test.cc sim/compromise_test.cc
+    sim/policy_format_test.cc
   LIBS tif_sim tif_models tif_common)
 
 add_test(NAME tif_detect_parity
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/integration/tif_detect_parity.py
           $<TARGET_FILE:tif-detect> ${PROJECT_SOURCE_DIR})
+
+# The store's formats and the spec defaults need only the service core: a small binary, apart
+# from server_test.
+tif_test(server_store_test
+  SOURCES server/detector_store_format_test.cc server/spec_defaults_test.cc
+  LIBS tif_server_core tif_models tif_common)
 
 tif_test(server_test
   SOURCES server/trust_service_test.cc server/tls_test.cc server/hostile_input_test.cc server/call_lifecycle_test.cc
