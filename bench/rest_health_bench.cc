@@ -43,7 +43,7 @@ ABSL_FLAG(int, baseline_flights, 10, "clean flights each detector is fitted from
 ABSL_FLAG(double, seconds, 10, "measured seconds per repetition");
 ABSL_FLAG(int, repetitions, 5, "repetitions (medians are reported)");
 ABSL_FLAG(int, probe_gap_ms, 2, "pause between two probes");
-ABSL_FLAG(int, work_threads, tif::server::RestOptions{}.work_threads, "REST worker threads");
+ABSL_FLAG(int, work_threads, tif::server::RestOptions{}.work_threads, "REST worker threads (0: one per core)");
 
 namespace tif {
 namespace {

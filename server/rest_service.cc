@@ -1,6 +1,7 @@
 #include "server/rest_service.h"
 
 #include <algorithm>
+#include <thread>
 #include <chrono>
 #include <regex>
 #include <utility>
@@ -385,7 +386,10 @@ absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
                                             absl::StrJoin(route_problems_, "; ")));
   }
   if (workers_ == nullptr) {
-    workers_ = std::make_unique<WorkPool>(options_.work_threads, options_.max_queued_work);
+    const int threads = options_.work_threads > 0
+                            ? options_.work_threads
+                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    workers_ = std::make_unique<WorkPool>(threads, options_.max_queued_work);
   }
   stopping_ = false;
   auto bound = http_->Start(host, port);

@@ -54,7 +54,9 @@ struct RestOptions {
   // Threads that run the routes calling the service core (all but /healthz; fits run on the
   // core's fit pool), so that the event loop only reads and writes: a whole-swarm step, a
   // listing or a delete that waits for a lock or the disk never delays another connection.
-  int work_threads = 4;
+  // 0: one per core. More workers than cores buy no throughput for CPU-bound steps and take
+  // the core the loop needs to answer /healthz at once.
+  int work_threads = 0;
   // Requests waiting for a worker; one more is answered at once with 429 RESOURCE_EXHAUSTED
   // (RetryInfo) instead of queueing without bound.
   int max_queued_work = 256;
