@@ -863,6 +863,29 @@ void DynamicsFitter::FitHorizonScales(const std::vector<LinkSequence>& fit) {
   m.start_scale_ = StartScales(distances);
 }
 
+namespace {
+
+// Runs one link's track as it runs in service (`m`'s threshold deciding, the receiver's own
+// state as context), calling `judged(i, assessment)` for every message judged against the
+// track (a first message is judged by context instead) before the track commits it. Stops, and
+// returns false, as soon as `judged` returns false.
+template <typename Judged>
+bool RunServiceTrack(const DynamicsModel& m, const LinkSequence& s, Judged judged) {
+  const Eigen::VectorXd no_own;
+  SenderTrack track;
+  for (size_t i = 0; i < s.messages.size(); ++i) {
+    const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
+    const bool first = !track.initialized();
+    const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
+                                           CommitPlan::kAsAssessed);
+    if (!first && !judged(i, a)) return false;
+    track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
+  }
+  return true;
+}
+
+}  // namespace
+
 // Runs the tracks over `calibration` with `threshold` deciding; the distances of every message
 // judged against a track (first messages are judged by context instead) and how many were flagged.
 int64_t DynamicsFitter::RunCalibration(const std::vector<const LinkSequence*>& calibration,
@@ -872,22 +895,13 @@ int64_t DynamicsFitter::RunCalibration(const std::vector<const LinkSequence*>& c
   m.threshold_ = threshold;
   distances.clear();
   int64_t flagged = 0;
-  const Eigen::VectorXd no_own;
   for (const LinkSequence* sequence : calibration) {
-    const LinkSequence& s = *sequence;
-    SenderTrack track;
-    for (size_t i = 0; i < s.messages.size(); ++i) {
-      const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-      const bool first = !track.initialized();
-      const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
-                                             CommitPlan::kAsAssessed);
-      if (!first) {
-        distances.push_back(a.distance);
-        flagged += a.trusted ? 0 : 1;
-        if (flagged > stop_above) return flagged;
-      }
-      track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
-    }
+    const bool finished = RunServiceTrack(m, *sequence, [&](size_t, const TrackAssessment& a) {
+      distances.push_back(a.distance);
+      flagged += a.trusted ? 0 : 1;
+      return flagged <= stop_above;
+    });
+    if (!finished) break;
   }
   return flagged;
 }
@@ -940,22 +954,14 @@ using FlightLevels = std::map<int, std::map<int64_t, std::vector<double>>>;
 // the window's levels to `at` by step and, when `logs` is given, the log distances to it.
 void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
                     std::map<int64_t, std::vector<double>>& at, std::vector<double>* logs) {
-  const Eigen::VectorXd no_own;
-  SenderTrack track;
   ResidualWindow window;
-  for (size_t i = 0; i < s.messages.size(); ++i) {
-    const Eigen::VectorXd& own = i < s.own.size() && s.own[i] != nullptr ? *s.own[i] : no_own;
-    const bool first = !track.initialized();
-    const TrackAssessment a = track.Assess(m, s.sender, s.steps[i], s.messages[i], own, nullptr,
-                                           CommitPlan::kAsAssessed);
-    if (!first) {
-      // The level the scale reads at this step is the window's before this message.
-      if (window.ready()) at[s.steps[i]].push_back(window.Level());
-      window.Add(a.distance, m.WindowCap(1));
-      if (logs != nullptr) logs->push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
-    }
-    track.Commit(m, s.steps[i], s.messages[i], a, a.trusted);
-  }
+  RunServiceTrack(m, s, [&](size_t i, const TrackAssessment& a) {
+    // The level the scale reads at this step is the window's before this message.
+    if (window.ready()) at[s.steps[i]].push_back(window.Level());
+    window.Add(a.distance, m.WindowCap(1));
+    if (logs != nullptr) logs->push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
+    return true;
+  });
 }
 
 // With one link of the receiver's compromised (its level as high as it likes) the statistic
