@@ -190,7 +190,11 @@ TEST_F(CallLifecycleTest, AnExpiredFitDeadlineLeavesAllOrNothing) {
     }
     writer->WritesDone();
     const grpc::Status s = writer->Finish();
-    EXPECT_TRUE(s.ok() || s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+    // The deadline may end the stream before the client's own timer fires: the server then
+    // sees a cancelled stream and says so. Either way the check below is what matters.
+    EXPECT_TRUE(s.ok() || s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+                s.error_code() == grpc::StatusCode::CANCELLED)
+        << s.error_message();
   }
   // Let fits that were already queued finish; then every late agent is whole or absent.
   std::this_thread::sleep_for(std::chrono::seconds(2));
