@@ -957,8 +957,8 @@ void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
   ResidualWindow window;
   RunServiceTrack(m, s, [&](size_t i, const TrackAssessment& a) {
     // The level the scale reads at this step is the window's before this message.
-    if (window.ready()) at[s.steps[i]].push_back(window.Level());
-    window.Add(a.distance, m.WindowCap(1));
+    if (const auto level = window.Level(m.WindowCap(1))) at[s.steps[i]].push_back(*level);
+    window.Add(a.distance);
     if (logs != nullptr) logs->push_back(std::log(std::clamp(a.distance, 1e-300, 1e300)));
     return true;
   });

@@ -270,9 +270,9 @@ class DynamicsModel {
   // Fewer than half of the links (a compromised minority) cannot raise it above what an
   // honest link shows; with two links, the smaller. Empty: 1.
   double ConditionScale(std::vector<double> levels) const;
-  // The largest distance a link's window takes in while `condition_scale` applies: a few times
+  // The largest distance a link's window counts while `condition_scale` applies: a few times
   // the widened threshold, so that the windows follow a change of conditions as the scale grows
-  // and gross outliers never enter them.
+  // and gross outliers never count.
   double WindowCap(double condition_scale) const { return 2 * threshold_ * condition_scale; }
   double baseline_level() const { return baseline_level_; }
   double condition_trigger() const { return condition_trigger_; }

@@ -196,6 +196,8 @@ class DynamicsEngine final : public FilterEngine {
 
  private:
   // The one-step and placement condition scales the windows show now.
+  static constexpr int kScalePasses = 8;
+  static constexpr double kScaleSettled = 1.01;  // a pass that widens less has converged
   double ConditionScale() const;
   double PlacementScale() const;
   // Message verdict k from its track's assessment `a`.
@@ -213,18 +215,32 @@ class DynamicsEngine final : public FilterEngine {
 };
 
 double DynamicsEngine::ConditionScale() const {
-  std::vector<double> levels;
-  for (const auto& [sender, window] : windows_) {
-    if (window.ready()) levels.push_back(window.Level());
+  // Which distances count as a condition depends on the scale itself (one far beyond the
+  // widened gate is a gross outlier), so the scale is the smallest fixed point of reading the
+  // windows at the cap it sets, reached upward from no change: the trigger is then judged
+  // exactly as in calibration (at scale 1), and once it fires the windows' distances that the
+  // narrower gate left out count at once instead of one step at a time. Each pass widens the
+  // cap and so can only raise the levels: the passes increase and stop at the bound.
+  double scale = 1;
+  for (int pass = 0; pass < kScalePasses; ++pass) {
+    const double cap = model_.WindowCap(scale);
+    std::vector<double> levels;
+    for (const auto& [sender, window] : windows_) {
+      if (const auto level = window.Level(cap)) levels.push_back(*level);
+    }
+    if (const auto level = own_window_.Level(cap)) levels.push_back(*level);
+    const double next = model_.ConditionScale(std::move(levels));
+    if (!(next > scale * kScaleSettled)) return std::max(scale, next);
+    scale = next;
   }
-  if (own_window_.ready()) levels.push_back(own_window_.Level());
-  return model_.ConditionScale(std::move(levels));
+  return scale;
 }
 
 double DynamicsEngine::PlacementScale() const {
   std::vector<double> placement_levels;
+  const double cap = model_.placement().WindowCap();
   for (const auto& [sender, window] : placement_windows_) {
-    if (window.ready()) placement_levels.push_back(window.Level());
+    if (const auto level = window.Level(cap)) placement_levels.push_back(*level);
   }
   return model_.placement().ConditionScale(std::move(placement_levels),
                                            model_.options().max_condition_scale);
@@ -289,10 +305,9 @@ void DynamicsEngine::Commit(const Frame& frame, const FrameVerdict& verdict,
     // The track keeps its own re-acquisition rule.
     SenderTrack& track = tracks_[v.sender];
     if (track.initialized()) {
-      windows_[v.sender].Add(assessments[k].distance, model_.WindowCap(verdict.condition_scale));
+      windows_[v.sender].Add(assessments[k].distance);
       if (assessments[k].placement_distance >= 0) {
-        placement_windows_[v.sender].Add(assessments[k].placement_distance,
-                                         model_.placement().WindowCap());
+        placement_windows_[v.sender].Add(assessments[k].placement_distance);
       }
     }
     track.Commit(model_, frame.step, frame.messages[k], assessments[k], v.trusted);
@@ -302,7 +317,7 @@ void DynamicsEngine::Commit(const Frame& frame, const FrameVerdict& verdict,
     const bool first = !own_track_.initialized();
     const TrackAssessment a = own_track_.Assess(model_, -1, frame.step, frame.own,
                                                 Eigen::VectorXd(), nullptr, CommitPlan::kEither);
-    if (!first) own_window_.Add(a.distance, model_.WindowCap(verdict.condition_scale));
+    if (!first) own_window_.Add(a.distance);
     own_track_.Commit(model_, frame.step, frame.own, a, true);
   }
 }

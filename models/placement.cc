@@ -149,9 +149,9 @@ PlacementEvidence::CalibrationRun PlacementEvidence::RunCalibration(
       sum = Next(sum, d);  // the alarm is still unset (infinite): the ceiling does not bind
       if (i > 0) run.sums.push_back(sum);
       if (d < 0) continue;
-      window.Add(d, WindowCap());
+      window.Add(d);
       run.logs.push_back(std::log(std::clamp(d, 1e-300, 1e300)));
-      if (window.ready()) run.levels.push_back(window.Level());
+      if (const auto level = window.Level(WindowCap())) run.levels.push_back(*level);
     }
   }
   return run;

@@ -7,22 +7,31 @@
 
 namespace tif {
 
-void ResidualWindow::Add(double distance, double cap) {
-  if (!(distance <= cap)) return;
+void ResidualWindow::Add(double distance) {
+  if (std::isnan(distance)) return;
   // A log, so that one enormous distance (a random value) counts as one large value, not as
   // an overflow; distances of zero (a noiseless exact relation) are floored.
   const double level = std::log(std::clamp(distance, 1e-300, 1e300));
-  values_[next_] = std::isfinite(level) ? level : 690.0;
+  double* const end = sorted_ + count_;
+  if (count_ == kWindow) {
+    // The oldest distance leaves both orders.
+    double* const oldest = std::lower_bound(sorted_, end, arrived_[next_]);
+    std::copy(oldest + 1, end, oldest);
+    --count_;
+  }
+  double* const at = std::upper_bound(sorted_, sorted_ + count_, level);
+  std::copy_backward(at, sorted_ + count_, sorted_ + count_ + 1);
+  *at = level;
+  ++count_;
+  arrived_[next_] = level;
   next_ = (next_ + 1) % kWindow;
-  count_ = std::min(count_ + 1, kWindow);
 }
 
-double ResidualWindow::Level() const {
-  double sorted[kWindow];
-  std::copy(values_, values_ + count_, sorted);
-  const int k = static_cast<int>(kLevelQuantile * (count_ - 1) + 0.5);
-  std::nth_element(sorted, sorted + k, sorted + count_);
-  return sorted[k];
+std::optional<double> ResidualWindow::Level(double cap) const {
+  const double log_cap = std::log(std::clamp(cap, 1e-300, 1e300));
+  const int within = static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
+  if (within < kReady) return std::nullopt;
+  return sorted_[static_cast<int>(kLevelQuantile * (within - 1) + 0.5)];
 }
 
 ConditionLevels ConditionLevels::Fit(std::vector<double> logs, std::vector<double> levels) {

@@ -1,6 +1,7 @@
 #ifndef TIF_MODELS_RESIDUAL_WINDOW_H_
 #define TIF_MODELS_RESIDUAL_WINDOW_H_
 
+#include <optional>
 #include <vector>
 
 namespace tif {
@@ -15,17 +16,21 @@ class ResidualWindow {
  public:
   static constexpr int kWindow = 96;
   static constexpr double kLevelQuantile = 0.9;
-  static constexpr int kReady = 4;  // messages before the window has a level
-  // A distance above `cap` is left out: a gross outlier is a compromise or a fault, not a
-  // condition (a compromise that hits every link at some rate would otherwise look like one).
-  void Add(double distance, double cap);
-  bool ready() const { return count_ >= kReady; }
-  // REQUIRES: ready().
-  double Level() const;
+  static constexpr int kReady = 4;  // distances within the cap before the window has a level
+  // Keeps the last kWindow distances (a NaN is no distance and is left out).
+  void Add(double distance);
+  // The level of the kept distances up to `cap`; none with fewer than kReady of them. A distance
+  // above the cap is a gross outlier, a compromise or a fault, not a condition (a compromise
+  // that hits every link at some rate would otherwise look like one). The cap is applied when
+  // the level is read, not when the distance arrives, so that distances left out under a
+  // narrow gate count once the gate has widened: a change of conditions is followed at once
+  // rather than as fast as the windows refill.
+  std::optional<double> Level(double cap) const;
   void Clear() { count_ = next_ = 0; }
 
  private:
-  double values_[kWindow] = {};
+  double arrived_[kWindow] = {};  // log distances in arrival order (a ring)
+  double sorted_[kWindow] = {};   // the same, ascending
   int count_ = 0;
   int next_ = 0;
 };

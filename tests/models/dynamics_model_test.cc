@@ -424,7 +424,8 @@ struct FlightCounts {
 };
 
 FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
-                           const std::vector<Episode>& flights, int settle) {
+                           const std::vector<Episode>& flights, int settle,
+                           int until = std::numeric_limits<int>::max()) {
   FlightCounts c;
   for (const Episode& e : flights) {
     AgentFilter filter(model);
@@ -435,7 +436,7 @@ FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
       c.largest_scale = std::max(c.largest_scale, v->condition_scale);
       ++c.steps;
       c.widened += v->condition_scale > 1 ? 1 : 0;
-      if (f.step < settle) continue;
+      if (f.step < settle || f.step >= until) continue;
       for (const MessageVerdict& m : v->messages) {
         ++c.total;
         c.flagged += m.trusted ? 0 : 1;
@@ -469,6 +470,18 @@ TEST(DynamicsConditionsTest, NoisierSensorsOnEveryLinkWidenTheGateBackToTheBudge
       << late.flagged << " of " << late.total;
   EXPECT_GT(adapted.largest_scale, 4);   // about 9: the residuals' variance grew ninefold
   EXPECT_LE(adapted.largest_scale, 25);  // the spec's bound
+}
+
+TEST(DynamicsConditionsTest, TheGateWidensWithinAFewStepsOfANoiseStep) {
+  auto model = FilterModel::Fit(NoisySwarms(1, 30, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  // Flights whose sensors are 3x noisier from their first step: while the windows still hold
+  // distances that the narrow gate of the first steps left out, those must count as soon as
+  // the gate widens, or the scale climbs only as fast as the windows refill.
+  const FlightCounts early = FilterFlights(*model, NoisySwarms(9400, 8, 0.06), 8, 40);
+  // (Dropping the distances that arrive beyond the gate of the moment fails this.)
+  EXPECT_LT(static_cast<double>(early.flagged) / early.total, 0.042)
+      << early.flagged << " of " << early.total << ", scale up to " << early.largest_scale;
 }
 
 TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {

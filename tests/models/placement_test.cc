@@ -202,9 +202,9 @@ TEST(PlacementTest, SlotsWideningTogetherRaiseThePlacementScaleAMinorityDoesNot)
       for (int t = kSteps - ResidualWindow::kWindow; t < kSteps; ++t) {
         const double d = placement.Distance(SwarmMessageSchema(), k + 1, t, e[t].messages[k],
                                             e[t].own);
-        window.Add(factor[k] * d, placement.WindowCap());
+        window.Add(factor[k] * d);
       }
-      levels.push_back(window.Level());
+      levels.push_back(window.Level(placement.WindowCap()).value());
     }
     return placement.ConditionScale(levels, 25);
   };
