@@ -131,7 +131,7 @@ class KalmanFilter final : public ResettableFilter, public TrustProbe {
 //      the continuous one. (The discrete model's noise is rank one per axis, along (g/2, 1);
 //      a simulator whose velocity steps and whose position follows the new velocity, like
 //      sim/'s, moves along (g, 1): with measurement noise as small as its baseline says, no
-//      level of the discrete model is within 1%.)
+//      level of the discrete model is within the budget.)
 // The chi-square gates stay at their 99.9% quantiles. Deterministic: no random draws.
 struct KalmanCalibrationOptions {
   double budget = 0.01;  // the false-alarm budget, the same as TIF's default

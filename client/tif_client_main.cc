@@ -35,7 +35,7 @@
 #include "server/embedded_server.h"
 
 ABSL_FLAG(std::string, server, "", "trust service address; empty: run it in this process");
-// The token: --token or --token_file (not both), else TIF_TOKEN (client/channel_security.h).
+// The token: --token or --token_file (not both), else TIF_TOKEN (common/channel_security.h).
 ABSL_FLAG(std::string, token, "",
           "bearer token for the service (visible in process lists: prefer --token_file or "
           "TIF_TOKEN); wins over TIF_TOKEN");

@@ -1,4 +1,4 @@
-# The numeric core: Eigen and Abseil only (DESIGN.md).
+# The numeric core: Eigen and Abseil only (docs/design.md, "Conventions": layering).
 add_library(tif_models
   agent_filter.cc
   autoencoder.cc

@@ -16,13 +16,13 @@
 //
 // Re-synchronisation. A reference that stays fixed while its sender keeps moving can lock a clean
 // sender out: after one false alarm during a manoeuvre, the motion features compare every later
-// message with a velocity the sender no longer has, so it is never trusted again (measured: a
-// false-positive rate of 21% with runs of 190 steps on fresh clean episodes, `tif-sim fpr-report`).
-// So after `resync_after` consecutive untrusted messages from one sender (default 10 = 1 s), the
-// current message becomes its reference anyway (it is still reported untrusted and recovered at
-// that step). This bounds a false-alarm cascade to resync_after steps; the price is that a
-// compromise lasting longer than that looks temporally normal afterwards, and only the
-// inter-agent and formation features can still see it.
+// message with a velocity the sender no longer has, so it is never trusted again (`tif-sim
+// fpr-report` counts such runs; docs/evaluation.md has its figures). So after `resync_after`
+// consecutive untrusted messages from one sender (the family's default in
+// models/detector_defaults.h), the current message becomes its reference anyway (it is still
+// reported untrusted and recovered at that step). This bounds a false-alarm cascade to
+// resync_after steps; the price is that a compromise lasting longer than that looks temporally
+// normal afterwards, and only the inter-agent and formation features can still see it.
 //
 // Consensus. Inter-agent and formation features compare a message with the other messages of
 // the step, so one grossly corrupted sender would make every other sender look odd too. When

@@ -1,5 +1,7 @@
-// Local Outlier Factor in novelty mode, with scikit-learn 1.2's semantics
-// (shared/notes/sklearn_semantics.md):
+// Local Outlier Factor in novelty mode, with the semantics of scikit-learn 1.2's
+// LocalOutlierFactor(novelty=True): its fit, score_samples and offset_, as follows (checked
+// against scikit-learn's own output by tests/models/lof_test.cc on the fixtures that
+// tests/models/make_sklearn_fixtures.py makes; docs/design.md has the tolerance):
 //   k = max(1, min(n_neighbors, n - 1));
 //   fit: each training point's k nearest other training points (when a point has more exact
 //        duplicates than k, one duplicate is dropped instead of the point itself);
@@ -17,14 +19,13 @@
 // a density ratio in the billions and is flagged, while a wild point far from any cluster may
 // not be. The floor caps every density at that of a typical dense neighbourhood, so LOF measures
 // how far a point is from the data at the data's own scale. With sklearn_exact = true the
-// scores match scikit-learn to ~1e-12 relative.
+// scores are scikit-learn's.
 //
 // Speed. In the TIF default the points are rotated onto their principal axes before indexing (an
-// orthogonal map: distances are unchanged up to rounding, ~1e-15 relative). Feature groups hold
-// exact linear dependencies (I's mean, max and min of its own distances, T's norm), so the data
-// spans fewer dimensions than it has, and a k-d tree splitting on principal axes prunes far
-// better. The exact mode indexes the raw coordinates, so that neighbour ties break as in
-// scikit-learn.
+// orthogonal map: distances are unchanged up to rounding). Feature groups hold exact linear
+// dependencies (I's mean, max and min of its own distances, T's norm), so the data spans fewer
+// dimensions than it has, and a k-d tree splitting on principal axes prunes far better. The
+// exact mode indexes the raw coordinates, so that neighbour ties break as in scikit-learn.
 #ifndef TIF_MODELS_LOF_H_
 #define TIF_MODELS_LOF_H_
 

@@ -1,4 +1,4 @@
-# The service contract; generated code is its own target (DESIGN.md).
+# The service contract; generated code is its own target (docs/design.md, "Conventions": build).
 
 # Google's API protos (google.api.http annotations, google.rpc.Status and its error details),
 # from Debian's golang-github-gogo-googleapis-dev (the only Debian package that ships them).

@@ -1,4 +1,5 @@
-// tif-server: the TIF trust service. The only place that reads flags (DESIGN.md).
+// tif-server: the TIF trust service. The only file of the server that reads flags
+// (docs/design.md, "Conventions").
 //
 //   tif-server --grpc_port 50051 --data_dir /var/lib/tif
 //

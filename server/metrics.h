@@ -1,11 +1,11 @@
-// Prometheus metrics of the trust service (DESIGN.md conventions: base units, _total counters,
-// histograms for latency). gRPC server metrics use the standard names
-// grpc_server_started_total, grpc_server_handled_total{grpc_code},
+// Prometheus metrics of the trust service, named by Prometheus's conventions (docs/design.md,
+// "Conventions": base units, _total counters, histograms for latency). gRPC server metrics use
+// the standard names grpc_server_started_total, grpc_server_handled_total{grpc_code},
 // grpc_server_handling_seconds{grpc_type, grpc_service, grpc_method}, recorded by a server
 // interceptor. Domain metrics: tif_messages_scored_total{swarm, decision},
 // tif_recoveries_total{swarm, method}, tif_fitted_detectors, tif_fit_duration_seconds,
-// tif_score_latency_seconds, tif_auth_failures_total{code}, tif_build_info. The swarm label is bounded: past max_swarm_labels
-// distinct swarms, further ones are counted under swarm="other".
+// tif_score_latency_seconds, tif_auth_failures_total{code}, tif_build_info. The swarm label is
+// bounded: past max_swarm_labels distinct swarms, further ones are counted under swarm="other".
 #ifndef TIF_SERVER_METRICS_H_
 #define TIF_SERVER_METRICS_H_
 

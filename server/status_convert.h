@@ -1,4 +1,5 @@
-// The one conversion point from absl::Status to transport statuses (DESIGN.md convention 2).
+// The one conversion point from absl::Status to transport statuses (docs/design.md,
+// "Conventions": errors).
 #ifndef TIF_SERVER_STATUS_CONVERT_H_
 #define TIF_SERVER_STATUS_CONVERT_H_
 

@@ -98,7 +98,7 @@ tif_test(concurrency_test
   SOURCES server/concurrency_test.cc
   LIBS tif_client tif_server tif_sim tif_models tif_common)
 
-# DESIGN.md's layering, on the sources' includes (the core transport-free, the adapters apart
+# docs/design.md's layering ("Conventions"), on the sources' includes (the core transport-free, the adapters apart
 # and reaching the service only through the service core, the client library without the
 # server, the server without the client), and its rules against trees that break them.
 add_test(NAME layering

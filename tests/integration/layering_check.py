@@ -1,11 +1,11 @@
 #!/usr/bin/python3
-"""Checks the layering of DESIGN.md on the sources' #include lines: dependencies point one way,
-the service core knows no transport, the transport adapters know nothing of each other, and the
-client library speaks the contract without the server's internals (only tif-client's main, which
-embeds a server, includes one); the server reaches nothing of the client (what both need, such as
-channel security, lives in common/). And on the code itself: the service core is the one door,
-so an adapter neither includes nor names TrustCore nor reaches it through an accessor, and the
-service core's header hands none out.
+"""Checks the layering of docs/design.md ("Conventions") on the sources' #include lines:
+dependencies point one way, the service core knows no transport, the transport adapters know nothing
+of each other, and the client library speaks the contract without the server's internals (only
+tif-client's main, which embeds a server, includes one); the server reaches nothing of the client
+(what both need, such as channel security, lives in common/). And on the code itself: the service
+core is the one door, so an adapter neither includes nor names TrustCore nor reaches it through an
+accessor, and the service core's header hands none out.
 
     layering_check.py <source dir>
     layering_check.py --self-test   # each rule against a small tree that breaks it

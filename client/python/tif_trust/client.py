@@ -106,7 +106,7 @@ def detector_spec(message_size: Union[int, _Layout] = FROM_DIMS,
 
 
 def resolve_token(token: Optional[str] = None, token_file: Optional[str] = None) -> str:
-    """The bearer token, by the rule the C++ clients follow too (client/channel_security.h):
+    """The bearer token, by the rule the C++ clients follow too (common/channel_security.h):
     what the caller gave explicitly, `token` or the first line of `token_file` (not both),
     else the TIF_TOKEN environment variable, else none (""). The explicit argument wins because
     it is meant for this client, while TIF_TOKEN is inherited (a shell profile, a container's
