@@ -27,9 +27,9 @@
 #include "client/trust_client.h"
 #include "google/protobuf/util/json_util.h"
 #include "prometheus/registry.h"
-#include "prometheus/text_serializer.h"
 #include "server/http_server.h"
 #include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/rest_service.h"
 #include "server/service_core.h"
 #include "server/trust_core.h"
@@ -201,15 +201,8 @@ int Run() {
   };
   server::RestServer rest(&service, options);
   auto rest_port = rest.Start("127.0.0.1", 0);
-  server::HttpServer metrics_http(
-      server::HttpServerOptions{},
-      [registry](const server::HttpRequest&, server::HttpResponder respond) {
-        server::HttpResponse res;
-        res.content_type = "text/plain; version=0.0.4";
-        res.body = prometheus::TextSerializer().Serialize(registry->Collect());
-        respond(std::move(res));
-      });
-  auto metrics_port = metrics_http.Start("127.0.0.1", 0);
+  const std::unique_ptr<server::HttpServer> metrics_http = server::MetricsHttpServer(registry);
+  auto metrics_port = metrics_http->Start("127.0.0.1", 0);
   if (!rest_port.ok() || !metrics_port.ok()) {
     std::fprintf(stderr, "rest_health_bench: cannot listen\n");
     return 1;
@@ -243,7 +236,7 @@ int Run() {
   std::printf("\nmedian p99 over %zu repetitions: /healthz %.2f ms, /metrics %.2f ms\n",
               health_p99.size(), Median(health_p99), Median(metrics_p99));
   rest.Stop();
-  metrics_http.Stop();
+  metrics_http->Stop();
   return errors == 0 ? 0 : 1;
 }
 

@@ -30,6 +30,11 @@ add_library(tif_server_metrics metrics.cc)
 target_link_libraries(tif_server_metrics PUBLIC tif_server_core gRPC::grpc++
   prometheus-cpp::core PRIVATE absl::strings)
 
+# The Prometheus scrape endpoint, on the same HTTP layer as REST (its errors in the API's shape).
+add_library(tif_metrics_http metrics_http.cc)
+target_link_libraries(tif_metrics_http PUBLIC tif_rest_adapter prometheus-cpp::core
+  PRIVATE absl::strings)
+
 # The service composed (core, fit pool, service core, gRPC server): what tif-server and the
 # embedded server are both built from.
 add_library(tif_service_host service_host.cc)
@@ -42,7 +47,7 @@ target_link_libraries(tif_embedded_server PUBLIC tif_service_host PRIVATE absl::
 # Everything of the server, for tif-server itself, tests, benchmarks and fuzzers.
 add_library(tif_server INTERFACE)
 target_link_libraries(tif_server INTERFACE tif_server_core tif_grpc_adapter tif_rest_adapter
-  tif_server_metrics tif_service_host tif_embedded_server prometheus-cpp::pull)
+  tif_server_metrics tif_metrics_http tif_service_host tif_embedded_server prometheus-cpp::pull)
 
 add_executable(tif-server main.cc)
 target_link_libraries(tif-server PRIVATE tif_server gRPC::grpc++_reflection absl::flags

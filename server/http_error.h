@@ -1,8 +1,8 @@
-// The API's JSON error body, the one conversion point from absl::Status to an HTTP error
-// answer (DESIGN.md convention 2). The REST adapter answers its own errors with it, and the
-// HTTP layer (server/http_server.h) answers with it the requests it refuses before the REST
-// adapter sees them (malformed framing, oversized heads and bodies, unsupported methods), so
-// that every error a client of this port sees has the same shape:
+// The API's JSON error body, the one conversion point from absl::Status to an HTTP error answer
+// (docs/design.md, "Conventions": errors). The REST adapter and the metrics port answer their own
+// errors with it, and the HTTP layer (server/http_server.h) answers with it the requests it
+// refuses before a handler sees them (malformed framing, oversized heads and bodies, unsupported
+// methods), so that every HTTP error the server sends, on any port, has the same shape:
 //   {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]}
 // with `details` the google.rpc details in the protobuf JSON mapping (each with its "@type").
 #ifndef TIF_SERVER_HTTP_ERROR_H_

@@ -29,12 +29,12 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "prometheus/registry.h"
-#include "prometheus/text_serializer.h"
 #include "server/auth.h"
 #include "server/call_tracker.h"
 #include "server/detector_store.h"
 #include "server/http_server.h"
 #include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/rest_service.h"
 #include "server/service_host.h"
 #include "server/tls.h"
@@ -87,23 +87,6 @@ Limits LimitsFromFlags() {
   limits.max_message_values = absl::GetFlag(FLAGS_max_message_values);
   limits.max_senders = absl::GetFlag(FLAGS_max_senders);
   return limits;
-}
-
-// /metrics on the same event-driven HTTP server as REST: idle scrapers cost no thread.
-std::unique_ptr<HttpServer> MetricsHttp(std::shared_ptr<prometheus::Registry> registry) {
-  return std::make_unique<HttpServer>(
-      HttpServerOptions{}, [registry](const HttpRequest& req, HttpResponder respond) {
-        HttpResponse res;
-        if (req.method != "GET" || req.path != "/metrics") {
-          res.status = 404;
-          res.content_type = "text/plain";
-          res.body = "only GET /metrics is served here\n";
-        } else {
-          res.content_type = "text/plain; version=0.0.4";
-          res.body = prometheus::TextSerializer().Serialize(registry->Collect());
-        }
-        respond(std::move(res));
-      });
 }
 
 // The bearer-token policy of --auth_token_file into `policy` (null without the flag), its
@@ -195,7 +178,7 @@ int Serve(const sigset_t& stop_signals) {
   const std::string host_name = absl::GetFlag(FLAGS_host);
   auto registry = std::make_shared<prometheus::Registry>();
   ServiceMetrics metrics(registry);
-  std::unique_ptr<HttpServer> metrics_http = MetricsHttp(registry);
+  std::unique_ptr<HttpServer> metrics_http = MetricsHttpServer(registry);
   if (absl::GetFlag(FLAGS_metrics_port) >= 0) {
     auto port = metrics_http->Start(host_name, absl::GetFlag(FLAGS_metrics_port));
     if (!port.ok()) return Fail("metrics: ", port.status());

@@ -1,6 +1,7 @@
 // Malformed and hostile requests, table-driven, over gRPC and REST against one in-process server
-// with tight limits: every request gets its documented status, the server stays up, and a
-// control request gives byte for byte the answer it gave before the first hostile one.
+// with tight limits, and over the metrics port: every request gets its documented status, the
+// server stays up, and a control request gives byte for byte the answer it gave before the first
+// hostile one.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -26,7 +27,11 @@
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "prometheus/registry.h"
 #include "server/grpc_service.h"
+#include "server/http_server.h"
+#include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/rest_service.h"
 #include "server/trust_core.h"
 #include "tests/testing/recordings.h"
@@ -847,6 +852,37 @@ TEST_F(HostileInputTest, NonJsonBodiesAreRefusedWith415) {
   auto fit = http_->Post("/v1/swarms/alpha/agents/drone_8:fit", "{}", "text/csv");
   ASSERT_TRUE(fit);
   EXPECT_EQ(fit->status, 415) << fit->body;
+}
+
+// The metrics port is the server's too: what it does not serve is answered in the API's error
+// shape with its status, as an unmatched REST route is, while a scrape gets the exposition format.
+TEST(MetricsPortTest, EveryErrorIsTheApiErrorAndAScrapeIsTheExpositionFormat) {
+  auto registry = std::make_shared<prometheus::Registry>();
+  ServiceMetrics metrics(registry);
+  const std::unique_ptr<HttpServer> server = MetricsHttpServer(registry);
+  auto port = server->Start("127.0.0.1", 0);
+  ASSERT_TRUE(port.ok()) << port.status();
+  const std::string close = "Host: t\r\nConnection: close\r\n";
+  const std::vector<RawCase> cases = {
+      {"another path", "GET /healthz HTTP/1.1\r\n" + close + "\r\n", {404}},
+      {"the root", "GET / HTTP/1.1\r\n" + close + "\r\n", {404}},
+      {"a path below /metrics", "GET /metrics/x HTTP/1.1\r\n" + close + "\r\n", {404}},
+      {"POST /metrics", "POST /metrics HTTP/1.1\r\n" + close + "Content-Length: 2\r\n\r\n{}",
+       {404}},
+      {"a header line without a colon", "GET /metrics HTTP/1.1\r\nHost t\r\n\r\n", {400}},
+      {"TRACE", "TRACE /metrics HTTP/1.1\r\n" + close + "\r\n", {501}},
+  };
+  for (const auto& c : cases) {
+    const Exchange e = RawExchange(*port, c.bytes, false, std::chrono::seconds(3));
+    ExpectApiError(c.name, e.answer, c.statuses);
+  }
+  const HttpAnswer scrape = ParseAnswer(
+      RawExchange(*port, "GET /metrics HTTP/1.1\r\n" + close + "\r\n", false,
+                  std::chrono::seconds(3))
+          .answer);
+  EXPECT_EQ(scrape.status, 200);
+  EXPECT_EQ(scrape.content_type, "text/plain; version=0.0.4");
+  EXPECT_THAT(scrape.body, ::testing::HasSubstr("tif_fitted_detectors"));
 }
 
 // Overflowing messages (finite, but past what the features can square or difference) still get

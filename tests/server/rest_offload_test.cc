@@ -22,10 +22,10 @@
 #include "google/protobuf/util/json_util.h"
 #include "gtest/gtest.h"
 #include "prometheus/registry.h"
-#include "prometheus/text_serializer.h"
 #include "proto/convert.h"
 #include "server/http_server.h"
 #include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/rest_service.h"
 #include "server/service_core.h"
 #include "server/trust_core.h"
@@ -138,13 +138,7 @@ class RestOffloadTest : public ::testing::Test {
     ASSERT_TRUE(port.ok()) << port.status();
     rest_->set_serving(true);
     port_ = *port;
-    metrics_http_ = std::make_unique<HttpServer>(
-        HttpServerOptions{}, [registry = registry_](const HttpRequest&, HttpResponder respond) {
-          HttpResponse res;
-          res.content_type = "text/plain; version=0.0.4";
-          res.body = prometheus::TextSerializer().Serialize(registry->Collect());
-          respond(std::move(res));
-        });
+    metrics_http_ = MetricsHttpServer(registry_);
     auto metrics_port = metrics_http_->Start("127.0.0.1", 0);
     ASSERT_TRUE(metrics_port.ok()) << metrics_port.status();
     metrics_port_ = *metrics_port;
