@@ -141,6 +141,7 @@ absl::StatusOr<std::vector<RestRoute>> RoutesOf(
         return absl::InvalidArgumentError(
             absl::StrCat(method.full_name(), ": ", route.status().message()));
       }
+      route->body = method.client_streaming() ? RestBody::kStream : RestBody::kOneFrame;
       routes.push_back(*std::move(route));
     }
   }
@@ -148,8 +149,9 @@ absl::StatusOr<std::vector<RestRoute>> RoutesOf(
 }
 
 std::vector<RestRoute> RestOnlyRoutes() {
-  return {*RouteOf("FitBatch", "POST", "/v1/swarms/{swarm}/agents/{agent}:fit"),
-          *RouteOf("Health", "GET", "/healthz")};
+  RestRoute fit = *RouteOf("FitBatch", "POST", "/v1/swarms/{swarm}/agents/{agent}:fit");
+  fit.body = RestBody::kStream;
+  return {std::move(fit), *RouteOf("Health", "GET", "/healthz")};
 }
 
 absl::StatusOr<std::vector<RestRoute>> TrustServiceRoutes() {

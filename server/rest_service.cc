@@ -72,6 +72,9 @@ size_t FrameBodyLimit(const Limits& limits) {
   return 2 * 25 * values + (64u << 10);
 }
 
+// Longer than any valid route (ids are at most 128 characters): no route, a 414.
+constexpr size_t kMaxPathBytes = 8192;
+
 int HexValue(char c) {
   return absl::ascii_isdigit(c) ? c - '0' : absl::ascii_tolower(c) - 'a' + 10;
 }
@@ -137,6 +140,7 @@ struct RestServer::RouteEntry {
   std::regex pattern;
   RouteHandler handle;
   bool on_loop = false;  // quick and lock-free: answered on the event loop
+  size_t body_limit = 0;  // bytes, from the route's body class
 };
 
 namespace {
@@ -176,13 +180,11 @@ RestServer::RestServer(ServiceCore* service, RestOptions options)
     : service_(service), options_(std::move(options)) {
   HttpServerOptions http;
   http.max_body_bytes = options_.max_body_bytes;
-  // A fit's baseline and a stream step's frames may use the whole limit; the other bodies
-  // name one frame.
-  http.body_limit = [frame = FrameBodyLimit(service_->limits()), max = options_.max_body_bytes](
-                        absl::string_view, absl::string_view target) {
-    const std::string path = DecodedPath(target);
-    const bool large = absl::EndsWith(path, ":fit") || absl::EndsWith(path, ":streamStep");
-    return large ? max : std::min(max, frame);
+  // The limit of the route the request will reach; one that reaches none (a 404 whatever its
+  // body) gets no more room than a frame.
+  http.body_limit = [this](absl::string_view method, absl::string_view target) {
+    const RouteEntry* route = Match(std::string(method), DecodedPath(target), nullptr);
+    return route != nullptr ? route->body_limit : BodyLimit(RestBody::kOneFrame);
   };
   http.timeout_seconds = options_.timeout_seconds;
   http.tls_cert_file = options_.tls_cert_file;
@@ -195,19 +197,28 @@ RestServer::RestServer(ServiceCore* service, RestOptions options)
 
 RestServer::~RestServer() { Stop(); }
 
-void RestServer::Dispatch(HttpRequest req, HttpResponder& answer) const {
-  const RouteEntry* route = nullptr;
-  PathIds ids;
-  if (req.path.size() <= 8192) {
-    std::smatch match;
-    for (const auto& r : routes_) {
-      if (r.method == req.method && std::regex_match(req.path, match, r.pattern)) {
-        route = &r;
-        for (size_t i = 1; i < match.size(); ++i) ids.push_back(match[i].str());
-        break;
-      }
+size_t RestServer::BodyLimit(RestBody body) const {
+  return body == RestBody::kStream ? options_.max_body_bytes
+                                   : std::min(options_.max_body_bytes,
+                                              FrameBodyLimit(service_->limits()));
+}
+
+const RestServer::RouteEntry* RestServer::Match(const std::string& method,
+                                                const std::string& path, PathIds* ids) const {
+  if (path.size() > kMaxPathBytes) return nullptr;
+  std::smatch match;
+  for (const auto& r : routes_) {
+    if (r.method == method && std::regex_match(path, match, r.pattern)) {
+      for (size_t i = 1; ids != nullptr && i < match.size(); ++i) ids->push_back(match[i].str());
+      return &r;
     }
   }
+  return nullptr;
+}
+
+void RestServer::Dispatch(HttpRequest req, HttpResponder& answer) const {
+  PathIds ids;
+  const RouteEntry* route = Match(req.method, req.path, &ids);
   HttpResponder respond = answer;
   if (options_.on_answer) {
     respond = [answer, on_answer = options_.on_answer,
@@ -218,8 +229,7 @@ void RestServer::Dispatch(HttpRequest req, HttpResponder& answer) const {
       answer(std::move(res));
     };
   }
-  // Longer than any valid route (ids are at most 128 characters).
-  if (req.path.size() > 8192) {
+  if (req.path.size() > kMaxPathBytes) {
     return respond(ErrorResponse(absl::InvalidArgumentError("the request path is too long"), 414));
   }
   if (route == nullptr) {
@@ -277,7 +287,7 @@ void RestServer::AddRoutes() {
     const auto it = handlers.find(route.rpc);
     if (it == handlers.end()) continue;
     routes_.push_back({route.name, route.http_method, std::regex(route.pattern),
-                       it->second.handle, it->second.on_loop});
+                       it->second.handle, it->second.on_loop, BodyLimit(route.body)});
   }
 }
 

@@ -11,9 +11,10 @@
 // The path names the swarm and agent; a body that names different ones is a 400. Bodies are
 // JSON: a request with a body and a Content-Type other than application/json (parameters such
 // as charset allowed) is a 415 before its body is parsed; a body without a Content-Type is
-// taken as JSON. A fit's or a stream step's body may use max_body_bytes; a score's, filter's or
-// reset's is bounded by the largest frame the core's limits allow, so that a larger one is a
-// 413 on its Content-Length, before it is read. Errors, the HTTP layer's included, are
+// taken as JSON. A route's body class (server/rest_routes.h, from the proto) sets its limit: a
+// fit's or a stream step's body may use max_body_bytes; a score's, filter's or reset's (and any
+// other route's) is bounded by the largest frame the core's limits allow, so that a larger one
+// is a 413 on its Content-Length, before it is read. Errors, the HTTP layer's included, are
 // {"code": "INVALID_ARGUMENT", "message": "...", "details": [...]} (server/http_error.h) with
 // the HTTP status mapped from the code (or one the codes cannot express: 413, 414, 415, 431).
 // Threads: the event loop matches routes and answers /healthz (and what no route matches), and
@@ -36,6 +37,7 @@
 
 #include "absl/status/statusor.h"
 #include "server/http_server.h"
+#include "server/rest_routes.h"
 #include "server/service_core.h"
 #include "server/work_pool.h"
 
@@ -103,6 +105,12 @@ class RestServer {
   // A handler whose body is `Request` naming one agent, answered by `call` on the core.
   template <typename Request, typename Call>
   Handler AgentCall(Call call) const;
+  // The route `method` and the decoded `path` reach, its ids into `ids` (may be null); null
+  // when none does.
+  const RouteEntry* Match(const std::string& method, const std::string& path,
+                          PathIds* ids) const;
+  // The largest body a route of that class may have, under the options and the core's limits.
+  size_t BodyLimit(RestBody body) const;
   void Dispatch(HttpRequest req, HttpResponder& respond) const;
   // Queues `route`'s work on the workers, or answers 429 at once when their queue is full.
   void Offload(const RouteEntry& route, HttpRequest req, PathIds ids,

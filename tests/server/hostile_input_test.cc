@@ -613,6 +613,13 @@ TEST_F(HostileInputTest, HttpFramingIsStrictAndPipelinedRequestsAreAllAnswered) 
       false, std::chrono::seconds(3));
   EXPECT_EQ(absurd.answer.rfind("HTTP/1.1 400", 0), 0u) << absurd.answer.substr(0, 200);
   EXPECT_LT(absurd.first_byte_s, 1.0);
+  // So may a stream step's (every agent's frame of the step): read and parsed, not a 413.
+  const std::string step = "POST /v1/swarms/alpha:streamStep HTTP/1.1\r\nHost: t\r\n";
+  auto absurd_step = RawExchange(
+      rest_port_,
+      step + "Content-Length: " + std::to_string(absurd_body.size()) + "\r\n\r\n" + absurd_body,
+      false, std::chrono::seconds(3));
+  EXPECT_EQ(absurd_step.answer.rfind("HTTP/1.1 400", 0), 0u) << absurd_step.answer.substr(0, 200);
   // A body shorter than announced, from a client that closed its side: no request, no wait.
   auto short_body = RawExchange(rest_port_, post + "Content-Length: 100\r\n\r\n{}",
                                            true, std::chrono::seconds(3));

@@ -102,6 +102,51 @@ TEST(RestRoutesTest, AMethodAddedToTheProtoIsARouteThatNeedsAHandler) {
                           "(Frobnicate) has no handler"));
 }
 
+// The body limit is the route's: a client-streaming method's REST form takes the stream's worth
+// in one body, every other route one frame's.
+TEST(RestRoutesTest, TheRoutesOfClientStreamsTakeAStreamsBody) {
+  auto routes = TrustServiceRoutes();
+  ASSERT_TRUE(routes.ok()) << routes.status();
+  std::vector<std::string> streams;
+  for (const RestRoute& r : *routes) {
+    if (r.body == RestBody::kStream) streams.push_back(r.name);
+  }
+  EXPECT_THAT(streams, UnorderedElementsAre("POST /v1/swarms/{swarm}:streamStep",
+                                            "POST /v1/swarms/{swarm}/agents/{agent}:fit"));
+}
+
+// From the method's descriptor, not its name or path: a client-streaming method added to the
+// proto gets a stream's body at once.
+TEST(RestRoutesTest, ABodyClassIsReadFromTheMethodsStreaming) {
+  google::protobuf::FileDescriptorProto file;
+  tif::v1::ScoreRequest::descriptor()->file()->CopyTo(&file);
+  file.set_name("tif/vtest/streaming.proto");
+  file.set_package("tif.vtest");
+  file.clear_message_type();
+  file.clear_enum_type();
+  file.add_dependency(tif::v1::ScoreRequest::descriptor()->file()->name());
+  auto* service = file.mutable_service(0);
+  service->clear_method();
+  for (const bool streaming : {false, true}) {
+    auto* method = service->add_method();
+    method->set_name(streaming ? "Upload" : "Ask");
+    method->set_input_type(".tif.v1.ScoreRequest");
+    method->set_output_type(".tif.v1.ScoreResponse");
+    method->set_client_streaming(streaming);
+    method->mutable_options()
+        ->MutableExtension(google::api::http)
+        ->set_post(streaming ? "/v1/swarms/{swarm}:upload" : "/v1/swarms/{swarm}:ask");
+  }
+  google::protobuf::DescriptorPool pool(google::protobuf::DescriptorPool::generated_pool());
+  const google::protobuf::FileDescriptor* built = pool.BuildFile(file);
+  ASSERT_NE(built, nullptr);
+  auto routes = RoutesOf(*built->service(0));
+  ASSERT_TRUE(routes.ok()) << routes.status();
+  ASSERT_EQ(routes->size(), 2u);
+  EXPECT_EQ((*routes)[0].body, RestBody::kOneFrame);
+  EXPECT_EQ((*routes)[1].body, RestBody::kStream);
+}
+
 TEST(RestRoutesTest, TemplatesBecomeAnchoredPatternsWithOneGroupPerId) {
   auto route = RouteOf("GetDetector", "GET", "/v1/{name=swarms/*/agents/*}");
   ASSERT_TRUE(route.ok()) << route.status();
