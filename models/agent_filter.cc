@@ -248,24 +248,33 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
   if (auto s = ValidateEpisodes(calibration, "calibration", *shape, spec, dynamics); !s.ok()) {
     return s;
   }
-  const int episodes = static_cast<int>(baseline.size());
-  const int held_out = HeldOutEpisodes(episodes, !calibration.empty(), spec.calibration_fraction);
-  const int num_senders = shape->num_senders;
-  const bool has_own = shape->has_own;
-  if (dynamics) return FitDynamics(baseline, held_out, calibration, spec, num_senders, has_own);
+  const int held_out = HeldOutEpisodes(static_cast<int>(baseline.size()), !calibration.empty(),
+                                       spec.calibration_fraction);
+  auto family = dynamics ? FitDynamics(baseline, held_out, calibration, spec, shape->has_own)
+                         : FitFeatures(baseline, held_out, calibration, spec, *configuration,
+                                       shape->num_senders, shape->has_own);
+  if (!family.ok()) return family.status();
+  return std::shared_ptr<const FilterModel>(
+      new FilterModel(spec, shape->num_senders, shape->has_own, *std::move(family)));
+}
+
+absl::StatusOr<std::shared_ptr<const FittedFamily>> FilterModel::FitFeatures(
+    const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
+    const FilterSpec& spec, const FeatureConfiguration& configuration, int num_senders,
+    bool has_own) {
   auto extractor =
-      FeatureExtractor::Create(*configuration, spec.schema, NumOthers(num_senders, has_own));
+      FeatureExtractor::Create(configuration, spec.schema, NumOthers(num_senders, has_own));
   if (!extractor.ok()) return extractor.status();
   const FeatureRows rows = ExtractFeatureRows(*extractor, baseline, calibration, held_out);
   auto trust = TrustModel::Fit(rows.fit, rows.held, spec.detector);
   if (!trust.ok()) {
+    const int episodes = static_cast<int>(baseline.size());
     return absl::Status(
         trust.status().code(),
         absl::StrCat("fitting on ", rows.fit.rows(), " baseline vectors from ", episodes - held_out,
                      " of ", episodes, " episodes: ", trust.status().message()));
   }
-  return std::shared_ptr<const FilterModel>(new FilterModel(
-      spec, *std::move(extractor), num_senders, has_own, *std::move(trust), nullptr));
+  return FeatureFamily(*std::move(extractor), *std::move(trust));
 }
 
 namespace {
@@ -312,9 +321,9 @@ LinkSequence OwnSequence(const Episode& episode) {
 
 }  // namespace
 
-absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
+absl::StatusOr<std::shared_ptr<const FittedFamily>> FilterModel::FitDynamics(
     const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
-    const FilterSpec& spec, int num_senders, bool has_own) {
+    const FilterSpec& spec, bool has_own) {
   std::vector<LinkSequence> fit, held;
   const int episodes = static_cast<int>(baseline.size());
   for (int e = 0; e < episodes; ++e) {
@@ -332,36 +341,32 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FitDynamics(
   options.resync_after = spec.resync_after;
   auto dynamics = DynamicsModel::Fit(fit, held, spec.schema, options);
   if (!dynamics.ok()) return dynamics.status();
-  return std::shared_ptr<const FilterModel>(new FilterModel(
-      spec, std::nullopt, num_senders, has_own, nullptr, *std::move(dynamics)));
+  return DynamicsFamily(*std::move(dynamics));
 }
 
-int FilterModel::feature_dimension() const {
-  return dynamics_ ? spec_.schema.message_size : extractor_->dimension();
+const DynamicsModel* FilterModel::dynamics() const { return family_->models().dynamics.get(); }
+
+const std::shared_ptr<const DynamicsModel>& FilterModel::shared_dynamics() const {
+  return family_->models().dynamics;
 }
 
-double FilterModel::threshold() const {
-  return dynamics_ ? dynamics_->score_threshold() : trust_->threshold();
-}
+const TrustModel& FilterModel::trust_model() const { return *family_->models().trust; }
 
-int64_t FilterModel::fit_vectors() const {
-  return dynamics_ ? dynamics_->fit_pairs() : trust_->fit_rows();
-}
+int FilterModel::feature_dimension() const { return family_->input_dimension(); }
 
-int64_t FilterModel::calibration_vectors() const {
-  return dynamics_ ? dynamics_->calibration_messages() : trust_->calibration_rows();
-}
+double FilterModel::threshold() const { return family_->threshold(); }
 
-size_t FilterModel::MemoryBytes() const {
-  return sizeof(*this) + (dynamics_ ? dynamics_->MemoryBytes() : trust_->MemoryBytes());
-}
+int64_t FilterModel::fit_vectors() const { return family_->fit_vectors(); }
+
+int64_t FilterModel::calibration_vectors() const { return family_->calibration_vectors(); }
+
+size_t FilterModel::MemoryBytes() const { return sizeof(*this) + family_->MemoryBytes(); }
 
 absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
   if (auto s = ValidateFrameShape(frame, spec_.schema, ""); !s.ok()) return s;
-  if (dynamics_ == nullptr && static_cast<int>(frame.senders.size()) > num_senders_) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "frame has ", frame.senders.size(), " messages, the detector was fitted on ",
-        num_senders_, " senders per frame (at most that many: missing ones are predicted)"));
+  if (auto s = family_->CheckSenderCount(static_cast<int>(frame.senders.size()), num_senders_);
+      !s.ok()) {
+    return s;
   }
   if ((frame.own.size() > 0) != has_own_) {
     return absl::InvalidArgumentError(has_own_
@@ -376,8 +381,7 @@ struct FilterModel::Stored {
   int num_senders = 0;
   bool has_own = false;
   bool uses_dynamics = false;  // the detector family; version 1 had feature detectors only
-  std::shared_ptr<const TrustModel> trust;
-  std::shared_ptr<const DynamicsModel> dynamics;
+  FamilyModels family;
 };
 
 namespace {
@@ -397,14 +401,15 @@ void FilterModel::StoredFields(Fields& f, Self& self) {
   f.Field("own state", self.has_own);
   if (f.version() >= 2) f.Field("detector family", self.uses_dynamics);
   if (self.uses_dynamics) {
-    f.Part("dynamics detector", self.dynamics);
+    f.Part("dynamics detector", self.family.dynamics);
   } else {
-    f.Part("feature detector", self.trust);
+    f.Part("feature detector", self.family.trust);
   }
 }
 
 std::string FilterModel::ToBytes() const {
-  const Stored stored{spec_, num_senders_, has_own_, dynamics_ != nullptr, trust_, dynamics_};
+  const FamilyModels& family = family_->models();
+  const Stored stored{spec_, num_senders_, has_own_, family.dynamics != nullptr, family};
   return Seal(kFilterFile, [&stored](FieldWriter& f) { StoredFields(f, stored); });
 }
 
@@ -415,8 +420,8 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Store
       s.num_senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }
-  if (s.dynamics) {
-    const DynamicsModel& dynamics = *s.dynamics;
+  if (s.uses_dynamics) {
+    const DynamicsModel& dynamics = *s.family.dynamics;
     if (spec.configuration != kDynamicsConfiguration ||
         !(dynamics.schema().message_size == spec.schema.message_size)) {
       return r.Error("dynamics detector does not match its filter spec");
@@ -426,22 +431,24 @@ absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Store
     spec.detector.max_condition_scale = dynamics.options().max_condition_scale;
     spec.detector.placement_share = dynamics.options().placement_share;
     return std::shared_ptr<const FilterModel>(new FilterModel(
-        spec, std::nullopt, s.num_senders, s.has_own, nullptr, std::move(s.dynamics)));
+        spec, s.num_senders, s.has_own, DynamicsFamily(std::move(s.family.dynamics))));
   }
   if (spec.recovery == RecoveryMethod::kModel) {
     return r.Error("recovery 'model' without the dynamics detector");
   }
-  spec.detector = s.trust->spec();
+  const TrustModel& trust = *s.family.trust;
+  spec.detector = trust.spec();
   auto cfg = ConfigurationByName(spec.configuration);
   if (!cfg.ok()) return r.Error(cfg.status().message());
   auto extractor = FeatureExtractor::Create(*cfg, spec.schema, NumOthers(s.num_senders, s.has_own));
   if (!extractor.ok()) return r.Error(extractor.status().message());
-  if (extractor->dimension() != s.trust->dimension()) {
+  if (extractor->dimension() != trust.dimension()) {
     return r.Error(absl::StrCat("features have ", extractor->dimension(),
-                                " dimensions, the detector ", s.trust->dimension()));
+                                " dimensions, the detector ", trust.dimension()));
   }
-  return std::shared_ptr<const FilterModel>(new FilterModel(
-      spec, *std::move(extractor), s.num_senders, s.has_own, std::move(s.trust), nullptr));
+  return std::shared_ptr<const FilterModel>(
+      new FilterModel(spec, s.num_senders, s.has_own,
+                      FeatureFamily(*std::move(extractor), std::move(s.family.trust))));
 }
 
 absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromBytes(absl::string_view bytes) {
@@ -467,7 +474,7 @@ AgentFilter& AgentFilter::operator=(AgentFilter&&) noexcept = default;
 void AgentFilter::set_model(std::shared_ptr<const FilterModel> model) {
   model_ = std::move(model);
   recovery_ = model_->spec().recovery;
-  engine_ = MakeFilterEngine(*model_);
+  engine_ = model_->family().NewEngine(*model_);
   Reset();
 }
 

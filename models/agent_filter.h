@@ -60,7 +60,6 @@
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -125,7 +124,10 @@ class FeatureTracker {
   std::map<int, Reference> references_;
 };
 
-// Immutable after Fit; shared as std::shared_ptr<const FilterModel>.
+class FittedFamily;  // models/filter_engines.h
+
+// Immutable after Fit; shared as std::shared_ptr<const FilterModel>. What differs by detector
+// family is its FittedFamily (models/filter_engines.h), chosen once by Fit or FromBytes.
 class FilterModel {
  public:
   // Version 2 added the dynamics detector; version 1 files (feature detectors) still load.
@@ -145,12 +147,12 @@ class FilterModel {
   absl::Status ValidateFrame(const Frame& frame) const;
 
   const FilterSpec& spec() const { return spec_; }
+  const FittedFamily& family() const { return *family_; }
   // The dynamics detector, or null for a feature detector.
-  const DynamicsModel* dynamics() const { return dynamics_.get(); }
-  const std::shared_ptr<const DynamicsModel>& shared_dynamics() const { return dynamics_; }
-  // REQUIRES: dynamics() == nullptr.
-  const FeatureExtractor& extractor() const { return *extractor_; }
-  const TrustModel& trust_model() const { return *trust_; }
+  const DynamicsModel* dynamics() const;
+  const std::shared_ptr<const DynamicsModel>& shared_dynamics() const;
+  // REQUIRES: a feature detector (dynamics() == nullptr).
+  const TrustModel& trust_model() const;
   int num_senders() const { return num_senders_; }
   bool has_own() const { return has_own_; }
   // What the detector looks at per message: features, or the message itself (dynamics).
@@ -167,18 +169,21 @@ class FilterModel {
   static absl::StatusOr<std::shared_ptr<const FilterModel>> FromBytes(absl::string_view bytes);
 
  private:
-  FilterModel(FilterSpec spec, std::optional<FeatureExtractor> extractor, int num_senders,
-              bool has_own, std::shared_ptr<const TrustModel> trust,
-              std::shared_ptr<const DynamicsModel> dynamics)
+  FilterModel(FilterSpec spec, int num_senders, bool has_own,
+              std::shared_ptr<const FittedFamily> family)
       : spec_(std::move(spec)),
-        extractor_(std::move(extractor)),
         num_senders_(num_senders),
         has_own_(has_own),
-        trust_(std::move(trust)),
-        dynamics_(std::move(dynamics)) {}
-  static absl::StatusOr<std::shared_ptr<const FilterModel>> FitDynamics(
+        family_(std::move(family)) {}
+  // Each family's fit, on the baseline Fit has checked; the last `held_out` baseline episodes
+  // and the calibration episodes set the threshold.
+  static absl::StatusOr<std::shared_ptr<const FittedFamily>> FitFeatures(
       const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
-      const FilterSpec& spec, int num_senders, bool has_own);
+      const FilterSpec& spec, const FeatureConfiguration& configuration, int num_senders,
+      bool has_own);
+  static absl::StatusOr<std::shared_ptr<const FittedFamily>> FitDynamics(
+      const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
+      const FilterSpec& spec, bool has_own);
   // What a stored filter model holds, its fields in order (models/stored_format.h), and the
   // model they describe once checked.
   struct Stored;
@@ -188,11 +193,9 @@ class FilterModel {
                                                                        ByteReader& r);
 
   FilterSpec spec_;
-  std::optional<FeatureExtractor> extractor_;  // feature detectors only
   int num_senders_;
   bool has_own_;
-  std::shared_ptr<const TrustModel> trust_;        // feature detectors only
-  std::shared_ptr<const DynamicsModel> dynamics_;  // the dynamics detector only
+  std::shared_ptr<const FittedFamily> family_;
 };
 
 struct MessageVerdict {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <utility>
 
+#include "absl/strings/str_cat.h"
 #include "models/features.h"
 #include "models/residual_window.h"
 #include "models/trust_model.h"
@@ -43,7 +44,9 @@ namespace {
 // the other messages of the step, scored by the fitted TrustModel (agent_filter.h).
 class FeatureEngine final : public FilterEngine {
  public:
-  explicit FeatureEngine(const FilterModel& model) : model_(model), tracker_(&model.extractor()) {}
+  FeatureEngine(const FilterModel& model, const FeatureExtractor& extractor,
+                const TrustModel& trust)
+      : model_(model), extractor_(extractor), trust_(trust), tracker_(&extractor) {}
 
   void Evaluate(const Frame& frame, const FilterContext& context, FrameVerdict& verdict,
                 std::vector<TrackAssessment>* assessments) const override;
@@ -68,6 +71,8 @@ class FeatureEngine final : public FilterEngine {
   Frame CompleteForFeatures(const Frame& frame, const FilterContext& context) const;
 
   const FilterModel& model_;
+  const FeatureExtractor& extractor_;
+  const TrustModel& trust_;
   FeatureTracker tracker_;
   std::map<int, int> untrusted_run_;  // consecutive untrusted messages per sender
 };
@@ -82,12 +87,12 @@ std::vector<TrustDecision> FeatureEngine::Decide(const Frame& frame, const Frame
     bool any_flagged = false;
     for (size_t k = 0; k < n; ++k) {
       row = features.row(static_cast<Eigen::Index>(k)).transpose();
-      decisions[k] = model_.trust_model().Decide(row);
+      decisions[k] = trust_.Decide(row);
       any_flagged |= !decisions[k].trusted;
     }
     return any_flagged;
   };
-  const uint32_t groups = model_.extractor().configuration().groups;
+  const uint32_t groups = extractor_.configuration().groups;
   if (decide_all() && (groups & (kInterAgent | kFormation)) && n > 1) {
     // Consensus pass: flagged messages appear to the others as their recovered values.
     std::vector<Eigen::VectorXd> as_other = full.messages;
@@ -178,7 +183,7 @@ void FeatureEngine::Commit(const Frame& frame, const FrameVerdict& verdict,
 // (dynamics_model.h).
 class DynamicsEngine final : public FilterEngine {
  public:
-  explicit DynamicsEngine(const FilterModel& model) : model_(*model.dynamics()) {}
+  explicit DynamicsEngine(const DynamicsModel& model) : model_(model) {}
 
   void Evaluate(const Frame& frame, const FilterContext& context, FrameVerdict& verdict,
                 std::vector<TrackAssessment>* assessments) const override;
@@ -307,11 +312,65 @@ void DynamicsEngine::Commit(const Frame& frame, const FrameVerdict& verdict,
   }
 }
 
+class FittedFeatures final : public FittedFamily {
+ public:
+  FittedFeatures(FeatureExtractor extractor, std::shared_ptr<const TrustModel> trust)
+      : extractor_(std::move(extractor)), models_{std::move(trust), nullptr} {}
+
+  int input_dimension() const override { return extractor_.dimension(); }
+  double threshold() const override { return models_.trust->threshold(); }
+  int64_t fit_vectors() const override { return models_.trust->fit_rows(); }
+  int64_t calibration_vectors() const override { return models_.trust->calibration_rows(); }
+  size_t MemoryBytes() const override { return sizeof(*this) + models_.trust->MemoryBytes(); }
+  // The inter-agent features have one slot per other sender of the baseline's frames.
+  absl::Status CheckSenderCount(int senders, int baseline_senders) const override {
+    if (senders <= baseline_senders) return absl::OkStatus();
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame has ", senders, " messages, the detector was fitted on ", baseline_senders,
+        " senders per frame (at most that many: missing ones are predicted)"));
+  }
+  const FamilyModels& models() const override { return models_; }
+  std::unique_ptr<FilterEngine> NewEngine(const FilterModel& model) const override {
+    return std::make_unique<FeatureEngine>(model, extractor_, *models_.trust);
+  }
+
+ private:
+  FeatureExtractor extractor_;
+  FamilyModels models_;
+};
+
+class FittedDynamics final : public FittedFamily {
+ public:
+  explicit FittedDynamics(std::shared_ptr<const DynamicsModel> dynamics)
+      : models_{nullptr, std::move(dynamics)} {}
+
+  int input_dimension() const override { return models_.dynamics->schema().message_size; }
+  double threshold() const override { return models_.dynamics->score_threshold(); }
+  int64_t fit_vectors() const override { return models_.dynamics->fit_pairs(); }
+  int64_t calibration_vectors() const override {
+    return models_.dynamics->calibration_messages();
+  }
+  size_t MemoryBytes() const override { return sizeof(*this) + models_.dynamics->MemoryBytes(); }
+  // A track per sender: a sender the baseline never had is tracked like any other.
+  absl::Status CheckSenderCount(int, int) const override { return absl::OkStatus(); }
+  const FamilyModels& models() const override { return models_; }
+  std::unique_ptr<FilterEngine> NewEngine(const FilterModel&) const override {
+    return std::make_unique<DynamicsEngine>(*models_.dynamics);
+  }
+
+ private:
+  FamilyModels models_;
+};
+
 }  // namespace
 
-std::unique_ptr<FilterEngine> MakeFilterEngine(const FilterModel& model) {
-  if (model.dynamics() != nullptr) return std::make_unique<DynamicsEngine>(model);
-  return std::make_unique<FeatureEngine>(model);
+std::shared_ptr<const FittedFamily> FeatureFamily(FeatureExtractor extractor,
+                                                  std::shared_ptr<const TrustModel> trust) {
+  return std::make_shared<FittedFeatures>(std::move(extractor), std::move(trust));
+}
+
+std::shared_ptr<const FittedFamily> DynamicsFamily(std::shared_ptr<const DynamicsModel> dynamics) {
+  return std::make_shared<FittedDynamics>(std::move(dynamics));
 }
 
 }  // namespace tif

@@ -1,12 +1,16 @@
-// The detector families behind AgentFilter, one engine each: what a family keeps per sender and
-// how it judges and commits a receiver's frames. The feature engine (the paper's LOF, Isolation
-// Forest and autoencoder) keeps each sender's temporal reference and re-synchronises it; the
-// dynamics engine keeps each sender's track, each link's residual window and the receiver's own
-// track. AgentFilter keeps what every family shares (trusted histories, when each sender was last
-// heard, the order of steps) and passes it in as a FilterContext.
+// The detector families behind FilterModel and AgentFilter. Each family has its fitted part
+// (FittedFamily: what fitting produced, immutable, held by the FilterModel) and its engine
+// (FilterEngine: what the family keeps per sender and how it judges and commits a receiver's
+// frames). The feature family (the paper's LOF, Isolation Forest and autoencoder) holds the
+// features and the fitted TrustModel, and its engine keeps each sender's temporal reference and
+// re-synchronises it; the dynamics family holds the DynamicsModel, and its engine keeps each
+// sender's track, each link's residual window and the receiver's own track. AgentFilter keeps
+// what every family shares (trusted histories, when each sender was last heard, the order of
+// steps) and passes it in as a FilterContext.
 //
-// An engine belongs to one AgentFilter and reads the FilterModel that filter holds (which must
-// outlive it); like AgentFilter it is not thread-safe.
+// The family is chosen once, when a model is fitted or loaded; FilterModel and AgentFilter ask
+// their family, never which family it is. An engine belongs to one AgentFilter and reads the
+// FilterModel that filter holds (which must outlive it); like AgentFilter it is not thread-safe.
 #ifndef TIF_MODELS_FILTER_ENGINES_H_
 #define TIF_MODELS_FILTER_ENGINES_H_
 
@@ -17,9 +21,12 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "absl/status/status.h"
 #include "models/agent_filter.h"
 #include "models/dynamics_model.h"
+#include "models/features.h"
 #include "models/recovery.h"
+#include "models/trust_model.h"
 
 namespace tif {
 
@@ -57,8 +64,41 @@ class FilterEngine {
   virtual void Reset() = 0;
 };
 
-// The engine of `model`'s detector family. REQUIRES: `model` outlives it.
-std::unique_ptr<FilterEngine> MakeFilterEngine(const FilterModel& model);
+// A family's fitted model, as the stored format keeps it (models/agent_filter.cc) and as callers
+// that need one family's internals read it: exactly one of the two is set.
+struct FamilyModels {
+  std::shared_ptr<const TrustModel> trust;        // the feature detectors
+  std::shared_ptr<const DynamicsModel> dynamics;  // the dynamics detector
+};
+
+// What fitting one detector family produced: the part of a FilterModel that differs by family.
+// Immutable; shared by the model's copies and read by every AgentFilter of the model.
+class FittedFamily {
+ public:
+  virtual ~FittedFamily() = default;
+
+  // What the detector looks at per message: features, or the message itself (dynamics).
+  virtual int input_dimension() const = 0;
+  // Decision threshold on the reported score (trusted iff score >= threshold).
+  virtual double threshold() const = 0;
+  // Vectors fitted on (one-step pairs for dynamics) and vectors that set the threshold.
+  virtual int64_t fit_vectors() const = 0;
+  virtual int64_t calibration_vectors() const = 0;
+  virtual size_t MemoryBytes() const = 0;
+  // OK when a frame of `senders` messages can be judged by a model whose baseline frames held at
+  // most `baseline_senders`; INVALID_ARGUMENT saying why not.
+  virtual absl::Status CheckSenderCount(int senders, int baseline_senders) const = 0;
+  virtual const FamilyModels& models() const = 0;
+  // The engine of one AgentFilter of `model`, the FilterModel that holds this family (it must
+  // outlive the engine).
+  virtual std::unique_ptr<FilterEngine> NewEngine(const FilterModel& model) const = 0;
+};
+
+// The feature detectors' fitted part: the features (`extractor`) and the TrustModel on them.
+std::shared_ptr<const FittedFamily> FeatureFamily(FeatureExtractor extractor,
+                                                  std::shared_ptr<const TrustModel> trust);
+// The dynamics detector's fitted part.
+std::shared_ptr<const FittedFamily> DynamicsFamily(std::shared_ptr<const DynamicsModel> dynamics);
 
 }  // namespace tif
 

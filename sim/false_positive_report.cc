@@ -30,7 +30,7 @@ absl::StatusOr<std::vector<FalsePositiveRow>> FalsePositiveReport(
         row.fit_seconds +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() /
             agents;
-        row.feature_dimension = (*model)->extractor().dimension();
+        row.feature_dimension = (*model)->feature_dimension();
         row.baseline_vectors = (*model)->baseline_vectors();
         AgentFilter filter(*model);
         for (const Episode& episode : test[i]) {

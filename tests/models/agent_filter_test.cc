@@ -96,7 +96,7 @@ TEST_F(AgentFilterTest, FitDescribesTheModel) {
   const FilterModel& m = **model_;
   EXPECT_EQ(m.num_senders(), 2);
   EXPECT_TRUE(m.has_own());
-  EXPECT_EQ(m.extractor().dimension(), 14);  // comprehensive, K = 2
+  EXPECT_EQ(m.feature_dimension(), 14);  // comprehensive, K = 2
   EXPECT_EQ(m.baseline_vectors(), 30 * 100 * 2);
   EXPECT_EQ(m.trust_model().calibration_rows(), 6 * 100 * 2);  // 20% of 30 episodes held out
 }
