@@ -53,6 +53,15 @@ std::string TemporalReferenceName(TemporalReference r) {
   return r == TemporalReference::kLastTrusted ? "last_trusted" : "last_received";
 }
 
+FilterSpec WithFamilyDefaults(FilterSpec spec) {
+  if (spec.resync_after == kResyncAfterFamilyDefault) {
+    spec.resync_after = spec.detector.kind == DetectorKind::kDynamics
+                            ? defaults::kDynamicsResyncAfter
+                            : defaults::kFeatureResyncAfter;
+  }
+  return spec;
+}
+
 absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& name) {
   if (name == "last_trusted") return TemporalReference::kLastTrusted;
   if (name == "last_received") return TemporalReference::kLastReceived;
@@ -233,8 +242,9 @@ FeatureRows ExtractFeatureRows(const FeatureExtractor& extractor,
 }  // namespace
 
 absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::Fit(
-    const std::vector<Episode>& baseline, const FilterSpec& spec,
+    const std::vector<Episode>& baseline, const FilterSpec& requested,
     const std::vector<Episode>& calibration) {
+  const FilterSpec spec = WithFamilyDefaults(requested);
   const bool dynamics = spec.detector.kind == DetectorKind::kDynamics;
   absl::StatusOr<FeatureConfiguration> configuration =
       dynamics

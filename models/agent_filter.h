@@ -86,7 +86,12 @@ enum class TemporalReference : uint32_t { kLastTrusted = 0, kLastReceived = 1 };
 std::string TemporalReferenceName(TemporalReference r);
 absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& name);
 
-// Defaults: models/detector_defaults.h (the feature detectors' ones where families differ).
+// FilterSpec::resync_after's "the detector family's default" (kFeatureResyncAfter or
+// kDynamicsResyncAfter of models/detector_defaults.h), which WithFamilyDefaults resolves.
+inline constexpr int kResyncAfterFamilyDefault = -1;
+
+// Defaults: models/detector_defaults.h (the feature detectors' ones where families differ,
+// except resync_after, which is its family's).
 struct FilterSpec {
   std::string configuration = defaults::kFeatureConfiguration;
   MessageSchema schema;  // required
@@ -95,8 +100,15 @@ struct FilterSpec {
   TemporalReference temporal_reference = TemporalReference::kLastTrusted;
   RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
   int history_window = defaults::kHistoryWindow;
-  int resync_after = defaults::kFeatureResyncAfter;  // 0: never re-synchronise
+  // Untrusted messages in a row before a sender is re-synchronised (feature detectors) or its
+  // track re-acquired (dynamics); 0: never.
+  int resync_after = kResyncAfterFamilyDefault;
 };
+
+// `spec` with each value left to its detector family (resync_after) set to that family's
+// default. Fit resolves a spec with it, and so does the proto conversion for the fields a
+// request leaves out, so that the library and the service agree on every family's defaults.
+FilterSpec WithFamilyDefaults(FilterSpec spec);
 
 // The configuration name of the dynamics detector (it uses no Table 1 features).
 inline constexpr char kDynamicsConfiguration[] = "dynamics";
@@ -133,6 +145,7 @@ class FilterModel {
   // Version 2 added the dynamics detector; version 1 files (feature detectors) still load.
   static constexpr uint32_t kFormatVersion = 2;
 
+  // Fits `spec` with its family's defaults resolved (WithFamilyDefaults: spec() holds them).
   // INVALID_ARGUMENT for an invalid spec or schema, an unknown configuration, empty or
   // inconsistent frames, or a baseline too small for the detector. `calibration` (optional):
   // clean episodes that only set the threshold (see the file comment).

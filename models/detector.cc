@@ -9,24 +9,15 @@
 namespace tif {
 
 std::string DetectorKindName(DetectorKind kind) {
-  switch (kind) {
-    case DetectorKind::kLof:
-      return "lof";
-    case DetectorKind::kIsolationForest:
-      return "iforest";
-    case DetectorKind::kAutoencoder:
-      return "autoencoder";
-    case DetectorKind::kDynamics:
-      return "dynamics";
+  for (const auto& [k, name] : kDetectorKindNames) {
+    if (k == kind) return std::string(name);
   }
   return "unknown";
 }
 
 absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name) {
-  for (DetectorKind k :
-       {DetectorKind::kDynamics, DetectorKind::kLof, DetectorKind::kIsolationForest,
-        DetectorKind::kAutoencoder}) {
-    if (DetectorKindName(k) == name) return k;
+  for (const auto& [kind, kind_name] : kDetectorKindNames) {
+    if (kind_name == name) return kind;
   }
   return absl::InvalidArgumentError(
       absl::StrCat("unknown detector kind '", name, "', expected dynamics, lof, iforest or autoencoder"));

@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
+#include <utility>
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
@@ -26,9 +28,27 @@ enum class DetectorKind : uint32_t {
   kDynamics = 3,
 };
 
+// Each kind's name, as the API, the flags and the defaults table (models/detector_defaults.h)
+// spell it.
+inline constexpr std::pair<DetectorKind, std::string_view> kDetectorKindNames[] = {
+    {DetectorKind::kLof, "lof"},
+    {DetectorKind::kIsolationForest, "iforest"},
+    {DetectorKind::kAutoencoder, "autoencoder"},
+    {DetectorKind::kDynamics, "dynamics"},
+};
+
 std::string DetectorKindName(DetectorKind kind);  // "lof", "iforest", "autoencoder", "dynamics"
 // INVALID_ARGUMENT listing the valid names.
 absl::StatusOr<DetectorKind> DetectorKindByName(const std::string& name);
+
+// The kind a name of the defaults table names, at compile time, so that a misspelt default does
+// not compile. Names that come from outside go through DetectorKindByName.
+consteval DetectorKind DetectorKindNamed(std::string_view name) {
+  for (const auto& [kind, kind_name] : kDetectorKindNames) {
+    if (kind_name == name) return kind;
+  }
+  throw "not a detector kind";  // not a constant expression: a compile error
+}
 
 // Fitted detectors are immutable and shared as std::shared_ptr<const Detector>; every method is
 // safe to call concurrently.

@@ -4,17 +4,21 @@
 // client/python/tests/test_defaults.py) all take them from here.
 //
 // Where the families differ the table says so, rather than one place silently disagreeing
-// with another: re-synchronisation (resync_after) and the recovery differ by detector family,
-// and a request that names no detector gets the dynamics detector while the library's
-// DetectorSpec keeps the paper's LOF (its protocol, which tif-sim and the paper's comparisons
-// reproduce).
+// with another: re-synchronisation (resync_after) and the recovery differ by detector family;
+// a spec that leaves resync_after to its family (the library's FilterSpec by default, a request
+// without the field) gets its family's value, resolved in one place (WithFamilyDefaults,
+// models/agent_filter.h). The default detector differs by entry point, and both are here: a
+// request that names none gets the dynamics detector, the library's DetectorSpec the paper's LOF
+// (its protocol, which tif-sim and the paper's comparisons reproduce).
 #ifndef TIF_MODELS_DETECTOR_DEFAULTS_H_
 #define TIF_MODELS_DETECTOR_DEFAULTS_H_
 
 namespace tif::defaults {
 
-// The detector and its recovery when a service request names none.
+// The detector when a service request names none, and the library's DetectorSpec's.
 inline constexpr char kServiceDetectorKind[] = "dynamics";
+inline constexpr char kLibraryDetectorKind[] = "lof";  // the paper's protocol
+// What a request that names none gets: the recovery, by family, and the temporal reference.
 inline constexpr char kDynamicsRecovery[] = "model";
 inline constexpr char kFeatureRecovery[] = "historical_average";
 inline constexpr char kTemporalReference[] = "last_trusted";

@@ -37,7 +37,7 @@
 namespace tif {
 
 struct DetectorSpec {
-  DetectorKind kind = DetectorKind::kLof;
+  DetectorKind kind = DetectorKindNamed(defaults::kLibraryDetectorKind);
   double contamination = defaults::kContamination;  // the paper's detectors: share flagged
   // dynamics: the share of clean messages flagged in clean flight (dynamics_model.h)
   double false_alarm_budget = defaults::kFalseAlarmBudget;

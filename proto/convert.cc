@@ -99,10 +99,16 @@ absl::StatusOr<FilterSpec> SpecFromProto(const tif::v1::DetectorSpec& p) {
   }
   spec.recovery = *recovery;
   spec.history_window = p.history_window() == 0 ? defaults::kHistoryWindow : p.history_window();
-  spec.resync_after = p.has_resync_after() ? p.resync_after()
-                      : dynamics           ? defaults::kDynamicsResyncAfter
-                                           : defaults::kFeatureResyncAfter;
-  return spec;
+  // A request asks for its family's value by leaving the field out; a negative one would read
+  // as the library's "family default" (kResyncAfterFamilyDefault) and is refused instead.
+  if (p.has_resync_after() && p.resync_after() < 0) {
+    return rpc::InvalidField("spec.resync_after",
+                             absl::StrCat("spec.resync_after is ", p.resync_after(),
+                                          ", expected 0 (never) or more; leave it out for the "
+                                          "detector's default"));
+  }
+  spec.resync_after = p.has_resync_after() ? p.resync_after() : kResyncAfterFamilyDefault;
+  return WithFamilyDefaults(std::move(spec));
 }
 
 tif::v1::DetectorSpec SpecToProto(const FilterSpec& spec) {

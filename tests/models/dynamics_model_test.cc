@@ -6,6 +6,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "models/agent_filter.h"
+#include "models/detector_defaults.h"
 
 namespace tif {
 namespace {
@@ -374,6 +375,17 @@ TEST(DynamicsFilterTest, SerialisedModelsDecideBitForBit) {
   std::string bytes = (*model)->ToBytes();
   bytes[bytes.size() / 2] ^= 0x40;
   EXPECT_FALSE(FilterModel::FromBytes(bytes).ok());
+}
+
+// A library spec that leaves resync_after to the family re-acquires as the service's default
+// does, not as the feature detectors re-synchronise.
+TEST(DynamicsFilterTest, AnUnsetResyncAfterIsTheDynamicsFamilysDefault) {
+  FilterSpec spec = DynamicsSpec();
+  spec.resync_after = FilterSpec().resync_after;
+  auto model = FilterModel::Fit(PairedEpisodes(1, 20), spec);
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_EQ((*model)->spec().resync_after, defaults::kDynamicsResyncAfter);
+  EXPECT_EQ((*model)->dynamics()->options().resync_after, defaults::kDynamicsResyncAfter);
 }
 
 TEST(DynamicsFilterTest, CalibrationEpisodesSetTheThresholdAndTheRestIsFitted) {

@@ -1,5 +1,6 @@
 // What a service request gets for every field it leaves out is models/detector_defaults.h's
-// value, per detector family.
+// value, per detector family, and the library's specs resolve the family's defaults the same way.
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "models/detector_defaults.h"
 #include "proto/convert.h"
@@ -42,12 +43,48 @@ TEST(SpecDefaultsTest, AFeatureDetectorGetsTheFeatureDefaults) {
   EXPECT_EQ(spec->detector.contamination, defaults::kContamination);
   EXPECT_EQ(spec->detector.n_neighbors, defaults::kLofNeighbors);
   // The library's own spec structs have the same feature-family values.
-  const FilterSpec library;
+  const FilterSpec library = WithFamilyDefaults(FilterSpec());
   EXPECT_EQ(library.configuration, spec->configuration);
   EXPECT_EQ(library.resync_after, spec->resync_after);
   EXPECT_EQ(library.detector.contamination, spec->detector.contamination);
   EXPECT_EQ(library.history_window, spec->history_window);
   EXPECT_EQ(DynamicsOptions().resync_after, defaults::kDynamicsResyncAfter);
+}
+
+// A library spec naming a family gets that family's value from the table, as a request naming it
+// does.
+TEST(SpecDefaultsTest, TheLibraryResolvesEachFamilysDefaultsAsTheServiceDoes) {
+  for (const auto& [kind, name] : kDetectorKindNames) {
+    const int family = kind == DetectorKind::kDynamics ? defaults::kDynamicsResyncAfter
+                                                       : defaults::kFeatureResyncAfter;
+    FilterSpec library;
+    library.detector.kind = kind;
+    EXPECT_EQ(WithFamilyDefaults(library).resync_after, family) << name;
+    auto service = SpecFromProto(WithSchema(std::string(name)));
+    ASSERT_TRUE(service.ok()) << name << ": " << service.status();
+    EXPECT_EQ(service->resync_after, family) << name;
+  }
+}
+
+// The entry points' default detectors differ on purpose, and the table states both.
+TEST(SpecDefaultsTest, TheLibrarysDefaultDetectorIsTheTablesPapersLof) {
+  EXPECT_EQ(DetectorKindName(DetectorSpec().kind), defaults::kLibraryDetectorKind);
+  EXPECT_EQ(DetectorKindName(FilterSpec().detector.kind), defaults::kLibraryDetectorKind);
+  EXPECT_STREQ(defaults::kLibraryDetectorKind, "lof") << "the paper's protocol";
+}
+
+// Leaving the field out is how a request asks for the family's value; a negative one is refused,
+// not taken for the library's "family default".
+TEST(SpecDefaultsTest, ANegativeResyncAfterIsRefused) {
+  tif::v1::DetectorSpec p = WithSchema("dynamics");
+  p.set_resync_after(kResyncAfterFamilyDefault);
+  auto spec = SpecFromProto(p);
+  ASSERT_FALSE(spec.ok());
+  EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(spec.status().message()), ::testing::HasSubstr("spec.resync_after"));
+  p.set_resync_after(0);
+  ASSERT_TRUE(SpecFromProto(p).ok());
+  EXPECT_EQ(SpecFromProto(p)->resync_after, 0);
 }
 
 }  // namespace
