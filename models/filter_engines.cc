@@ -347,9 +347,7 @@ class FittedDynamics final : public FittedFamily {
   int input_dimension() const override { return models_.dynamics->schema().message_size; }
   double threshold() const override { return models_.dynamics->score_threshold(); }
   int64_t fit_vectors() const override { return models_.dynamics->fit_pairs(); }
-  int64_t calibration_vectors() const override {
-    return models_.dynamics->calibration_messages();
-  }
+  int64_t calibration_vectors() const override { return models_.dynamics->calibration_messages(); }
   size_t MemoryBytes() const override { return sizeof(*this) + models_.dynamics->MemoryBytes(); }
   // A track per sender: a sender the baseline never had is tracked like any other.
   absl::Status CheckSenderCount(int, int) const override { return absl::OkStatus(); }

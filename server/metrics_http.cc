@@ -19,8 +19,8 @@ constexpr size_t kEchoedPathChars = 200;
 std::unique_ptr<HttpServer> MetricsHttpServer(std::shared_ptr<prometheus::Registry> registry,
                                               HttpServerOptions options) {
   return std::make_unique<HttpServer>(
-      std::move(options), [registry = std::move(registry)](const HttpRequest& req,
-                                                            HttpResponder respond) {
+      std::move(options),
+      [registry = std::move(registry)](const HttpRequest& req, HttpResponder respond) {
         if (req.method != "GET" || req.path != "/metrics") {
           return respond(ErrorResponse(absl::NotFoundError(
               absl::StrCat("no route for ", req.method, " ", req.path.substr(0, kEchoedPathChars),

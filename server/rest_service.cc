@@ -198,13 +198,13 @@ RestServer::RestServer(ServiceCore* service, RestOptions options)
 RestServer::~RestServer() { Stop(); }
 
 size_t RestServer::BodyLimit(RestBody body) const {
-  return body == RestBody::kStream ? options_.max_body_bytes
-                                   : std::min(options_.max_body_bytes,
-                                              FrameBodyLimit(service_->limits()));
+  return body == RestBody::kStream
+             ? options_.max_body_bytes
+             : std::min(options_.max_body_bytes, FrameBodyLimit(service_->limits()));
 }
 
-const RestServer::RouteEntry* RestServer::Match(const std::string& method,
-                                                const std::string& path, PathIds* ids) const {
+const RestServer::RouteEntry* RestServer::Match(const std::string& method, const std::string& path,
+                                                PathIds* ids) const {
   if (path.size() > kMaxPathBytes) return nullptr;
   std::smatch match;
   for (const auto& r : routes_) {
@@ -286,8 +286,8 @@ void RestServer::AddRoutes() {
   for (const RestRoute& route : *routes) {
     const auto it = handlers.find(route.rpc);
     if (it == handlers.end()) continue;
-    routes_.push_back({route.name, route.http_method, std::regex(route.pattern),
-                       it->second.handle, it->second.on_loop, BodyLimit(route.body)});
+    routes_.push_back({route.name, route.http_method, std::regex(route.pattern), it->second.handle,
+                       it->second.on_loop, BodyLimit(route.body)});
   }
 }
 

@@ -107,8 +107,7 @@ class RestServer {
   Handler AgentCall(Call call) const;
   // The route `method` and the decoded `path` reach, its ids into `ids` (may be null); null
   // when none does.
-  const RouteEntry* Match(const std::string& method, const std::string& path,
-                          PathIds* ids) const;
+  const RouteEntry* Match(const std::string& method, const std::string& path, PathIds* ids) const;
   // The largest body a route of that class may have, under the options and the core's limits.
   size_t BodyLimit(RestBody body) const;
   void Dispatch(HttpRequest req, HttpResponder& respond) const;

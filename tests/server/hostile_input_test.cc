@@ -874,7 +874,8 @@ TEST(MetricsPortTest, EveryErrorIsTheApiErrorAndAScrapeIsTheExpositionFormat) {
       {"another path", "GET /healthz HTTP/1.1\r\n" + close + "\r\n", {404}},
       {"the root", "GET / HTTP/1.1\r\n" + close + "\r\n", {404}},
       {"a path below /metrics", "GET /metrics/x HTTP/1.1\r\n" + close + "\r\n", {404}},
-      {"POST /metrics", "POST /metrics HTTP/1.1\r\n" + close + "Content-Length: 2\r\n\r\n{}",
+      {"POST /metrics",
+       "POST /metrics HTTP/1.1\r\n" + close + "Content-Length: 2\r\n\r\n{}",
        {404}},
       {"a header line without a colon", "GET /metrics HTTP/1.1\r\nHost t\r\n\r\n", {400}},
       {"TRACE", "TRACE /metrics HTTP/1.1\r\n" + close + "\r\n", {501}},
@@ -883,10 +884,10 @@ TEST(MetricsPortTest, EveryErrorIsTheApiErrorAndAScrapeIsTheExpositionFormat) {
     const Exchange e = RawExchange(*port, c.bytes, false, std::chrono::seconds(3));
     ExpectApiError(c.name, e.answer, c.statuses);
   }
-  const HttpAnswer scrape = ParseAnswer(
-      RawExchange(*port, "GET /metrics HTTP/1.1\r\n" + close + "\r\n", false,
-                  std::chrono::seconds(3))
-          .answer);
+  const HttpAnswer scrape =
+      ParseAnswer(RawExchange(*port, "GET /metrics HTTP/1.1\r\n" + close + "\r\n", false,
+                              std::chrono::seconds(3))
+                      .answer);
   EXPECT_EQ(scrape.status, 200);
   EXPECT_EQ(scrape.content_type, "text/plain; version=0.0.4");
   EXPECT_THAT(scrape.body, ::testing::HasSubstr("tif_fitted_detectors"));
