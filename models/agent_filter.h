@@ -16,13 +16,13 @@
 //
 // Re-synchronisation. A reference that stays fixed while its sender keeps moving can lock a clean
 // sender out: after one false alarm during a manoeuvre, the motion features compare every later
-// message with a velocity the sender no longer has, so it is never trusted again (measured: a
-// false-positive rate of 21% with runs of 190 steps on fresh clean episodes, `tif-sim fpr-report`).
-// So after `resync_after` consecutive untrusted messages from one sender (default 10 = 1 s), the
-// current message becomes its reference anyway (it is still reported untrusted and recovered at
-// that step). This bounds a false-alarm cascade to resync_after steps; the price is that a
-// compromise lasting longer than that looks temporally normal afterwards, and only the
-// inter-agent and formation features can still see it.
+// message with a velocity the sender no longer has, so it is never trusted again (`tif-sim
+// fpr-report` counts such runs; docs/evaluation.md has its figures). So after `resync_after`
+// consecutive untrusted messages from one sender (the family's default in
+// models/detector_defaults.h), the current message becomes its reference anyway (it is still
+// reported untrusted and recovered at that step). This bounds a false-alarm cascade to
+// resync_after steps; the price is that a compromise lasting longer than that looks temporally
+// normal afterwards, and only the inter-agent and formation features can still see it.
 //
 // Consensus. Inter-agent and formation features compare a message with the other messages of
 // the step, so one grossly corrupted sender would make every other sender look odd too. When
@@ -60,7 +60,6 @@
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -87,7 +86,12 @@ enum class TemporalReference : uint32_t { kLastTrusted = 0, kLastReceived = 1 };
 std::string TemporalReferenceName(TemporalReference r);
 absl::StatusOr<TemporalReference> TemporalReferenceByName(const std::string& name);
 
-// Defaults: models/detector_defaults.h (the feature detectors' ones where families differ).
+// FilterSpec::resync_after's "the detector family's default" (kFeatureResyncAfter or
+// kDynamicsResyncAfter of models/detector_defaults.h), which WithFamilyDefaults resolves.
+inline constexpr int kResyncAfterFamilyDefault = -1;
+
+// Defaults: models/detector_defaults.h (the feature detectors' ones where families differ,
+// except resync_after, which is its family's).
 struct FilterSpec {
   std::string configuration = defaults::kFeatureConfiguration;
   MessageSchema schema;  // required
@@ -96,8 +100,15 @@ struct FilterSpec {
   TemporalReference temporal_reference = TemporalReference::kLastTrusted;
   RecoveryMethod recovery = RecoveryMethod::kHistoricalAverage;
   int history_window = defaults::kHistoryWindow;
-  int resync_after = defaults::kFeatureResyncAfter;  // 0: never re-synchronise
+  // Untrusted messages in a row before a sender is re-synchronised (feature detectors) or its
+  // track re-acquired (dynamics); 0: never.
+  int resync_after = kResyncAfterFamilyDefault;
 };
+
+// `spec` with each value left to its detector family (resync_after) set to that family's
+// default. Fit resolves a spec with it, and so does the proto conversion for the fields a
+// request leaves out, so that the library and the service agree on every family's defaults.
+FilterSpec WithFamilyDefaults(FilterSpec spec);
 
 // The configuration name of the dynamics detector (it uses no Table 1 features).
 inline constexpr char kDynamicsConfiguration[] = "dynamics";
@@ -125,12 +136,16 @@ class FeatureTracker {
   std::map<int, Reference> references_;
 };
 
-// Immutable after Fit; shared as std::shared_ptr<const FilterModel>.
+class FittedFamily;  // models/filter_engines.h
+
+// Immutable after Fit; shared as std::shared_ptr<const FilterModel>. What differs by detector
+// family is its FittedFamily (models/filter_engines.h), chosen once by Fit or FromBytes.
 class FilterModel {
  public:
   // Version 2 added the dynamics detector; version 1 files (feature detectors) still load.
   static constexpr uint32_t kFormatVersion = 2;
 
+  // Fits `spec` with its family's defaults resolved (WithFamilyDefaults: spec() holds them).
   // INVALID_ARGUMENT for an invalid spec or schema, an unknown configuration, empty or
   // inconsistent frames, or a baseline too small for the detector. `calibration` (optional):
   // clean episodes that only set the threshold (see the file comment).
@@ -145,12 +160,12 @@ class FilterModel {
   absl::Status ValidateFrame(const Frame& frame) const;
 
   const FilterSpec& spec() const { return spec_; }
+  const FittedFamily& family() const { return *family_; }
   // The dynamics detector, or null for a feature detector.
-  const DynamicsModel* dynamics() const { return dynamics_.get(); }
-  const std::shared_ptr<const DynamicsModel>& shared_dynamics() const { return dynamics_; }
-  // REQUIRES: dynamics() == nullptr.
-  const FeatureExtractor& extractor() const { return *extractor_; }
-  const TrustModel& trust_model() const { return *trust_; }
+  const DynamicsModel* dynamics() const;
+  const std::shared_ptr<const DynamicsModel>& shared_dynamics() const;
+  // REQUIRES: a feature detector (dynamics() == nullptr).
+  const TrustModel& trust_model() const;
   int num_senders() const { return num_senders_; }
   bool has_own() const { return has_own_; }
   // What the detector looks at per message: features, or the message itself (dynamics).
@@ -167,18 +182,21 @@ class FilterModel {
   static absl::StatusOr<std::shared_ptr<const FilterModel>> FromBytes(absl::string_view bytes);
 
  private:
-  FilterModel(FilterSpec spec, std::optional<FeatureExtractor> extractor, int num_senders,
-              bool has_own, std::shared_ptr<const TrustModel> trust,
-              std::shared_ptr<const DynamicsModel> dynamics)
+  FilterModel(FilterSpec spec, int num_senders, bool has_own,
+              std::shared_ptr<const FittedFamily> family)
       : spec_(std::move(spec)),
-        extractor_(std::move(extractor)),
         num_senders_(num_senders),
         has_own_(has_own),
-        trust_(std::move(trust)),
-        dynamics_(std::move(dynamics)) {}
-  static absl::StatusOr<std::shared_ptr<const FilterModel>> FitDynamics(
+        family_(std::move(family)) {}
+  // Each family's fit, on the baseline Fit has checked; the last `held_out` baseline episodes
+  // and the calibration episodes set the threshold.
+  static absl::StatusOr<std::shared_ptr<const FittedFamily>> FitFeatures(
       const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
-      const FilterSpec& spec, int num_senders, bool has_own);
+      const FilterSpec& spec, const FeatureConfiguration& configuration, int num_senders,
+      bool has_own);
+  static absl::StatusOr<std::shared_ptr<const FittedFamily>> FitDynamics(
+      const std::vector<Episode>& baseline, int held_out, const std::vector<Episode>& calibration,
+      const FilterSpec& spec, bool has_own);
   // What a stored filter model holds, its fields in order (models/stored_format.h), and the
   // model they describe once checked.
   struct Stored;
@@ -188,11 +206,9 @@ class FilterModel {
                                                                        ByteReader& r);
 
   FilterSpec spec_;
-  std::optional<FeatureExtractor> extractor_;  // feature detectors only
   int num_senders_;
   bool has_own_;
-  std::shared_ptr<const TrustModel> trust_;        // feature detectors only
-  std::shared_ptr<const DynamicsModel> dynamics_;  // the dynamics detector only
+  std::shared_ptr<const FittedFamily> family_;
 };
 
 struct MessageVerdict {
