@@ -44,6 +44,8 @@ ABSL_FLAG(double, seconds, 10, "measured seconds per repetition");
 ABSL_FLAG(int, repetitions, 5, "repetitions (medians are reported)");
 ABSL_FLAG(int, probe_gap_ms, 2, "pause between two probes");
 ABSL_FLAG(int, work_threads, tif::server::RestOptions{}.work_threads, "REST worker threads (0: one per core)");
+ABSL_FLAG(int, work_nice, tif::server::RestOptions{}.work_nice,
+          "how much lower the REST workers' priority is than the loop's (nice levels)");
 
 namespace tif {
 namespace {
@@ -196,6 +198,7 @@ int Run() {
   core.set_observer(&metrics);
   server::RestOptions options;
   options.work_threads = absl::GetFlag(FLAGS_work_threads);
+  options.work_nice = absl::GetFlag(FLAGS_work_nice);
   options.on_answer = [&metrics](const std::string& route, int status, double seconds) {
     metrics.HttpHandled(route, status, seconds);
   };

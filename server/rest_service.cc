@@ -399,7 +399,8 @@ absl::StatusOr<int> RestServer::Start(const std::string& host, int port) {
     const int threads = options_.work_threads > 0
                             ? options_.work_threads
                             : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-    workers_ = std::make_unique<WorkPool>(threads, options_.max_queued_work);
+    workers_ = std::make_unique<WorkPool>(threads, options_.max_queued_work,
+                                          options_.work_nice);
   }
   stopping_ = false;
   auto bound = http_->Start(host, port);

@@ -59,6 +59,10 @@ struct RestOptions {
   // 0: one per core. More workers than cores buy no throughput for CPU-bound steps and take
   // the core the loop needs to answer /healthz at once.
   int work_threads = 0;
+  // How much lower the workers' scheduling priority is than the loop's (nice levels): when
+  // steps keep every core busy the loop still gets one the moment a request arrives, so health
+  // checks and scrapes are not queued behind the steps. 0: the same priority.
+  int work_nice = 5;
   // Requests waiting for a worker; one more is answered at once with 429 RESOURCE_EXHAUSTED
   // (RetryInfo) instead of queueing without bound.
   int max_queued_work = 256;

@@ -1,10 +1,15 @@
 #include "server/work_pool.h"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 
 namespace tif::server {
 
-WorkPool::WorkPool(int threads, int max_queued) : max_queued_(max_queued) {
+WorkPool::WorkPool(int threads, int max_queued, int nice_increment)
+    : max_queued_(max_queued), nice_increment_(nice_increment) {
   for (int i = 0; i < std::max(1, threads); ++i) threads_.emplace_back([this] { Run(); });
 }
 
@@ -33,6 +38,14 @@ int WorkPool::queued() const {
 }
 
 void WorkPool::Run() {
+  if (nice_increment_ > 0) {
+    // Linux applies a thread id's nice level to that thread alone. Raising one's own nice
+    // level needs no privilege; if it fails anyway the work runs at the process's priority.
+    const pid_t self = gettid();
+    errno = 0;
+    const int current = getpriority(PRIO_PROCESS, self);
+    if (errno == 0) setpriority(PRIO_PROCESS, self, std::min(19, current + nice_increment_));
+  }
   while (true) {
     std::function<void()> task;
     {

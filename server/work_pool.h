@@ -17,7 +17,10 @@ namespace tif::server {
 
 class WorkPool {
  public:
-  WorkPool(int threads, int max_queued);
+  // `nice_increment` > 0 lowers the workers' scheduling priority by that much (Linux nice
+  // levels, per thread): work that must yield the core to latency-bound threads, such as the
+  // REST event loop that answers health checks while its workers run whole-swarm steps.
+  WorkPool(int threads, int max_queued, int nice_increment = 0);
   // Runs every queued task, then joins the threads.
   ~WorkPool();
   WorkPool(const WorkPool&) = delete;
@@ -31,6 +34,7 @@ class WorkPool {
   void Run();
 
   const int max_queued_;
+  const int nice_increment_;
   mutable std::mutex mu_;
   std::condition_variable wake_;
   std::deque<std::function<void()>> queue_ ABSL_GUARDED_BY(mu_);

@@ -4,6 +4,7 @@
 // error shape, and a stop waits for the work before the service may go.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -59,6 +60,7 @@ class WorkLatch {
     std::unique_lock<std::mutex> lock(mu_);
     if (held_) return;
     held_ = true;
+    worker_nice_ = getpriority(PRIO_PROCESS, gettid());
     entered_cv_.notify_all();
     released_cv_.wait(lock, [this] { return released_; });
   }
@@ -71,6 +73,11 @@ class WorkLatch {
     released_ = true;
     released_cv_.notify_all();
   }
+  // The nice level of the thread the held call's work ran on. REQUIRES: WaitEntered returned.
+  int worker_nice() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return worker_nice_;
+  }
 
  private:
   const std::string route_;
@@ -78,6 +85,7 @@ class WorkLatch {
   std::condition_variable entered_cv_, released_cv_;
   bool held_ = false;
   bool released_ = false;
+  int worker_nice_ = 0;
 };
 
 std::string StepBody(int t) {
@@ -201,6 +209,20 @@ class RestOffloadTest : public ::testing::Test {
   std::condition_variable answered_cv_;
   std::vector<std::string> answered_;
 };
+
+TEST_F(RestOffloadTest, StepWorkRunsBelowTheLoopsPriority) {
+  Start();
+  // The loop thread keeps the process's priority (this thread's); the workers yield to it.
+  const int loop_nice = getpriority(PRIO_PROCESS, gettid());
+  auto step = PostStep(0);
+  latch_->WaitEntered();
+  EXPECT_EQ(latch_->worker_nice(), std::min(19, loop_nice + RestOptions{}.work_nice));
+  EXPECT_GT(RestOptions{}.work_nice, 0);
+  latch_->Release();
+  auto answer = step.get();
+  ASSERT_TRUE(answer);
+  EXPECT_EQ(answer->status, 200) << answer->body;
+}
 
 TEST_F(RestOffloadTest, HealthAndMetricsAnswerWhileAStepIsInFlight) {
   Start();
