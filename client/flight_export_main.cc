@@ -244,6 +244,11 @@ int Run() {
     return 1;
   }
   const sim::SwarmConfig config;
+  if (auto s = policy->CheckCompatible(config); !s.ok()) {
+    std::fprintf(stderr, "tif-flight: --policy: %s (tif-flight flies the default swarm)\n",
+                 s.ToString().c_str());
+    return 1;
+  }
   auto compromise = CompromiseFromFlags(config);
   if (!compromise.ok()) {
     std::fprintf(stderr, "tif-flight: %s\n", compromise.status().ToString().c_str());

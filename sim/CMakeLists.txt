@@ -1,6 +1,7 @@
 add_library(tif_sim
   baseline_recorder.cc
   compromise.cc
+  controller.cc
   false_positive_report.cc
   formation.cc
   swarm_env.cc

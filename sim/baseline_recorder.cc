@@ -24,6 +24,7 @@ absl::StatusOr<SwarmBaseline> RecordBaseline(const SwarmConfig& config,
                                              const ChannelFactory& channel, int episodes,
                                              uint64_t first_seed) {
   if (episodes <= 0) return absl::InvalidArgumentError("episodes must be positive");
+  if (auto s = controller.CheckCompatible(config); !s.ok()) return s;
   auto env = SwarmEnv::Create(config, channel ? channel() : nullptr);
   if (!env.ok()) return env.status();
   const int n = config.num_agents;

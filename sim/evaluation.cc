@@ -27,6 +27,7 @@ absl::StatusOr<std::vector<EpisodeMetrics>> RunEpisodes(const SwarmConfig& confi
                                                         int episodes, uint64_t first_seed,
                                                         int threads) {
   if (episodes <= 0) return absl::InvalidArgumentError("episodes must be positive");
+  if (auto s = controller.CheckCompatible(config); !s.ok()) return s;
   std::vector<EpisodeMetrics> results(episodes);
   std::vector<absl::Status> statuses(episodes);
   const int workers = std::max(1, std::min(threads, episodes));

@@ -58,7 +58,7 @@ class MappoPolicy final : public Controller {
 
   // INVALID_ARGUMENT when the policy was trained for another swarm size, dimension or
   // observation layout.
-  absl::Status CheckCompatible(const SwarmConfig& config) const;
+  absl::Status CheckCompatible(const SwarmConfig& config) const override;
   // `config` with the swarm this policy flies: its size and its dimension.
   SwarmConfig Swarm(SwarmConfig config = {}) const {
     config.num_agents = num_agents();

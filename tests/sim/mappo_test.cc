@@ -4,6 +4,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "models/byte_io.h"
+#include "sim/baseline_recorder.h"
 #include "sim/evaluation.h"
 #include "sim/mappo_policy.h"
 #include "sim/mappo_trainer.h"
@@ -136,6 +137,20 @@ TEST_F(PolicyFileTest, WrongSwarmSizeIsInvalidArgument) {
   four.num_agents = 4;
   EXPECT_THAT(policy_->CheckCompatible(four),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("3 drones")));
+}
+
+TEST_F(PolicyFileTest, FlyingAnotherSwarmIsRefusedBeforeAnyStep) {
+  // The policy reads a 3-drone observation; a 4-drone swarm's is longer, a 3D one's laid out
+  // otherwise. Recording or evaluating must refuse at once, not act on a truncated reading.
+  SwarmConfig four;
+  four.num_agents = 4;
+  EXPECT_THAT(RecordBaseline(four, *policy_, {}, 1, 1),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("3 drones")));
+  EXPECT_THAT(RunEpisodes(four, *policy_, {}, 1, 1),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("3 drones")));
+  const SwarmConfig plane;  // 2D
+  EXPECT_THAT(RecordBaseline(plane, ProportionalController(5.0, 3), {}, 1, 1),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("flies in 3D")));
 }
 
 TEST_F(PolicyFileTest, MissingFileIsNotFound) {
