@@ -21,6 +21,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
 #include "client/trust_client.h"
 #include "common/channel_security.h"
 #include "common/file_io.h"
@@ -232,21 +233,27 @@ bool FilterFlight(TrustClient& client, const std::string& swarm, const sim::Swar
   return true;
 }
 
+// The --policy file, if it flies `config` (tif-flight flies the default swarm).
+absl::StatusOr<sim::MappoPolicy> PolicyFor(const sim::SwarmConfig& config) {
+  auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
+  if (!policy.ok()) return policy.status();
+  if (auto s = policy->CheckCompatible(config); !s.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(s.message(), " (tif-flight flies the default swarm)"));
+  }
+  return policy;
+}
+
 int Run() {
   if (!absl::GetFlag(FLAGS_replay).empty()) {
     std::unique_ptr<server::EmbeddedServer> embedded;
     TrustClient client(ServerAddress(embedded));
     return Replay(client, absl::GetFlag(FLAGS_swarm));
   }
-  auto policy = sim::MappoPolicy::LoadFile(absl::GetFlag(FLAGS_policy));
+  const sim::SwarmConfig config;
+  auto policy = PolicyFor(config);
   if (!policy.ok()) {
     std::fprintf(stderr, "tif-flight: --policy: %s\n", policy.status().ToString().c_str());
-    return 1;
-  }
-  const sim::SwarmConfig config;
-  if (auto s = policy->CheckCompatible(config); !s.ok()) {
-    std::fprintf(stderr, "tif-flight: --policy: %s (tif-flight flies the default swarm)\n",
-                 s.ToString().c_str());
     return 1;
   }
   auto compromise = CompromiseFromFlags(config);
