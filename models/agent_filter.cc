@@ -426,7 +426,8 @@ std::string FilterModel::ToBytes() const {
 absl::StatusOr<std::shared_ptr<const FilterModel>> FilterModel::FromStored(Stored s,
                                                                            ByteReader& r) {
   FilterSpec& spec = s.spec;
-  if (spec.history_window < 2 || spec.resync_after > 1000000 || s.num_senders < 1 ||
+  if (spec.history_window < 2 || spec.resync_after < 0 || spec.resync_after > 1000000 ||
+      s.num_senders < 1 ||
       s.num_senders > 4096) {
     return r.Error("filter spec fields are out of range");
   }

@@ -266,7 +266,7 @@ class DynamicsModel {
   // The change of conditions the residual levels of one receiver's links say (each link's
   // ResidualWindow level, and the receiver's own state's): 1 while their median is within
   // what the baseline's own windows showed, else how much larger the residuals are than the
-  // baseline's (the ratio of upper quartiles, in d2), at most options().max_condition_scale.
+  // baseline's (the ratio of upper deciles, in d2), at most options().max_condition_scale.
   // Fewer than half of the links (a compromised minority) cannot raise it above what an
   // honest link shows; with two links, the smaller. Empty: 1.
   double ConditionScale(std::vector<double> levels) const;
@@ -375,7 +375,7 @@ class DynamicsModel {
   std::vector<double> start_scale_;    // [k - 1] for k steps after the first message
 
   double score_spread_ = 1;
-  // The upper quartile of clean calibration messages' log distances, and how far above it a window's
+  // The upper decile of clean calibration messages' log distances, and how far above it a window's
   // level went in calibration (its upper quantile): the condition scale's reference and trigger.
   double baseline_level_ = 0;
   double condition_trigger_ = std::numeric_limits<double>::infinity();

@@ -224,8 +224,9 @@ double DynamicsEngine::ConditionScale() const {
   // widened gate is a gross outlier), so the scale is the smallest fixed point of reading the
   // windows at the cap it sets, reached upward from no change: the trigger is then judged
   // exactly as in calibration (at scale 1), and once it fires the windows' distances that the
-  // narrower gate left out count at once instead of one step at a time. Each pass widens the
-  // cap and so can only raise the levels: the passes increase and stop at the bound.
+  // narrower gate left out count at once instead of one step at a time. A wider cap raises
+  // every ready window's level (a window it makes ready may lower the statistic): the passes
+  // stop when the scale settles, at the bound, or after kScalePasses.
   double scale = 1;
   for (int pass = 0; pass < kScalePasses; ++pass) {
     const double cap = model_.WindowCap(scale);
@@ -235,7 +236,7 @@ double DynamicsEngine::ConditionScale() const {
     }
     if (const auto level = own_window_.Level(cap)) levels.push_back(*level);
     const double next = model_.ConditionScale(std::move(levels));
-    if (!(next > scale * kScaleSettled)) return std::max(scale, next);
+    if (!(next > scale * kScaleSettled)) return next;
     scale = next;
   }
   return scale;

@@ -78,7 +78,7 @@ class PlacementEvidence {
   double ConditionScale(std::vector<double> levels, double bound) const {
     return levels_.Scale(std::move(levels), bound);
   }
-  // Distances above this stay out of the windows (a lie or a fault, not a condition).
+  // Distances above this do not count in a window's level (a lie or a fault, not a condition).
   double WindowCap() const { return kCap * kCap * reference_; }
   double reference() const { return reference_; }
   double alarm() const { return alarm_; }

@@ -28,6 +28,7 @@ void ResidualWindow::Add(double distance) {
 }
 
 std::optional<double> ResidualWindow::Level(double cap) const {
+  if (!(cap >= 0)) return std::nullopt;  // no cap is no level, not every distance
   const double log_cap = std::log(std::clamp(cap, 1e-300, 1e300));
   const int within = static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
   if (within < kReady) return std::nullopt;

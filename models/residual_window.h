@@ -6,10 +6,10 @@
 
 namespace tif {
 
-// The recent size of one link's residuals: the upper quartile of the log distances of its
+// The recent size of one link's residuals: the upper decile of the log distances of its
 // last kWindow messages. A quantile, so that a compromise that hits a share of a link's
 // messages (bursts, independent corruption) barely moves it, while a change of conditions that
-// widens every residual moves it at once; the upper quartile rather than the median because
+// widens every residual moves it at once; the upper decile rather than the median because
 // a change often widens some directions more than others (sensor noise grows, the process
 // noise does not), and the gate's false alarms come from the widest.
 class ResidualWindow {

@@ -61,7 +61,8 @@ struct RestOptions {
   int work_threads = 0;
   // How much lower the workers' scheduling priority is than the loop's (nice levels): when
   // steps keep every core busy the loop still gets one the moment a request arrives, so health
-  // checks and scrapes are not queued behind the steps. 0: the same priority.
+  // checks and scrapes are not queued behind the steps. gRPC's threads keep their priority, so
+  // on a full machine REST steps yield to gRPC ones as well. 0: the same priority.
   int work_nice = 5;
   // Requests waiting for a worker; one more is answered at once with 429 RESOURCE_EXHAUSTED
   // (RetryInfo) instead of queueing without bound.

@@ -44,7 +44,9 @@ void WorkPool::Run() {
     const pid_t self = gettid();
     errno = 0;
     const int current = getpriority(PRIO_PROCESS, self);
-    if (errno == 0) setpriority(PRIO_PROCESS, self, std::min(19, current + nice_increment_));
+    if (errno == 0) {
+      setpriority(PRIO_PROCESS, self, current + std::min(19 - current, nice_increment_));
+    }
   }
   while (true) {
     std::function<void()> task;

@@ -19,7 +19,7 @@ class Controller {
   virtual std::string name() const = 0;
   // INVALID_ARGUMENT when the controller cannot fly `config`'s swarm (another size, dimension
   // or observation layout than it reads): Act would read past the observations it is given.
-  // Everything that flies a controller asks this first.
+  // RecordBaseline and RunEpisodes ask this before any step.
   virtual absl::Status CheckCompatible(const SwarmConfig& config) const = 0;
   // Deterministic action of `agent` for its observation (swarm_env.h layout).
   virtual Eigen::VectorXd Act(int agent, const Eigen::VectorXd& observation) const = 0;

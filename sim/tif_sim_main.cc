@@ -53,7 +53,9 @@ ABSL_FLAG(std::string, detectors, "lof,iforest,autoencoder", "fpr-report: detect
 ABSL_FLAG(std::string, configurations, "all",
           "fpr-report/export-features: feature configurations (comma list, or all)");
 ABSL_FLAG(double, contamination, 0.05, "fpr-report: contamination");
-ABSL_FLAG(int, resync_after, 10, "fpr-report: re-synchronise a sender after N untrusted steps");
+ABSL_FLAG(int, resync_after, tif::kResyncAfterFamilyDefault,
+          "fpr-report: re-synchronise a sender after N untrusted steps (-1: the detector "
+          "family's default, models/detector_defaults.h)");
 ABSL_FLAG(double, lof_floor_quantile, 0.5, "fpr-report: LOF distance floor quantile");
 ABSL_FLAG(double, lof_min_outlier_factor, 1.0, "fpr-report: LOF never flags below this factor");
 ABSL_FLAG(double, calibration_fraction, 0.2,

@@ -1,6 +1,7 @@
 #include "models/dynamics_model.h"
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "gmock/gmock.h"
