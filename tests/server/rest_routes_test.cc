@@ -32,6 +32,29 @@ std::vector<std::string> Names(const std::vector<RestRoute>& routes) {
 }
 
 // The handlers a real server has.
+// The trust service (its messages from the real file) in a test file of its own, `name`.
+google::protobuf::FileDescriptorProto ServiceInAFileOfItsOwn(const std::string& name) {
+  google::protobuf::FileDescriptorProto file;
+  tif::v1::ScoreRequest::descriptor()->file()->CopyTo(&file);
+  file.set_name(name);
+  file.set_package("tif.vtest");
+  file.clear_message_type();
+  file.clear_enum_type();
+  file.add_dependency(tif::v1::ScoreRequest::descriptor()->file()->name());
+  return file;
+}
+
+// Adds a Score-shaped method `rpc` posted at `path` to the file's service.
+void AddPostMethod(google::protobuf::FileDescriptorProto& file, const std::string& rpc,
+                   const std::string& path, bool client_streaming = false) {
+  auto* method = file.mutable_service(0)->add_method();
+  method->set_name(rpc);
+  method->set_input_type(".tif.v1.ScoreRequest");
+  method->set_output_type(".tif.v1.ScoreResponse");
+  method->set_client_streaming(client_streaming);
+  method->mutable_options()->MutableExtension(google::api::http)->set_post(path);
+}
+
 std::set<std::string> Handled() {
   TrustCore core;
   WorkPool pool(1, 1);
@@ -74,21 +97,9 @@ TEST(RestRoutesTest, AMismatchEitherWayIsNamed) {
 // A method added to the proto with an http option is a route at once, and one without a
 // handler: the check reads the proto, not a list kept beside it.
 TEST(RestRoutesTest, AMethodAddedToTheProtoIsARouteThatNeedsAHandler) {
-  google::protobuf::FileDescriptorProto file;
-  tif::v1::ScoreRequest::descriptor()->file()->CopyTo(&file);
-  // The same service (its messages from the real file) in a file of its own.
-  file.set_name("tif/vtest/trust_service.proto");
-  file.set_package("tif.vtest");
-  file.clear_message_type();
-  file.clear_enum_type();
-  file.add_dependency(tif::v1::ScoreRequest::descriptor()->file()->name());
-  auto* method = file.mutable_service(0)->add_method();
-  method->set_name("Frobnicate");
-  method->set_input_type(".tif.v1.ScoreRequest");
-  method->set_output_type(".tif.v1.ScoreResponse");
-  method->mutable_options()
-      ->MutableExtension(google::api::http)
-      ->set_post("/v1/{name=swarms/*/agents/*}:frobnicate");
+  google::protobuf::FileDescriptorProto file =
+      ServiceInAFileOfItsOwn("tif/vtest/trust_service.proto");
+  AddPostMethod(file, "Frobnicate", "/v1/{name=swarms/*/agents/*}:frobnicate");
   google::protobuf::DescriptorPool pool(google::protobuf::DescriptorPool::generated_pool());
   const google::protobuf::FileDescriptor* built = pool.BuildFile(file);
   ASSERT_NE(built, nullptr);
@@ -118,25 +129,10 @@ TEST(RestRoutesTest, TheRoutesOfClientStreamsTakeAStreamsBody) {
 // From the method's descriptor, not its name or path: a client-streaming method added to the
 // proto gets a stream's body at once.
 TEST(RestRoutesTest, ABodyClassIsReadFromTheMethodsStreaming) {
-  google::protobuf::FileDescriptorProto file;
-  tif::v1::ScoreRequest::descriptor()->file()->CopyTo(&file);
-  file.set_name("tif/vtest/streaming.proto");
-  file.set_package("tif.vtest");
-  file.clear_message_type();
-  file.clear_enum_type();
-  file.add_dependency(tif::v1::ScoreRequest::descriptor()->file()->name());
-  auto* service = file.mutable_service(0);
-  service->clear_method();
-  for (const bool streaming : {false, true}) {
-    auto* method = service->add_method();
-    method->set_name(streaming ? "Upload" : "Ask");
-    method->set_input_type(".tif.v1.ScoreRequest");
-    method->set_output_type(".tif.v1.ScoreResponse");
-    method->set_client_streaming(streaming);
-    method->mutable_options()
-        ->MutableExtension(google::api::http)
-        ->set_post(streaming ? "/v1/swarms/{swarm}:upload" : "/v1/swarms/{swarm}:ask");
-  }
+  google::protobuf::FileDescriptorProto file = ServiceInAFileOfItsOwn("tif/vtest/streaming.proto");
+  file.mutable_service(0)->clear_method();
+  AddPostMethod(file, "Ask", "/v1/swarms/{swarm}:ask");
+  AddPostMethod(file, "Upload", "/v1/swarms/{swarm}:upload", /*client_streaming=*/true);
   google::protobuf::DescriptorPool pool(google::protobuf::DescriptorPool::generated_pool());
   const google::protobuf::FileDescriptor* built = pool.BuildFile(file);
   ASSERT_NE(built, nullptr);
