@@ -1,5 +1,6 @@
 #include "models/dynamics_model.h"
 
+#include <array>
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -21,7 +22,7 @@ namespace {
 // adaptation). 2: aided and start scales after the horizon scales. 1 is still read (no aided
 // scales: 1 throughout).
 // 4: the placement share and evidence at the end (earlier: none).
-constexpr uint32_t kDynamicsVersion = 4;
+constexpr uint32_t kDynamicsVersion = 5;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 
 // How much of a big baseline the fit's track runs use. Each run is a sample of a distribution
@@ -65,6 +66,10 @@ double DynamicsModel::ScoreOf(double distance) { return -std::log1p(distance); }
 double DynamicsModel::ConditionScale(std::vector<double> levels) const {
   const ConditionLevels fitted{baseline_level_, condition_trigger_, condition_margin_};
   return fitted.Scale(std::move(levels), options_.max_condition_scale);
+}
+
+double DynamicsModel::YoungConditionScale(std::vector<double> levels, int distances) const {
+  return young_levels_.Scale(std::move(levels), distances, options_.max_condition_scale);
 }
 
 void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::VectorXd& mean,
@@ -517,7 +522,9 @@ class DynamicsFitter {
   // Sets horizon_scale_, aided_scale_ and start_scale_ from tracks over the fit sequences.
   void FitHorizonScales(const std::vector<LinkSequence>& fit);
   // Sets threshold_, score_spread_ and calibration_messages_ from tracks run over `calibration`.
-  absl::Status Calibrate(const std::vector<LinkSequence>& calibration);
+  // `flights`: every baseline sequence of a known flight (the young condition levels).
+  absl::Status Calibrate(const std::vector<LinkSequence>& calibration,
+                         const std::vector<const LinkSequence*>& flights);
   // Tracks run over `calibration` with the draft's threshold set to `threshold`: the number
   // flagged, and `distances`; the run stops (with `distances` incomplete) as soon as more than
   // `stop_above` are flagged.
@@ -525,7 +532,9 @@ class DynamicsFitter {
                          std::vector<double>& distances,
                          int64_t stop_above = std::numeric_limits<int64_t>::max());
   // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
-  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration);
+  // Also the young windows' levels, from the first steps of every one of `flights`.
+  void FitConditionLevels(const std::vector<const LinkSequence*>& calibration,
+                          const std::vector<const LinkSequence*>& flights);
 
   std::shared_ptr<DynamicsModel> draft_;
 };
@@ -563,7 +572,14 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsFitter::Fit(
   }
   m.placement_ = PlacementEvidence::Fit(schema, fit, calibration, frames,
                                         options.placement_share * options.false_alarm_budget);
-  if (auto s = Calibrate(calibration.empty() ? fit : calibration); !s.ok()) return s;
+  // Every sequence of a known flight, for what needs one statistic per flight.
+  std::vector<const LinkSequence*> flights;
+  for (const auto* part : {&fit, &calibration}) {
+    for (const LinkSequence& s : *part) {
+      if (s.flight >= 0) flights.push_back(&s);
+    }
+  }
+  if (auto s = Calibrate(calibration.empty() ? fit : calibration, flights); !s.ok()) return s;
   return std::shared_ptr<const DynamicsModel>(std::move(draft_));
 }
 
@@ -906,7 +922,8 @@ int64_t DynamicsFitter::RunCalibration(const std::vector<const LinkSequence*>& c
   return flagged;
 }
 
-absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all) {
+absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all,
+                                       const std::vector<const LinkSequence*>& flights) {
   DynamicsModel& m = *draft_;
   const std::vector<const LinkSequence*> calibration = CalibrationSample(all);
   // Candidates: the distances with every message trusted. Decisions change what later messages
@@ -939,7 +956,7 @@ absl::Status DynamicsFitter::Calibrate(const std::vector<LinkSequence>& all) {
   })];
   RunCalibration(calibration, m.threshold_, distances);
   m.calibration_messages_ = static_cast<int64_t>(distances.size());
-  FitConditionLevels(calibration);
+  FitConditionLevels(calibration, flights);
   m.score_spread_ = ScoreSpread(distances);
   return absl::OkStatus();
 }
@@ -949,6 +966,18 @@ namespace {
 // Per calibration flight, per step, the levels the condition scale reads (each window's before
 // that step's message).
 using FlightLevels = std::map<int, std::map<int64_t, std::vector<double>>>;
+
+// A young window's level at one step of a flight, and how many distances it holds.
+struct YoungStepLevels {
+  std::vector<double> levels;
+  int distances = ResidualWindow::kReady;  // the fewest among them
+};
+// Per flight: the young windows' levels by step, and the first step at which some window of
+// the flight was ready (from then on the young ones do not count).
+struct FlightYoungLevels {
+  std::map<int64_t, YoungStepLevels> steps;
+  int64_t first_ready = std::numeric_limits<int64_t>::max();
+};
 
 // Runs one link's track as in service (the draft's threshold deciding) with its window, adding
 // the window's levels to `at` by step and, when `logs` is given, the log distances to it.
@@ -964,6 +993,31 @@ void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
   });
 }
 
+// The same for the first steps of the link, until its window is ready: its young levels.
+void RunYoungWindow(const DynamicsModel& m, const LinkSequence& s, FlightYoungLevels& flight) {
+  ResidualWindow window;
+  RunServiceTrack(m, s, [&](size_t i, const TrackAssessment& a) {
+    if (window.Level(m.WindowCap(1))) {
+      flight.first_ready = std::min(flight.first_ready, s.steps[i]);
+      return false;
+    }
+    if (const auto young = window.YoungLevel(m.WindowCap(1))) {
+      YoungStepLevels& step = flight.steps[s.steps[i]];
+      step.levels.push_back(young->level);
+      step.distances = std::min(step.distances, young->distances);
+    }
+    window.Add(a.distance);
+    return true;
+  });
+}
+
+double StatisticWithOneLinkLost(int64_t step, std::vector<double> at) {
+  if (at.size() >= 2) {
+    at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
+  }
+  return ConditionLevels::Statistic(std::move(at));
+}
+
 // With one link of the receiver's compromised (its level as high as it likes) the statistic
 // is that of the others: the trigger is set on it, so that one compromised sender makes the
 // gates widen no more often than the budget of the trigger says (a larger minority cannot
@@ -971,19 +1025,53 @@ void RunLevelWindow(const DynamicsModel& m, const LinkSequence& s,
 std::vector<double> StatisticsWithOneLinkLost(const FlightLevels& flights) {
   std::vector<double> levels;
   for (const auto& [flight, steps] : flights) {
-    for (auto [step, at] : steps) {
-      if (at.size() >= 2) {
-        at[step % static_cast<int64_t>(at.size())] = std::numeric_limits<double>::infinity();
-      }
-      levels.push_back(ConditionLevels::Statistic(std::move(at)));
-    }
+    for (const auto& [step, at] : steps) levels.push_back(StatisticWithOneLinkLost(step, at));
   }
   return levels;
 }
 
+// The young statistics by the fewest distances, at the steps before any window of the flight
+// was ready (as in service).
+std::array<std::vector<double>, YoungConditionLevels::kSizes> YoungStatistics(
+    const std::map<int, FlightYoungLevels>& flights) {
+  std::array<std::vector<double>, YoungConditionLevels::kSizes> out;
+  for (const auto& [id, flight] : flights) {
+    for (const auto& [step, at] : flight.steps) {
+      if (step >= flight.first_ready) break;
+      out[at.distances - 1].push_back(StatisticWithOneLinkLost(step, at.levels));
+    }
+  }
+  return out;
+}
+
+// Each flight's own states (the receiver's), as a sequence its own track runs over.
+std::map<int, LinkSequence> OwnSequences(const std::vector<const LinkSequence*>& sequences,
+                                         int& unknown_flight) {
+  std::map<int, std::map<int64_t, const Eigen::VectorXd*>> own_states;
+  for (const LinkSequence* sequence : sequences) {
+    const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
+    for (size_t i = 0; i < sequence->messages.size(); ++i) {
+      if (i < sequence->own.size() && sequence->own[i] != nullptr &&
+          sequence->own[i]->size() > 0) {
+        own_states[flight].emplace(sequence->steps[i], sequence->own[i]);
+      }
+    }
+  }
+  std::map<int, LinkSequence> out;
+  for (const auto& [flight, states] : own_states) {
+    LinkSequence& own = out[flight];
+    for (const auto& [step, state] : states) {
+      own.steps.push_back(step);
+      own.messages.push_back(*state);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
-void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration) {
+void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration,
+                                        const std::vector<const LinkSequence*>& flights) {
   DynamicsModel& m = *draft_;
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
   // over its flight, and the receiver's own. In service the scale reads the Statistic of all of
@@ -992,34 +1080,31 @@ void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& 
   // turns, speeds up) and so does their median: a trigger set on single windows, which wander
   // much more than the median does, let a change that every link shows pass unadapted.
   std::vector<double> logs;
-  FlightLevels flights;  // flight -> step -> levels
-  std::map<int, std::map<int64_t, const Eigen::VectorXd*>> own_states;
+  FlightLevels by_flight;  // flight -> step -> levels
   int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
   for (const LinkSequence* sequence : calibration) {
     const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
-    RunLevelWindow(m, *sequence, flights[flight], &logs);
-    for (size_t i = 0; i < sequence->messages.size(); ++i) {
-      if (i < sequence->own.size() && sequence->own[i] != nullptr &&
-          sequence->own[i]->size() > 0) {
-        own_states[flight].emplace(sequence->steps[i], sequence->own[i]);
-      }
-    }
+    RunLevelWindow(m, *sequence, by_flight[flight], &logs);
   }
+  unknown_flight = -2;
   // The receiver's own states, as its own track sees them in service (no context of its own).
-  for (const auto& [flight, states] : own_states) {
-    LinkSequence own;
-    for (const auto& [step, state] : states) {
-      own.steps.push_back(step);
-      own.messages.push_back(*state);
-    }
-    RunLevelWindow(m, own, flights[flight], nullptr);
+  for (const auto& [flight, own] : OwnSequences(calibration, unknown_flight)) {
+    RunLevelWindow(m, own, by_flight[flight], nullptr);
   }
-  std::vector<double> levels = StatisticsWithOneLinkLost(flights);
+  std::vector<double> levels = StatisticsWithOneLinkLost(by_flight);
   if (logs.size() < 100 || levels.size() < 100) return;
-  const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), std::move(levels));
+  const ConditionLevels fitted = ConditionLevels::Fit(std::move(logs), levels);
   m.baseline_level_ = fitted.reference;
   m.condition_trigger_ = fitted.trigger;
   m.condition_margin_ = fitted.margin;
+  // A flight has one young statistic of each size: they come from every baseline flight, the
+  // fit's as well (its tracks' first steps are as far from settled as anyone's).
+  std::map<int, FlightYoungLevels> young;
+  for (const LinkSequence* sequence : flights) RunYoungWindow(m, *sequence, young[sequence->flight]);
+  for (const auto& [flight, own] : OwnSequences(flights, unknown_flight)) {
+    RunYoungWindow(m, own, young[flight]);
+  }
+  m.young_levels_ = YoungConditionLevels::Fit(fitted, levels, YoungStatistics(young));
 }
 
 size_t DynamicsModel::MemoryBytes() const {
@@ -1040,7 +1125,7 @@ size_t DynamicsModel::MemoryBytes() const {
 template <typename Fields, typename Self>
 void DynamicsModel::StoredFields(Fields& f, Self& self) {
   // Version 2 added the aided and start scales, 3 the condition levels, the context prior and
-  // the velocity contexts, 4 the placement evidence.
+  // the velocity contexts, 4 the placement evidence, 5 the young windows' condition levels.
   f.Version("dynamics model", kDynamicsVersion, 1);
   f.Part("dynamics schema", self.schema_);
   f.Field("false-alarm budget", self.options_.false_alarm_budget);
@@ -1071,6 +1156,12 @@ void DynamicsModel::StoredFields(Fields& f, Self& self) {
     f.Field("placement share", self.options_.placement_share);
     f.Part("placement evidence", self.placement_,
            [&self](ByteReader& r) { return PlacementEvidence::Deserialize(r, self.schema_); });
+  }
+  if (f.version() >= 5) {
+    for (auto& shift : self.young_levels_.shift) f.Field("young condition shift", shift);
+    f.Field("young condition reference", self.young_levels_.levels.reference);
+    f.Field("young condition trigger", self.young_levels_.levels.trigger);
+    f.Field("young condition margin", self.young_levels_.levels.margin);
   }
 }
 
@@ -1160,6 +1251,13 @@ absl::Status DynamicsModel::CheckStoredConditions(ByteReader& r) const {
   if (!(bound >= 1 && bound <= 1e6) || !std::isfinite(baseline_level_) ||
       !(condition_trigger_ >= 0) || !(condition_margin_ >= 0 && condition_margin_ < 100)) {
     return r.Error("dynamics condition levels are out of range");
+  }
+  const YoungConditionLevels& young = young_levels_;
+  if (!std::all_of(young.shift.begin(), young.shift.end(),
+                   [](double s) { return std::isfinite(s); }) ||
+      !std::isfinite(young.levels.reference) || !(young.levels.trigger >= 0) ||
+      !(young.levels.margin >= 0 && young.levels.margin < 100)) {
+    return r.Error("dynamics young condition levels are out of range");
   }
   return absl::OkStatus();
 }

@@ -270,6 +270,10 @@ class DynamicsModel {
   // Fewer than half of the links (a compromised minority) cannot raise it above what an
   // honest link shows; with two links, the smaller. Empty: 1.
   double ConditionScale(std::vector<double> levels) const;
+  // The same for a flight's first steps, from young windows' levels (the youngest holding
+  // `distances` within the cap; ResidualWindow::YoungLevel): 1 when the model has no young
+  // levels (fitted on too few flights, or stored before they existed).
+  double YoungConditionScale(std::vector<double> levels, int distances) const;
   // The largest distance a link's window counts while `condition_scale` applies: a few times
   // the widened threshold, so that the windows follow a change of conditions as the scale grows
   // and gross outliers never count.
@@ -380,6 +384,7 @@ class DynamicsModel {
   double baseline_level_ = 0;
   double condition_trigger_ = std::numeric_limits<double>::infinity();
   double condition_margin_ = 0;  // a robust spread of the windows' levels in calibration
+  YoungConditionLevels young_levels_;  // of windows not yet ready
   int64_t fit_pairs_ = 0;
   int64_t calibration_messages_ = 0;
 };

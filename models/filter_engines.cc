@@ -227,15 +227,27 @@ double DynamicsEngine::ConditionScale() const {
   // narrower gate left out count at once instead of one step at a time. A wider cap raises
   // every ready window's level (a window it makes ready may lower the statistic): the passes
   // stop when the scale settles, at the bound, or after kScalePasses.
+  // Until some window is ready (a flight's first steps), the young windows' levels count.
   double scale = 1;
+  std::vector<const ResidualWindow*> windows;
+  for (const auto& [sender, window] : windows_) windows.push_back(&window);
+  windows.push_back(&own_window_);
   for (int pass = 0; pass < kScalePasses; ++pass) {
     const double cap = model_.WindowCap(scale);
     std::vector<double> levels;
-    for (const auto& [sender, window] : windows_) {
-      if (const auto level = window.Level(cap)) levels.push_back(*level);
+    std::vector<double> young;
+    int young_distances = ResidualWindow::kReady;
+    for (const ResidualWindow* window : windows) {
+      if (const auto level = window->Level(cap)) {
+        levels.push_back(*level);
+      } else if (const auto reading = window->YoungLevel(cap)) {
+        young.push_back(reading->level);
+        young_distances = std::min(young_distances, reading->distances);
+      }
     }
-    if (const auto level = own_window_.Level(cap)) levels.push_back(*level);
-    const double next = model_.ConditionScale(std::move(levels));
+    const double next = levels.empty()
+                            ? model_.YoungConditionScale(std::move(young), young_distances)
+                            : model_.ConditionScale(std::move(levels));
     if (!(next > scale * kScaleSettled)) return next;
     scale = next;
   }

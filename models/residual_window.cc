@@ -35,15 +35,28 @@ std::optional<double> ResidualWindow::Level(double cap) const {
   return sorted_[static_cast<int>(kLevelQuantile * (within - 1) + 0.5)];
 }
 
+std::optional<ResidualWindow::YoungReading> ResidualWindow::YoungLevel(double cap) const {
+  if (!(cap >= 0)) return std::nullopt;
+  const double log_cap = std::log(std::clamp(cap, 1e-300, 1e300));
+  const int within = static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
+  if (within < 1 || within >= kReady) return std::nullopt;
+  return YoungReading{sorted_[static_cast<int>(kLevelQuantile * (within - 1) + 0.5)], within};
+}
+
 ConditionLevels ConditionLevels::Fit(std::vector<double> logs, std::vector<double> levels) {
-  ConditionLevels out;
-  if (logs.size() < 100 || levels.size() < 100) return out;
+  if (logs.size() < 100 || levels.size() < 100) return ConditionLevels();
   const size_t k =
       static_cast<size_t>(ResidualWindow::kLevelQuantile * (logs.size() - 1) + 0.5);
   std::nth_element(logs.begin(), logs.begin() + k, logs.end());
-  out.reference = logs[k];
+  return FitAbout(logs[k], std::move(levels), kTriggerAlpha);
+}
+
+ConditionLevels ConditionLevels::FitAbout(double reference, std::vector<double> levels, double alpha) {
+  ConditionLevels out;
+  if (levels.size() < 100) return out;
+  out.reference = reference;
   for (double& l : levels) l -= out.reference;
-  out.trigger = std::max(0.0, ConformalQuantile(levels, 0.005));
+  out.trigger = std::max(0.0, ConformalQuantile(levels, alpha));
   const double center = Median(levels);
   std::vector<double> deviations;
   for (const double l : levels) deviations.push_back(std::abs(l - center));
@@ -64,6 +77,29 @@ double ConditionLevels::Scale(std::vector<double> levels, double bound) const {
   // Plus one spread of a window's level: the false alarms grow much faster when the scale
   // falls short than they fall when it overshoots.
   return std::min(std::exp(excess + margin), bound);
+}
+
+YoungConditionLevels YoungConditionLevels::Fit(
+    const ConditionLevels& ready, const std::vector<double>& ready_levels,
+    const std::array<std::vector<double>, kSizes>& young) {
+  YoungConditionLevels out;
+  if (!(ready.trigger < ConditionLevels().trigger) || ready_levels.empty()) return out;  // unset
+  const double ready_center = Median(ready_levels);
+  std::vector<double> shifted;
+  for (int k = 0; k < kSizes; ++k) {
+    if (young[k].size() < kFewest) return out;
+    out.shift[k] = ready_center - Median(young[k]);
+    for (const double l : young[k]) shifted.push_back(l + out.shift[k]);
+  }
+  out.levels = ConditionLevels::FitAbout(ready.reference, std::move(shifted), kTriggerAlpha);
+  return out;
+}
+
+double YoungConditionLevels::Scale(std::vector<double> levels, int distances,
+                                   double bound) const {
+  if (levels.empty() || distances < 1 || distances > kSizes) return 1;
+  for (double& l : levels) l += shift[distances - 1];
+  return this->levels.Scale(std::move(levels), bound);
 }
 
 }  // namespace tif

@@ -1,6 +1,7 @@
 #ifndef TIF_MODELS_RESIDUAL_WINDOW_H_
 #define TIF_MODELS_RESIDUAL_WINDOW_H_
 
+#include <array>
 #include <optional>
 #include <vector>
 
@@ -26,6 +27,14 @@ class ResidualWindow {
   // narrow gate count once the gate has widened: a change of conditions is followed at once
   // rather than as fast as the windows refill.
   std::optional<double> Level(double cap) const;
+  // A young window's level: the same quantile of its 1 to kReady - 1 distances within `cap`,
+  // and how many they are; none for a ready window or an empty one. A flight's first steps
+  // have only these (YoungConditionLevels reads them).
+  struct YoungReading {
+    double level;
+    int distances;
+  };
+  std::optional<YoungReading> YoungLevel(double cap) const;
   void Clear() { count_ = next_ = 0; }
 
  private:
@@ -50,10 +59,41 @@ struct ConditionLevels {
   double trigger = 1e300;
   double margin = 0;
   static ConditionLevels Fit(std::vector<double> logs, std::vector<double> levels);
+  // The trigger (the 1 - alpha quantile) and margin of `levels` about a given reference.
+  static constexpr double kTriggerAlpha = 0.005;
+  static ConditionLevels FitAbout(double reference, std::vector<double> levels, double alpha);
   // The change of conditions the windows' `levels` of one receiver's links say: 1 while their
   // Statistic is within the trigger, else the ratio to the reference plus one margin (in the
   // distances' units), at most `bound`. Empty: 1.
   double Scale(std::vector<double> levels, double bound) const;
+};
+
+// The condition scale of a flight's first steps, when a receiver's windows hold fewer than
+// ResidualWindow::kReady distances each (a noisier sensor is otherwise unadapted, and flags
+// most messages, until the windows are ready). A level of k distances sits lower than a ready
+// window's (the upper decile of one distance is that distance): the calibration statistics of
+// each k are shifted onto the ready windows' median, then one trigger and margin are set on all
+// of them together about the ready windows' reference. Unset (never adapt) with fewer than
+// kFewest calibration statistics of some k (a flight gives one of each), fewer than 100 in all,
+// or without a ready reference.
+struct YoungConditionLevels {
+  static constexpr int kSizes = ResidualWindow::kReady - 1;
+  static constexpr size_t kFewest = 20;
+  // The trigger errs toward adapting, unlike the ready windows' (ConditionLevels::kTriggerAlpha):
+  // a young scale lasts only until the windows are ready, so one set off in clean flight widens
+  // a few steps' gates, while one that stays unset lets a noisier flight start with most of its
+  // messages flagged.
+  static constexpr double kTriggerAlpha = 0.2;
+  std::array<double, kSizes> shift{};  // [k - 1]: added to a statistic of k distances
+  ConditionLevels levels;              // of the shifted statistics
+  // `young[k - 1]`: calibration statistics of windows with k distances; `ready_levels` the
+  // ready windows' statistics and `ready` their fitted levels.
+  static YoungConditionLevels Fit(const ConditionLevels& ready,
+                                  const std::vector<double>& ready_levels,
+                                  const std::array<std::vector<double>, kSizes>& young);
+  // As ConditionLevels::Scale for the levels of young windows, the youngest holding
+  // `distances` (1 to kSizes) within the cap.
+  double Scale(std::vector<double> levels, int distances, double bound) const;
 };
 
 }  // namespace tif

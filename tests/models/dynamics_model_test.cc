@@ -497,6 +497,23 @@ TEST(DynamicsConditionsTest, TheGateWidensWithinAFewStepsOfANoiseStep) {
       << early.flagged << " of " << early.total << ", scale up to " << early.largest_scale;
 }
 
+TEST(DynamicsConditionsTest, TheGateWidensAtAFlightsFirstStepsUnderNoisierSensors) {
+  // Forty baseline flights: enough first steps for the young windows' levels (100 in all).
+  auto model = FilterModel::Fit(NoisySwarms(1, 40, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  // Steps 2 to 4 of flights 3x noisier from their first step: each window holds one to three
+  // distances, too few for a ready level, and the young levels must widen the gate.
+  const FlightCounts start = FilterFlights(*model, NoisySwarms(9500, 10, 0.06), 2, 5);
+  EXPECT_GT(start.largest_scale, 2);
+  // (Without the young levels about half of these are flagged.)
+  EXPECT_LT(static_cast<double>(start.flagged) / start.total, 0.12)
+      << start.flagged << " of " << start.total << ", scale up to " << start.largest_scale;
+  // In baseline conditions the same steps stay near the budget.
+  const FlightCounts clean = FilterFlights(*model, NoisySwarms(9600, 10, 0.02), 2, 5);
+  EXPECT_LT(static_cast<double>(clean.flagged) / clean.total, 0.05)
+      << clean.flagged << " of " << clean.total;
+}
+
 TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {
   auto model = FilterModel::Fit(NoisySwarms(1, 30, 0.02), DynamicsSpec());
   ASSERT_TRUE(model.ok()) << model.status();

@@ -4,7 +4,8 @@
 //
 // The fixtures were written by the code of their day; the older versions (dynamics v1 to v3,
 // filter v1) by cutting the current bytes down to the layouts those readers document, and then
-// loaded by those readers to record the trace. A change to a reader or writer must keep every
+// loaded by those readers to record the trace. Dynamics v4 is what the v4 writer wrote (the
+// current fixtures of its day, renamed when v5 came; the generator leaves them alone). A change to a reader or writer must keep every
 // trace identical; a change of format adds a fixture, it never rewrites one.
 //
 // The fixture bytes are never rewritten: they are what older builds wrote. Two ways to write:
@@ -242,6 +243,8 @@ constexpr FilterFixture kFilterFixtures[] = {
     {"filter_dynamics.v2.tifflt", 2, true},
     {"filter_dynamics_3d.v2.tifflt", 3, true},
     {"filter_lof.v1.tifflt", 2, false},
+    {"filter_dynamics.v2_dynamics_v4.tifflt", 2, false},
+    {"filter_dynamics_3d.v2_dynamics_v4.tifflt", 3, false},
     {"filter_dynamics.v2_dynamics_v3.tifflt", 2, false},
     {"filter_dynamics.v2_dynamics_v2.tifflt", 2, false},
     {"filter_dynamics.v2_dynamics_v1.tifflt", 2, false},

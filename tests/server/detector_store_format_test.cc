@@ -17,6 +17,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/file_io.h"
 #include "gtest/gtest.h"
+#include "models/agent_filter.h"
 #include "models/byte_io.h"
 #include "server/detector_store.h"
 
@@ -37,10 +38,10 @@ struct StoreFixture {
 };
 
 constexpr StoreFixture kStoreFixtures[] = {
-    {"dynamics.v3.tifm", "filter_dynamics.v2.tifflt", 3},
+    {"dynamics.v3.tifm", "filter_dynamics.v2_dynamics_v4.tifflt", 3},
     {"lof.v3.tifm", "filter_lof.v2.tifflt", 3},
-    {"dynamics.v2.tifm", "filter_dynamics.v2.tifflt", 2},
-    {"dynamics.v1.tifm", "filter_dynamics.v2.tifflt", 1},
+    {"dynamics.v2.tifm", "filter_dynamics.v2_dynamics_v4.tifflt", 2},
+    {"dynamics.v1.tifm", "filter_dynamics.v2_dynamics_v4.tifflt", 1},
 };
 
 tif::v1::Detector Described() {
@@ -91,9 +92,13 @@ TEST(DetectorStoreFormatTest, EveryVersionLoadsWithItsFieldsAndItsModelsBytes) {
     EXPECT_EQ(d.generation, f.version >= 2 ? 7u : 0u) << f.file;
     EXPECT_EQ(d.episodes.baseline, f.version >= 3 ? 12 : 0) << f.file;
     EXPECT_EQ(d.episodes.calibration, f.version >= 3 ? 3 : 0) << f.file;
-    EXPECT_TRUE(d.model->ToBytes() == *model_bytes) << f.file << ": the model came back changed";
-    if (f.version == 3) {
-      // Today's writer gives the same file back.
+    // The model as today's writer writes it (a model of an older format is rewritten in today's).
+    auto model = FilterModel::FromBytes(*model_bytes);
+    ASSERT_TRUE(model.ok()) << model.status();
+    const std::string today = (*model)->ToBytes();
+    EXPECT_TRUE(d.model->ToBytes() == today) << f.file << ": the model came back changed";
+    if (f.version == 3 && today == *model_bytes) {
+      // Today's writer gives the same file back (when the model it holds is of today's format).
       ASSERT_TRUE(store.Save(Described(), *d.model).ok());
       auto again = ReadFile(store.PathFor("alpha", "drone_1"));
       ASSERT_TRUE(again.ok());
