@@ -1,12 +1,13 @@
 #include "models/dynamics_model.h"
 
-#include <array>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <map>
 #include <random>
+#include <set>
 
 #include "Eigen/Dense"
 #include "Eigen/Eigenvalues"
@@ -531,8 +532,9 @@ class DynamicsFitter {
   int64_t RunCalibration(const std::vector<const LinkSequence*>& calibration, double threshold,
                          std::vector<double>& distances,
                          int64_t stop_above = std::numeric_limits<int64_t>::max());
-  // Sets baseline_level_ and condition_trigger_ from the windows of calibration runs.
-  // Also the young windows' levels, from the first steps of every one of `flights`.
+  // Sets the condition levels (reference, trigger, margin, young levels) from windows run over
+  // every one of `flights` (and the calibration sequences of no known flight), the reference
+  // from the distances of the `calibration` sample.
   void FitConditionLevels(const std::vector<const LinkSequence*>& calibration,
                           const std::vector<const LinkSequence*>& flights);
 
@@ -1076,19 +1078,28 @@ void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& 
   // The tracks as they run in service (the calibrated threshold deciding), each link's window
   // over its flight, and the receiver's own. In service the scale reads the Statistic of all of
   // a receiver's windows at each step, so the trigger is set on that same statistic, step by
-  // step over each calibration flight. The links of one flight move together (the whole swarm
+  // step over each baseline flight. The links of one flight move together (the whole swarm
   // turns, speeds up) and so does their median: a trigger set on single windows, which wander
   // much more than the median does, let a change that every link shows pass unadapted.
+  // The statistics come from every baseline flight, not only the calibration sample: they are
+  // correlated over a window's 96 steps, so their 99.5th percentile is set by the one or two
+  // flights with the longest excursion, and with 20 calibration flights one receiver of five
+  // got a trigger three times the others'. The reference is the calibration sample's.
+  const std::set<const LinkSequence*> sample(calibration.begin(), calibration.end());
+  std::vector<const LinkSequence*> runs = flights;
+  for (const LinkSequence* sequence : calibration) {
+    if (sequence->flight < 0) runs.push_back(sequence);  // a flight of its own
+  }
   std::vector<double> logs;
   FlightLevels by_flight;  // flight -> step -> levels
   int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
-  for (const LinkSequence* sequence : calibration) {
+  for (const LinkSequence* sequence : runs) {
     const int flight = sequence->flight >= 0 ? sequence->flight : unknown_flight--;
-    RunLevelWindow(m, *sequence, by_flight[flight], &logs);
+    RunLevelWindow(m, *sequence, by_flight[flight], sample.count(sequence) > 0 ? &logs : nullptr);
   }
   unknown_flight = -2;
   // The receiver's own states, as its own track sees them in service (no context of its own).
-  for (const auto& [flight, own] : OwnSequences(calibration, unknown_flight)) {
+  for (const auto& [flight, own] : OwnSequences(runs, unknown_flight)) {
     RunLevelWindow(m, own, by_flight[flight], nullptr);
   }
   std::vector<double> levels = StatisticsWithOneLinkLost(by_flight);
@@ -1097,9 +1108,9 @@ void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& 
   m.baseline_level_ = fitted.reference;
   m.condition_trigger_ = fitted.trigger;
   m.condition_margin_ = fitted.margin;
-  // A flight has one young statistic of each size: they come from every baseline flight, the
-  // fit's as well (its tracks' first steps are as far from settled as anyone's).
+  // A flight has one young statistic of each size: they too come from every baseline flight.
   std::map<int, FlightYoungLevels> young;
+  unknown_flight = -2;
   for (const LinkSequence* sequence : flights) RunYoungWindow(m, *sequence, young[sequence->flight]);
   for (const auto& [flight, own] : OwnSequences(flights, unknown_flight)) {
     RunYoungWindow(m, own, young[flight]);

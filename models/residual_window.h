@@ -48,7 +48,7 @@ class ResidualWindow {
 // of the clean log distances, `trigger` how far above it the `levels` went (their 99.5th
 // percentile), `margin` a robust spread of the levels. Unset (trigger infinite: never adapt)
 // with fewer than 100 of either. `levels` are what Scale will read: the Statistic of a
-// receiver's windows at each step of its calibration flights (or single windows' levels, where
+// receiver's windows at each step of its baseline flights (or single windows' levels, where
 // the links' flights are unknown).
 struct ConditionLevels {
   // What the scale reads from the levels of one receiver's windows: the k-th smallest with
