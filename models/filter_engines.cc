@@ -204,6 +204,12 @@ class DynamicsEngine final : public FilterEngine {
   static constexpr int kScalePasses = 8;
   static constexpr double kScaleSettled = 1.01;  // a pass that widens less has converged
   double ConditionScale() const;
+  // The condition scale `windows` show: the smallest fixed point of reading them at the cap it sets.
+  double ScaleOf(const std::vector<const ResidualWindow*>& windows) const;
+  // At a flight's second step, when no window holds a distance yet: the scale the distances of
+  // this frame's messages (and the receiver's own state) show, as the young windows holding
+  // them will show it at the next step.
+  double SecondStepScale(const Frame& frame) const;
   double PlacementScale() const;
   // Message verdict k from its track's assessment `a`.
   void Judge(const Frame& frame, size_t k, const TrackAssessment& a, double scale,
@@ -220,6 +226,13 @@ class DynamicsEngine final : public FilterEngine {
 };
 
 double DynamicsEngine::ConditionScale() const {
+  std::vector<const ResidualWindow*> windows;
+  for (const auto& [sender, window] : windows_) windows.push_back(&window);
+  windows.push_back(&own_window_);
+  return ScaleOf(windows);
+}
+
+double DynamicsEngine::ScaleOf(const std::vector<const ResidualWindow*>& windows) const {
   // Which distances count as a condition depends on the scale itself (one far beyond the
   // widened gate is a gross outlier), so the scale is the smallest fixed point of reading the
   // windows at the cap it sets, reached upward from no change: the trigger is then judged
@@ -229,9 +242,6 @@ double DynamicsEngine::ConditionScale() const {
   // stop when the scale settles, at the bound, or after kScalePasses.
   // Until some window is ready (a flight's first steps), the young windows' levels count.
   double scale = 1;
-  std::vector<const ResidualWindow*> windows;
-  for (const auto& [sender, window] : windows_) windows.push_back(&window);
-  windows.push_back(&own_window_);
   for (int pass = 0; pass < kScalePasses; ++pass) {
     const double cap = model_.WindowCap(scale);
     std::vector<double> levels;
@@ -252,6 +262,29 @@ double DynamicsEngine::ConditionScale() const {
     scale = next;
   }
   return scale;
+}
+
+double DynamicsEngine::SecondStepScale(const Frame& frame) const {
+  // Each window as it will be after this frame's commit, judged at scale 1 as calibration
+  // judged them; the young levels of one distance are what calibration read at the next step.
+  std::vector<ResidualWindow> next;
+  next.reserve(frame.messages.size() + 1);
+  for (size_t k = 0; k < frame.messages.size(); ++k) {
+    const auto it = tracks_.find(frame.senders[k]);
+    if (it == tracks_.end() || !it->second.initialized()) continue;
+    const TrackAssessment a = it->second.Assess(model_, frame.senders[k], frame.step,
+                                                frame.messages[k], frame.own, nullptr,
+                                                CommitPlan::kAsAssessed);
+    next.emplace_back().Add(a.distance);
+  }
+  if (frame.own.size() > 0 && own_track_.initialized()) {
+    const TrackAssessment a = own_track_.Assess(model_, -1, frame.step, frame.own,
+                                                Eigen::VectorXd(), nullptr, CommitPlan::kAsAssessed);
+    next.emplace_back().Add(a.distance);
+  }
+  std::vector<const ResidualWindow*> windows;
+  for (const ResidualWindow& w : next) windows.push_back(&w);
+  return ScaleOf(windows);
 }
 
 double DynamicsEngine::PlacementScale() const {
@@ -290,7 +323,10 @@ void DynamicsEngine::Evaluate(const Frame& frame, const FilterContext& context,
   const size_t n = frame.messages.size();
   verdict.messages.resize(n);
   if (assessments != nullptr) assessments->resize(n);
-  const double scale = ConditionScale();
+  const bool no_distance_yet =
+      own_window_.empty() && std::all_of(windows_.begin(), windows_.end(),
+                                         [](const auto& w) { return w.second.empty(); });
+  const double scale = no_distance_yet ? SecondStepScale(frame) : ConditionScale();
   verdict.condition_scale = scale;
   const double placement_scale = PlacementScale();
   const SenderTrack none;

@@ -35,6 +35,7 @@ class ResidualWindow {
     int distances;
   };
   std::optional<YoungReading> YoungLevel(double cap) const;
+  bool empty() const { return count_ == 0; }
   void Clear() { count_ = next_ = 0; }
 
  private:

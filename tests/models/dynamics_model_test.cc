@@ -497,7 +497,7 @@ TEST(DynamicsConditionsTest, TheGateWidensWithinAFewStepsOfANoiseStep) {
       << early.flagged << " of " << early.total << ", scale up to " << early.largest_scale;
 }
 
-TEST(DynamicsConditionsTest, TheGateWidensAtAFlightsFirstStepsUnderNoisierSensors) {
+TEST(DynamicsConditionsTest, TheGateWidensFromAFlightsSecondStepUnderNoisierSensors) {
   // Forty baseline flights: enough first steps for the young windows' levels (100 in all).
   auto model = FilterModel::Fit(NoisySwarms(1, 40, 0.02), DynamicsSpec());
   ASSERT_TRUE(model.ok()) << model.status();
@@ -508,8 +508,12 @@ TEST(DynamicsConditionsTest, TheGateWidensAtAFlightsFirstStepsUnderNoisierSensor
   // (Without the young levels about half of these are flagged.)
   EXPECT_LT(static_cast<double>(start.flagged) / start.total, 0.12)
       << start.flagged << " of " << start.total << ", scale up to " << start.largest_scale;
+  // Step 1, when no window holds a distance yet: the frame's own distances give the scale.
+  const FlightCounts second = FilterFlights(*model, NoisySwarms(9500, 10, 0.06), 1, 2);
+  EXPECT_LT(static_cast<double>(second.flagged) / second.total, 0.12)
+      << second.flagged << " of " << second.total;
   // In baseline conditions the same steps stay near the budget.
-  const FlightCounts clean = FilterFlights(*model, NoisySwarms(9600, 10, 0.02), 2, 5);
+  const FlightCounts clean = FilterFlights(*model, NoisySwarms(9600, 10, 0.02), 1, 5);
   EXPECT_LT(static_cast<double>(clean.flagged) / clean.total, 0.05)
       << clean.flagged << " of " << clean.total;
 }
