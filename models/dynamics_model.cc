@@ -34,6 +34,7 @@ constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as th
 constexpr size_t kMaxHorizonWindows = 5000;       // starting points of the horizon runs
 constexpr size_t kMaxStartSequences = 1000;       // sequences of the start-scale run
 constexpr int64_t kMaxCalibrationMessages = 25000;  // messages of each calibration run
+constexpr int64_t kMaxLevelMessages = 250000;       // of the condition levels' run (one pass)
 
 // The indices 0..total-1 in a random order, the same for the same seed (a Fisher-Yates shuffle
 // on a portable generator; the modulo's bias is negligible for these sizes).
@@ -972,7 +973,7 @@ using FlightLevels = std::map<int, std::map<int64_t, std::vector<double>>>;
 // A young window's level at one step of a flight, and how many distances it holds.
 struct YoungStepLevels {
   std::vector<double> levels;
-  int distances = ResidualWindow::kReady;  // the fewest among them
+  int distances = 0;  // the most among them (as the service reads them)
 };
 // Per flight: the young windows' levels by step, and the first step at which some window of
 // the flight was ready (from then on the young ones do not count).
@@ -1006,7 +1007,7 @@ void RunYoungWindow(const DynamicsModel& m, const LinkSequence& s, FlightYoungLe
     if (const auto young = window.YoungLevel(m.WindowCap(1))) {
       YoungStepLevels& step = flight.steps[s.steps[i]];
       step.levels.push_back(young->level);
-      step.distances = std::min(step.distances, young->distances);
+      step.distances = std::max(step.distances, young->distances);
     }
     window.Add(a.distance);
     return true;
@@ -1072,6 +1073,44 @@ std::map<int, LinkSequence> OwnSequences(const std::vector<const LinkSequence*>&
 
 }  // namespace
 
+namespace {
+
+// The sequences the condition levels run over: the calibration sample's flights (their
+// distances are the reference) and its sequences of no known flight, then whole flights of
+// `flights` drawn at random until kMaxLevelMessages.
+std::vector<const LinkSequence*> LevelRuns(const std::vector<const LinkSequence*>& calibration,
+                                           const std::vector<const LinkSequence*>& flights) {
+  std::map<int, std::vector<const LinkSequence*>> by_flight;
+  for (const LinkSequence* s : flights) by_flight[s->flight].push_back(s);
+  std::vector<const LinkSequence*> runs;
+  std::set<int> chosen;
+  int64_t taken = 0;
+  const auto take = [&](int flight) {
+    if (!chosen.insert(flight).second) return;
+    for (const LinkSequence* s : by_flight[flight]) taken += static_cast<int64_t>(s->messages.size());
+  };
+  for (const LinkSequence* s : calibration) {
+    if (s->flight >= 0) {
+      take(s->flight);
+    } else {
+      runs.push_back(s);  // a flight of its own
+      taken += static_cast<int64_t>(s->messages.size());
+    }
+  }
+  std::vector<int> ids;
+  for (const auto& [flight, sequences] : by_flight) ids.push_back(flight);
+  for (const size_t i : RandomOrder(ids.size(), 0x6c6576656c73ULL)) {
+    if (taken >= kMaxLevelMessages) break;
+    take(ids[i]);
+  }
+  for (const int flight : chosen) {
+    for (const LinkSequence* s : by_flight[flight]) runs.push_back(s);
+  }
+  return runs;
+}
+
+}  // namespace
+
 void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& calibration,
                                         const std::vector<const LinkSequence*>& flights) {
   DynamicsModel& m = *draft_;
@@ -1081,15 +1120,14 @@ void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& 
   // step over each baseline flight. The links of one flight move together (the whole swarm
   // turns, speeds up) and so does their median: a trigger set on single windows, which wander
   // much more than the median does, let a change that every link shows pass unadapted.
-  // The statistics come from every baseline flight, not only the calibration sample: they are
-  // correlated over a window's 96 steps, so their 99.5th percentile is set by the one or two
-  // flights with the longest excursion, and with 20 calibration flights one receiver of five
-  // got a trigger three times the others'. The reference is the calibration sample's.
+  // The statistics come from every baseline flight (up to kMaxLevelMessages), not only the
+  // calibration sample: they are correlated over a window's 96 steps, so their 99.5th
+  // percentile is set by the one or two flights with the longest excursion, and with 20
+  // calibration flights one receiver of five got a trigger three times the others'. Most of
+  // those flights were fitted on, which biases the trigger slightly low (their residuals are
+  // in-sample). The reference is the calibration sample's distances.
   const std::set<const LinkSequence*> sample(calibration.begin(), calibration.end());
-  std::vector<const LinkSequence*> runs = flights;
-  for (const LinkSequence* sequence : calibration) {
-    if (sequence->flight < 0) runs.push_back(sequence);  // a flight of its own
-  }
+  const std::vector<const LinkSequence*> runs = LevelRuns(calibration, flights);
   std::vector<double> logs;
   FlightLevels by_flight;  // flight -> step -> levels
   int unknown_flight = -2;  // a sequence of an unknown flight is a flight of its own
@@ -1110,7 +1148,6 @@ void DynamicsFitter::FitConditionLevels(const std::vector<const LinkSequence*>& 
   m.condition_margin_ = fitted.margin;
   // A flight has one young statistic of each size: they too come from every baseline flight.
   std::map<int, FlightYoungLevels> young;
-  unknown_flight = -2;
   for (const LinkSequence* sequence : flights) RunYoungWindow(m, *sequence, young[sequence->flight]);
   for (const auto& [flight, own] : OwnSequences(flights, unknown_flight)) {
     RunYoungWindow(m, own, young[flight]);
@@ -1265,10 +1302,16 @@ absl::Status DynamicsModel::CheckStoredConditions(ByteReader& r) const {
   }
   const YoungConditionLevels& young = young_levels_;
   if (!std::all_of(young.shift.begin(), young.shift.end(),
-                   [](double s) { return std::isfinite(s); }) ||
+                   [](double s) { return std::abs(s) < 100; }) ||
       !std::isfinite(young.levels.reference) || !(young.levels.trigger >= 0) ||
       !(young.levels.margin >= 0 && young.levels.margin < 100)) {
     return r.Error("dynamics young condition levels are out of range");
+  }
+  // Young levels are fitted only beside ready ones, about the same reference.
+  const double unset = ConditionLevels().trigger;
+  if (young.levels.trigger < unset &&
+      (!(condition_trigger_ < unset) || young.levels.reference != baseline_level_)) {
+    return r.Error("dynamics young condition levels do not match the ready ones");
   }
   return absl::OkStatus();
 }
@@ -1293,7 +1336,8 @@ absl::Status DynamicsModel::CheckStoredMatrices(ByteReader& r) {
 absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(ByteReader& r) {
   auto model = std::shared_ptr<DynamicsModel>(new DynamicsModel());
   // What a model fitted before a field existed behaves as: no condition adaptation (version
-  // 1 and 2), no placement evidence (before 4).
+  // 1 and 2), no placement evidence (before 4), no young condition levels (before 5: the
+  // default YoungConditionLevels never adapts).
   model->options_.max_condition_scale = 1;
   model->options_.context_prior = false;
   model->options_.placement_share = 0;

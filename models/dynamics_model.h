@@ -270,7 +270,7 @@ class DynamicsModel {
   // Fewer than half of the links (a compromised minority) cannot raise it above what an
   // honest link shows; with two links, the smaller. Empty: 1.
   double ConditionScale(std::vector<double> levels) const;
-  // The same for a flight's first steps, from young windows' levels (the youngest holding
+  // The same for a flight's first steps, from young windows' levels (the fullest holding
   // `distances` within the cap; ResidualWindow::YoungLevel): 1 when the model has no young
   // levels (fitted on too few flights, or stored before they existed).
   double YoungConditionScale(std::vector<double> levels, int distances) const;

@@ -246,13 +246,16 @@ double DynamicsEngine::ScaleOf(const std::vector<const ResidualWindow*>& windows
     const double cap = model_.WindowCap(scale);
     std::vector<double> levels;
     std::vector<double> young;
-    int young_distances = ResidualWindow::kReady;
+    int young_distances = 0;
     for (const ResidualWindow* window : windows) {
       if (const auto level = window->Level(cap)) {
         levels.push_back(*level);
       } else if (const auto reading = window->YoungLevel(cap)) {
         young.push_back(reading->level);
-        young_distances = std::min(young_distances, reading->distances);
+        // The most any window holds: a sender can only lower it (a distance beyond the cap),
+        // which lowers the shift and so the scale; the fewest would let one sender lift
+        // everyone's levels by the shift of one distance.
+        young_distances = std::max(young_distances, reading->distances);
       }
     }
     const double next = levels.empty()

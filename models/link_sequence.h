@@ -15,6 +15,7 @@ namespace tif {
 struct LinkSequence {
   int sender = -1;  // -1: the receiver's own states (no context)
   // Which flight it is from (links of one flight are heard together, as in service); -1: unknown.
+  // Unique across everything one fit is given (its fit and calibration sequences together).
   int flight = -1;
   std::vector<int64_t> steps;
   std::vector<Eigen::VectorXd> messages;

@@ -28,8 +28,8 @@ class ResidualWindow {
   // rather than as fast as the windows refill.
   std::optional<double> Level(double cap) const;
   // A young window's level: the same quantile of its 1 to kReady - 1 distances within `cap`,
-  // and how many they are; none for a ready window or an empty one. A flight's first steps
-  // have only these (YoungConditionLevels reads them).
+  // and how many they are; none for a ready window or one with no distance within `cap`. A
+  // flight's first steps have only these (YoungConditionLevels reads them).
   struct YoungReading {
     double level;
     int distances;
@@ -92,8 +92,10 @@ struct YoungConditionLevels {
   static YoungConditionLevels Fit(const ConditionLevels& ready,
                                   const std::vector<double>& ready_levels,
                                   const std::array<std::vector<double>, kSizes>& young);
-  // As ConditionLevels::Scale for the levels of young windows, the youngest holding
-  // `distances` (1 to kSizes) within the cap.
+  // As ConditionLevels::Scale for the levels of young windows, the fullest holding
+  // `distances` (1 to kSizes) within the cap: its shift applies to all (the fullest, because a
+  // sender can only lower it, with a distance beyond the cap, and a smaller shift lowers the
+  // scale).
   double Scale(std::vector<double> levels, int distances, double bound) const;
 };
 

@@ -430,10 +430,11 @@ std::vector<Episode> NoisySwarms(uint64_t first_seed, int count, double noise) {
 }
 
 struct FlightCounts {
-  int flagged = 0, total = 0;  // of the messages after `settle` steps
+  // Of the steps in [settle, until).
+  int flagged = 0, total = 0;
   int flagged_of[6] = {};      // by sender
   double largest_scale = 1;
-  int steps = 0, widened = 0;  // steps, and those with a condition scale above 1
+  int steps = 0, widened = 0;  // steps counted, and those with a condition scale above 1
 };
 
 FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
@@ -446,10 +447,10 @@ FlightCounts FilterFlights(const std::shared_ptr<const FilterModel>& model,
       auto v = filter.Filter(f);
       EXPECT_TRUE(v.ok()) << v.status();
       if (!v.ok()) return c;
+      if (f.step < settle || f.step >= until) continue;
       c.largest_scale = std::max(c.largest_scale, v->condition_scale);
       ++c.steps;
       c.widened += v->condition_scale > 1 ? 1 : 0;
-      if (f.step < settle || f.step >= until) continue;
       for (const MessageVerdict& m : v->messages) {
         ++c.total;
         c.flagged += m.trusted ? 0 : 1;
@@ -512,10 +513,37 @@ TEST(DynamicsConditionsTest, TheGateWidensFromAFlightsSecondStepUnderNoisierSens
   const FlightCounts second = FilterFlights(*model, NoisySwarms(9500, 10, 0.06), 1, 2);
   EXPECT_LT(static_cast<double>(second.flagged) / second.total, 0.12)
       << second.flagged << " of " << second.total;
-  // In baseline conditions the same steps stay near the budget.
+  // In baseline conditions the same steps stay near the budget, widened at a few of them.
   const FlightCounts clean = FilterFlights(*model, NoisySwarms(9600, 10, 0.02), 1, 5);
   EXPECT_LT(static_cast<double>(clean.flagged) / clean.total, 0.05)
       << clean.flagged << " of " << clean.total;
+  EXPECT_LT(clean.widened, 0.5 * clean.steps) << clean.widened << " of " << clean.steps;
+  EXPECT_LT(clean.largest_scale, start.largest_scale);
+}
+
+// One sender whose first distances fall beyond the cap (a compromise, or a packet lost at the
+// first steps) holds fewer distances than the others: it must not lift their young levels.
+TEST(DynamicsConditionsTest, AYoungWindowWithFewerDistancesWidensTheGateForNobody) {
+  auto model = FilterModel::Fit(NoisySwarms(1, 40, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  int widened = 0, steps = 0;
+  for (int i = 0; i < 10; ++i) {
+    Episode e = NoisySwarm(9700 + i, 0.02);
+    AgentFilter filter(*model);
+    for (int t = 0; t < 5; ++t) {
+      Frame f = e[t];
+      if (t == 1 || t == 2) f.messages[2].head(2).array() += 50.0;  // sender 3, far off
+      auto v = filter.Filter(f);
+      ASSERT_TRUE(v.ok()) << v.status();
+      if (t >= 3) {
+        ++steps;
+        widened += v->condition_scale > 1 ? 1 : 0;
+      }
+    }
+  }
+  // As in clean flight, where a young trigger at the 80th percentile widens about a fifth (2 of
+  // these 20 steps; 9 when the fewest distances set the shift for all).
+  EXPECT_LT(widened, 0.3 * steps) << widened << " of " << steps;
 }
 
 TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {
@@ -531,6 +559,28 @@ TEST(DynamicsConditionsTest, ALoudMinoritySenderWidensTheGateForNobody) {
   EXPECT_LT(c.widened, 0.02 * c.steps) << c.widened << " of " << c.steps;
   // It stays flagged: its own loudness does not widen its own gate.
   EXPECT_GT(c.flagged_of[3], 0.5 * 5 * 199);
+}
+
+TEST(DynamicsFilterTest, SerialisedYoungConditionLevelsDecideBitForBit) {
+  // Forty flights: enough first steps for young levels, which a 3x noisier start then uses.
+  auto model = FilterModel::Fit(NoisySwarms(1, 40, 0.02), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  auto copy = FilterModel::FromBytes((*model)->ToBytes());
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  AgentFilter a(*model), b(*copy);
+  const Episode e = NoisySwarm(9800, 0.06);
+  double largest = 1;
+  for (int t = 0; t < 5; ++t) {
+    auto va = a.Filter(e[t]);
+    auto vb = b.Filter(e[t]);
+    ASSERT_TRUE(va.ok() && vb.ok());
+    EXPECT_EQ(va->condition_scale, vb->condition_scale) << "step " << t;
+    largest = std::max(largest, va->condition_scale);
+    for (size_t k = 0; k < va->messages.size(); ++k) {
+      EXPECT_EQ(va->messages[k].score, vb->messages[k].score);
+    }
+  }
+  EXPECT_GT(largest, 2);  // the young levels were read
 }
 
 TEST(DynamicsFilterTest, AMissingMessageIsPredictedNotRefused) {

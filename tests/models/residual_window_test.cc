@@ -81,11 +81,12 @@ struct YoungCalibration {
   std::array<std::vector<double>, YoungConditionLevels::kSizes> young;
 };
 
-YoungCalibration SyntheticYoungCalibration(size_t per_size) {
+YoungCalibration SyntheticYoungCalibration(size_t per_size, size_t of_one_distance = 0) {
   YoungCalibration c;
   for (int i = 0; i < 400; ++i) c.ready.push_back(0.05 * std::sin(0.7 * i));
   for (int k = 1; k <= YoungConditionLevels::kSizes; ++k) {
-    for (size_t i = 0; i < per_size; ++i) {
+    const size_t count = k == 1 && of_one_distance > 0 ? of_one_distance : per_size;
+    for (size_t i = 0; i < count; ++i) {
       c.young[k - 1].push_back(-0.3 * (YoungConditionLevels::kSizes + 1 - k) +
                                0.2 * std::sin(1.3 * static_cast<double>(i) + k));
     }
@@ -112,7 +113,8 @@ TEST(YoungConditionLevelsTest, YoungStatisticsAreShiftedOntoTheReadyOnes) {
 }
 
 TEST(YoungConditionLevelsTest, TooFewFlightsOrNoReadyTriggerLeaveThemUnset) {
-  const YoungCalibration few = SyntheticYoungCalibration(YoungConditionLevels::kFewest - 1);
+  // Enough in all, too few of one size.
+  const YoungCalibration few = SyntheticYoungCalibration(100, YoungConditionLevels::kFewest - 1);
   const ConditionLevels ready = ConditionLevels::FitAbout(0, few.ready, 0.005);
   const double loud = std::log(100.0);
   EXPECT_EQ(YoungConditionLevels::Fit(ready, few.ready, few.young).Scale({loud, loud}, 1, 25), 1);

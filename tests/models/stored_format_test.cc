@@ -5,8 +5,9 @@
 // The fixtures were written by the code of their day; the older versions (dynamics v1 to v3,
 // filter v1) by cutting the current bytes down to the layouts those readers document, and then
 // loaded by those readers to record the trace. Dynamics v4 is what the v4 writer wrote (the
-// current fixtures of its day, renamed when v5 came; the generator leaves them alone). A change to a reader or writer must keep every
-// trace identical; a change of format adds a fixture, it never rewrites one.
+// current fixtures of its day, renamed when v5 came; the generator leaves them alone). A change
+// to a reader or writer must keep every trace identical; a change of format adds a fixture, it
+// never rewrites one.
 //
 // The fixture bytes are never rewritten: they are what older builds wrote. Two ways to write:
 //   * A new format version adds fixtures (and the generator below learns to write them):

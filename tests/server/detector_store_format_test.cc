@@ -2,7 +2,9 @@
 // tests/server/fixtures/store: today's version written by DetectorStore::Save, the older ones cut
 // from it to the layouts the reader documents (no generation in 1, no episode counts in 1 and
 // 2). Each holds a filter model fixture of tests/models/fixtures/formats, whose own test checks
-// what it decides; here the store must give back that model's bytes and the recorded fields.
+// what it decides; here the store must give back that model (as today's writer writes it) and
+// the recorded fields. The dynamics files hold a dynamics model of version 4, so the check that
+// today's writer gives the whole file back runs on the LOF file alone.
 //
 // Regenerate (only when adding a version, never to make a failing test pass):
 //   TIF_WRITE_FORMAT_FIXTURES=1 build/bin/server_store_test \
