@@ -27,20 +27,26 @@ void ResidualWindow::Add(double distance) {
   next_ = (next_ + 1) % kWindow;
 }
 
-std::optional<double> ResidualWindow::Level(double cap) const {
-  if (!(cap >= 0)) return std::nullopt;  // no cap is no level, not every distance
+int ResidualWindow::Within(double cap) const {
+  if (!(cap >= 0)) return 0;  // no cap is no distance, not every distance
   const double log_cap = std::log(std::clamp(cap, 1e-300, 1e300));
-  const int within = static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
-  if (within < kReady) return std::nullopt;
+  return static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
+}
+
+double ResidualWindow::QuantileOf(int within) const {
   return sorted_[static_cast<int>(kLevelQuantile * (within - 1) + 0.5)];
 }
 
+std::optional<double> ResidualWindow::Level(double cap) const {
+  const int within = Within(cap);
+  if (within < kReady) return std::nullopt;
+  return QuantileOf(within);
+}
+
 std::optional<ResidualWindow::YoungReading> ResidualWindow::YoungLevel(double cap) const {
-  if (!(cap >= 0)) return std::nullopt;
-  const double log_cap = std::log(std::clamp(cap, 1e-300, 1e300));
-  const int within = static_cast<int>(std::upper_bound(sorted_, sorted_ + count_, log_cap) - sorted_);
+  const int within = Within(cap);
   if (within < 1 || within >= kReady) return std::nullopt;
-  return YoungReading{sorted_[static_cast<int>(kLevelQuantile * (within - 1) + 0.5)], within};
+  return YoungReading{QuantileOf(within), within};
 }
 
 ConditionLevels ConditionLevels::Fit(std::vector<double> logs, std::vector<double> levels) {

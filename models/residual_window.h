@@ -39,6 +39,8 @@ class ResidualWindow {
   void Clear() { count_ = next_ = 0; }
 
  private:
+  int Within(double cap) const;          // how many of the kept distances are within `cap`
+  double QuantileOf(int within) const;   // the level of the smallest `within` (>= 1) of them
   double arrived_[kWindow] = {};  // log distances in arrival order (a ring)
   double sorted_[kWindow] = {};   // the same, ascending
   int count_ = 0;
