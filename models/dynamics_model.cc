@@ -149,6 +149,21 @@ bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::V
   return true;
 }
 
+bool DynamicsModel::ContextEstimate(int sender, const Eigen::VectorXd& own,
+                                    Eigen::VectorXd& out) const {
+  const SenderContext* it = FindContext(sender);
+  if (it == nullptr || !schema_.has_kinematics()) return false;
+  Eigen::MatrixXd to_world;
+  if (!FrameToWorld(schema_, own, it->world_frame, to_world)) return false;
+  const int p = schema_.spatial_dims;
+  out = own;
+  out.segment(schema_.position_offset, p) = schema_.Position(own) + to_world * it->mean;
+  if (it->velocity_mean.size() == p) {
+    out.segment(schema_.velocity_offset, p) = schema_.Velocity(own) + to_world * it->velocity_mean;
+  }
+  return out.allFinite();
+}
+
 double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message,
                                       const Eigen::VectorXd& own) const {
   const SenderContext* it = FindContext(sender);
@@ -180,9 +195,13 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
 namespace {
 
 // A sender's first message has no track to be compared with: only the context bound judges it
-// (how far from the receiver any sender was in the baseline).
-TrackAssessment AssessFirstMessage(const DynamicsModel& model, const Eigen::VectorXd& message,
-                                   const Eigen::VectorXd& own, TrackAssessment a) {
+// (how far from the receiver any sender was in the baseline). A rejected one is recovered as
+// where the formation puts the sender: shown as received (the caller's only choice when it is
+// withheld), a random value at a link's first step sends the receiver's controller after it,
+// and the drone's jolt then makes every peer flag its genuine messages for many steps.
+TrackAssessment AssessFirstMessage(const DynamicsModel& model, int sender,
+                                   const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                   TrackAssessment a) {
   const MessageSchema& schema = model.schema();
   a.recoverable = false;
   a.estimate = message;
@@ -192,6 +211,8 @@ TrackAssessment AssessFirstMessage(const DynamicsModel& model, const Eigen::Vect
     a.distance = std::isfinite(d) ? model.threshold() * d * d : std::numeric_limits<double>::max();
     a.trusted = d <= 1;
   }
+  if (!a.trusted) a.recoverable = model.ContextEstimate(sender, own, a.estimate);
+  if (!a.recoverable) a.estimate = message;
   return a;
 }
 
@@ -263,7 +284,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
                                        message - model.transition() * last_received_) <=
                                model.threshold() * condition_scale;
   }
-  if (!initialized_) return AssessFirstMessage(model, message, own, std::move(a));
+  if (!initialized_) return AssessFirstMessage(model, sender, message, own, std::move(a));
   // Scratch per thread (see Predict): reused, not reallocated, message after message.
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;

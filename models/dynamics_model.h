@@ -293,6 +293,12 @@ class DynamicsModel {
   double ContextDistance(int sender, const Eigen::VectorXd& message,
                          const Eigen::VectorXd& own) const;
   double context_threshold() const { return context_threshold_; }
+  // Where the formation puts `sender` (its baseline place and relative velocity, rotated into
+  // the world by the receiver's heading), as a message: the estimate of a sender with no track
+  // yet. The fields the formation does not place (a clock, a heading, a battery level) are the
+  // receiver's own. False without a context for that sender, an own state or a receiver moving
+  // faster than 0.3 m/s.
+  bool ContextEstimate(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& out) const;
   // Fuses (mean, cov), a predicted state, with the sender's baseline position relative to the
   // receiver (its place in the formation, rotated into the world by the receiver's heading) as
   // a measurement of its position block with the baseline's spread. False (nothing changed)

@@ -322,21 +322,40 @@ std::vector<Episode> PairedEpisodes(uint64_t seed, int count) {
   return out;
 }
 
-TEST(DynamicsFilterTest, AFirstMessageFarFromTheSwarmIsWithheldNotPassedOn) {
+TEST(DynamicsFilterTest, AFirstMessageFarFromTheSwarmIsRecoveredWhereTheFormationPutsItsSender) {
   auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
   ASSERT_TRUE(model.ok()) << model.status();
   AgentFilter filter(*model);
   Frame first = PairedEpisodes(500, 1)[0][0];
+  const Eigen::VectorXd genuine = first.messages[1];
   first.messages[1](0) += 80;  // a random value 80 m away
   auto v = filter.Filter(first);
   ASSERT_TRUE(v.ok()) << v.status();
   EXPECT_TRUE(v->messages[0].trusted);
   EXPECT_FALSE(v->messages[1].trusted);
+  EXPECT_FALSE(v->messages[1].withheld);
+  EXPECT_TRUE(v->messages[1].recovered);
+  ASSERT_EQ(v->messages[1].output.size(), 4);
+  // Sender 2 flies 2 m beside sender 1 and 2.8 m from the receiver: its slot, not the lie.
+  EXPECT_LT((v->messages[1].output.head(2) - genuine.head(2)).norm(), 0.5);
+  EXPECT_LT((v->messages[1].output.tail(2) - genuine.tail(2)).norm(), 0.5);
+  EXPECT_GE(v->messages[1].trust, 0);
+  EXPECT_LT(v->messages[1].trust, 0.5);
+}
+
+TEST(DynamicsFilterTest, AFirstMessageFarFromAHoveringReceiverIsWithheldNotPassedOn) {
+  auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  AgentFilter filter(*model);
+  Frame first = PairedEpisodes(500, 1)[0][0];
+  first.own.tail(2).setZero();  // no heading: the formation cannot say where the sender is
+  first.messages[1](0) += 80;
+  auto v = filter.Filter(first);
+  ASSERT_TRUE(v.ok()) << v.status();
+  EXPECT_FALSE(v->messages[1].trusted);
   EXPECT_TRUE(v->messages[1].withheld);
   EXPECT_FALSE(v->messages[1].recovered);
   EXPECT_EQ(v->messages[1].output.size(), 0);
-  EXPECT_GE(v->messages[1].trust, 0);
-  EXPECT_LT(v->messages[1].trust, 0.5);
 }
 
 TEST(DynamicsFilterTest, HugeFiniteValuesGiveTrustZeroAndLeaveTheHonestSenderAlone) {
