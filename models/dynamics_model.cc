@@ -199,18 +199,22 @@ namespace {
 // where the formation puts the sender: shown as received (the caller's only choice when it is
 // withheld), a random value at a link's first step sends the receiver's controller after it,
 // and the drone's jolt then makes every peer flag its genuine messages for many steps.
+// Whether `message` passes as a sender's first message; its distance in the threshold's units.
+bool PassesAsFirstMessage(const DynamicsModel& model, const Eigen::VectorXd& message,
+                          const Eigen::VectorXd& own, double& distance) {
+  const MessageSchema& schema = model.schema();
+  if (!(model.context_bound() > 0 && own.size() > 0 && schema.has_position())) return true;
+  const double d = (schema.Position(message) - schema.Position(own)).norm() / model.context_bound();
+  distance = std::isfinite(d) ? model.threshold() * d * d : std::numeric_limits<double>::max();
+  return d <= 1;
+}
+
 TrackAssessment AssessFirstMessage(const DynamicsModel& model, int sender,
                                    const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                                    TrackAssessment a) {
-  const MessageSchema& schema = model.schema();
   a.recoverable = false;
   a.estimate = message;
-  if (model.context_bound() > 0 && own.size() > 0 && schema.has_position()) {
-    const double d =
-        (schema.Position(message) - schema.Position(own)).norm() / model.context_bound();
-    a.distance = std::isfinite(d) ? model.threshold() * d * d : std::numeric_limits<double>::max();
-    a.trusted = d <= 1;
-  }
+  a.trusted = PassesAsFirstMessage(model, message, own, a.distance);
   if (!a.trusted) a.recoverable = model.ContextEstimate(sender, own, a.estimate);
   if (!a.recoverable) a.estimate = message;
   return a;
@@ -275,7 +279,6 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
                                     TrackPrediction* continued, CommitPlan plan,
                                     double condition_scale, double placement_scale) const {
   TrackAssessment a;
-  const MessageSchema& schema = model.schema();
   // Does the message follow from the previous one received, under the one-step model?
   bool replay = false;
   if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
@@ -310,11 +313,20 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     a.updated_covariance = 0.5 * (a.updated_covariance + a.updated_covariance.transpose());
   }
   a.estimate = message;
-  if (!may_reject) return a;
+  if (may_reject) AssessRejection(model, sender, message, own, mean, cov, r, replay,
+                                  condition_scale, a);
+  return a;
+}
+
+void SenderTrack::AssessRejection(const DynamicsModel& model, int sender,
+                                  const Eigen::VectorXd& message, const Eigen::VectorXd& own,
+                                  const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov,
+                                  const Eigen::VectorXd& r, bool replay, double condition_scale,
+                                  TrackAssessment& a) const {
   a.prediction = mean;
   a.covariance = cov;
   // A displaced sender's velocity is part of the lie (a spoof's bias): it must not carry the track.
-  if (model.options().velocity_aided && schema.has_velocity() && anchored_ && !replay &&
+  if (model.options().velocity_aided && model.schema().has_velocity() && anchored_ && !replay &&
       !a.displaced) {
     AidWithVelocity(model, condition_scale, mean, cov, r, a);
   }
@@ -326,11 +338,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   // prediction of a sender untrusted for long grows wide and the formation's spread does not, so
   // the recovery stays bounded (dead reckoning alone drifts away), and a track that was wrong
   // is drawn to where a genuine sender flies, whose messages it then accepts again.
-  if (may_reject && model.options().context_prior) {
-    model.FuseContext(sender, own, a.prediction, a.covariance);
+  if (model.options().context_prior) model.FuseContext(sender, own, a.prediction, a.covariance);
+  if (a.trusted) return;
+  a.estimate = a.prediction;
+  if (trusted_step_ == first_step_) {
+    double unused;
+    a.starts_anew = PassesAsFirstMessage(model, message, own, unused);
   }
-  if (!a.trusted) a.estimate = a.prediction;
-  return a;
 }
 
 Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step) const {
@@ -338,6 +352,34 @@ Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step)
   Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, nullptr);
   return mean;
+}
+
+SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const TrackAssessment& a,
+                                            bool trusted) const {
+  const int resync = model.options().resync_after;
+  const int context_after = model.options().context_after;
+  const bool context_says_track = context_after > 0 && consistent_untrusted_ >= context_after &&
+                                  a.context_message >= 0 &&
+                                  a.context_message <= model.context_threshold() &&
+                                  a.context_track > model.context_threshold();
+  // Self-consistency alone re-acquires only where there is no context to ask: a lie that keeps
+  // its own chain (an offset, a replay, a spoof) would otherwise earn trust back by persisting.
+  // Where the formation can be asked, only the formation decides (context_says_track).
+  const bool without_context = a.context_message < 0 || context_after == 0;
+  Restart out;
+  // Never onto a sender the placement evidence calls displaced: that is the lie's own chain.
+  out.reacquire = !a.displaced &&
+                  ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
+                   (initialized_ && context_says_track));
+  // A track trusted only at its first message rests on that one message, which only the
+  // context bound judged: when the messages after it follow from each other for context_after
+  // steps and not from it, it was the first message that was off (a compromise at the link's
+  // first step), and the track starts anew as if this were the first message. This gives a lie
+  // nothing it did not have at the first step: one present from the link's first message is
+  // believed there already, under the same bound.
+  out.anew = !trusted && !a.displaced && a.starts_anew && context_after > 0 &&
+             consistent_untrusted_ >= context_after;
+  return out;
 }
 
 void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
@@ -349,29 +391,17 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
 
   last_received_ = message;
   last_received_step_ = step;
-  const int resync = model.options().resync_after;
-  const int context_after = model.options().context_after;
-  const bool context_says_track = context_after > 0 && consistent_untrusted_ >= context_after &&
-                                  a.context_message >= 0 &&
-                                  a.context_message <= model.context_threshold() &&
-                                  a.context_track > model.context_threshold();
-  // Self-consistency alone re-acquires only where there is no context to ask: a lie that keeps
-  // its own chain (an offset, a replay, a spoof) would otherwise earn trust back by persisting.
-  // Where the formation can be asked, only the formation decides (context_says_track).
-  const bool without_context = a.context_message < 0 || context_after == 0;
-  // Never onto a sender the placement evidence calls displaced: that is the lie's own chain.
-  const bool reacquire = !a.displaced &&
-                         ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
-                          (initialized_ && context_says_track));
+  const Restart restart = RestartOf(model, a, trusted);
+  const bool reacquire = restart.reacquire, anew = restart.anew;
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
-  if (trusted || reacquire) {
+  if (trusted || reacquire || anew) {
     // A trusted message that follows from the one before anchors the track (its velocity may
     // then aid it through a compromise); one accepted only against the wide spread of a long
     // prediction does not, since it may be a corrupted message that got through. A sender's
     // first message (judged by context) anchors it too: context re-acquisition undoes a bad one.
-    anchored_ = trusted && (a.chained || !initialized_);
-    if (!initialized_) first_step_ = step;
+    anchored_ = (trusted && (a.chained || !initialized_)) || anew;
+    if (!initialized_ || anew) first_step_ = step;
     initialized_ = true;
     locked_ = true;
     trusted_step_ = step;
@@ -385,7 +415,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
                                            : Eigen::MatrixXd::Zero(d, d);
     }
     step_ = step;
-    if (reacquire) consistent_untrusted_ = 0;
+    if (reacquire || anew) consistent_untrusted_ = 0;
     return;
   }
   if (!initialized_) return;

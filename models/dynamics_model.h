@@ -154,6 +154,9 @@ struct TrackAssessment {
   // -1 when it was not measured (no slot, or the one-step test did not trust the message).
   double placement_distance = -1;
   bool trusted = true;
+  // An untrusted message to a track trusted only at its first message that would itself pass
+  // as a first message (the context bound): Commit may start the track anew from it.
+  bool starts_anew = false;
   bool recoverable = true;  // an estimate of the sender's state exists
   Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
   // The state the track moves to if the message is not trusted (empty for a first message).
@@ -211,6 +214,19 @@ class SenderTrack {
   void AssessPlacement(const DynamicsModel& model, int sender, int64_t step,
                        const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                        double condition_scale, double placement_scale, TrackAssessment& a) const;
+  // Assess for a message that may be rejected: the state the track moves to then (prediction,
+  // velocity aid, context), the recovered estimate and whether the track may start anew.
+  void AssessRejection(const DynamicsModel& model, int sender, const Eigen::VectorXd& message,
+                       const Eigen::VectorXd& own, const Eigen::VectorXd& mean,
+                       const Eigen::MatrixXd& cov, const Eigen::VectorXd& r, bool replay,
+                       double condition_scale, TrackAssessment& a) const;
+  // Whether Commit restarts the track from an untrusted message: re-acquisition (by context,
+  // or by self-consistency where there is none) or a young track starting anew.
+  struct Restart {
+    bool reacquire = false;
+    bool anew = false;
+  };
+  Restart RestartOf(const DynamicsModel& model, const TrackAssessment& a, bool trusted) const;
   // The innovation's distance divided by the scales of the track's state (horizon or aided,
   // and start).
   double ScaledDistance(const DynamicsModel& model, int64_t step,

@@ -48,6 +48,29 @@ Moments TrimmedMoments(const std::vector<Eigen::VectorXd>& xs, int p) {
   return m;
 }
 
+// What the slot holds of a message: its position and velocity relative to the receiver, in the
+// sender's formation frame. The velocity is there because a genuine drone's controller answers
+// its offset from the slot: displaced one way, it moves back, so offset and relative velocity
+// are correlated over the baseline and the joint spread says which velocities go with which
+// offsets. A lie that walks away from the slot at a steady velocity (a spoof, a mimic) shows a
+// velocity that does not correct its offset, which the positions alone see only once the offset
+// is large. `dims` is the slot's size: p (position only, as models stored before kept it) or 2p.
+bool SlotVector(const MessageSchema& schema, const Eigen::VectorXd& message,
+                const Eigen::VectorXd& own, bool world, int dims, Eigen::VectorXd& out) {
+  const int p = schema.spatial_dims;
+  Eigen::VectorXd r;
+  if (!RelativePosition(schema, message, own, world, r)) return false;
+  if (dims == p) {
+    out = std::move(r);
+    return true;
+  }
+  Eigen::VectorXd v;
+  if (!RelativeVelocity(schema, message, own, world, v)) return false;
+  out.resize(2 * p);
+  out << r, v;
+  return true;
+}
+
 // The 99th percentile (the largest of fewer than 100 values).
 double Upper(std::vector<double> values) {
   const double q = ConformalQuantile(values, 0.01);
@@ -64,7 +87,7 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
                                          double alarm_share) {
   PlacementEvidence out;
   if (!(alarm_share > 0) || !schema.has_kinematics()) return out;
-  const int p = schema.spatial_dims;
+  const int dims = 2 * schema.spatial_dims;
   std::map<int, bool> world_of(frames.begin(), frames.end());
   std::map<int, std::vector<Eigen::VectorXd>> relative;
   std::map<int, std::vector<int64_t>> ages;
@@ -74,7 +97,7 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
     if (frame == world_of.end()) continue;
     for (size_t i = 0; i < s.messages.size() && i < s.own.size(); ++i) {
       if (s.own[i] == nullptr ||
-          !RelativePosition(schema, s.messages[i], *s.own[i], frame->second, r)) {
+          !SlotVector(schema, s.messages[i], *s.own[i], frame->second, dims, r)) {
         continue;
       }
       relative[s.sender].push_back(r);
@@ -83,8 +106,8 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
   }
   std::vector<std::pair<int64_t, double>> samples;
   for (const auto& [sender, xs] : relative) {
-    if (static_cast<int>(xs.size()) < 20 * p) continue;
-    Moments m = TrimmedMoments(xs, p);
+    if (static_cast<int>(xs.size()) < 20 * dims) continue;
+    Moments m = TrimmedMoments(xs, dims);
     Slot slot{sender, world_of[sender], std::move(m.mean), std::move(m.covariance), {}};
     slot.ldlt = slot.covariance.ldlt();
     for (size_t i = 0; i < xs.size(); ++i) {
@@ -174,7 +197,10 @@ double PlacementEvidence::Distance(const MessageSchema& schema, int sender, int6
   const Slot* slot = FindSlot(sender);
   if (slot == nullptr) return -1;
   Eigen::VectorXd r;
-  if (!RelativePosition(schema, message, own, slot->world_frame, r)) return -1;
+  if (!SlotVector(schema, message, own, slot->world_frame, static_cast<int>(slot->mean.size()),
+                  r)) {
+    return -1;
+  }
   return Mahalanobis(slot->ldlt, r - slot->mean) / AgeScale(age);
 }
 
@@ -228,7 +254,9 @@ absl::Status PlacementEvidence::CheckStored(ByteReader& r, const MessageSchema& 
   for (size_t k = 0; k < slots_.size(); ++k) {
     Slot& s = slots_[k];
     s.ldlt = s.covariance.ldlt();
-    if (s.mean.size() != p || s.covariance.rows() != p || s.covariance.cols() != p ||
+    const Eigen::Index dims = s.mean.size();  // position only (stored before), or with velocity
+    if ((dims != p && dims != 2 * p) || s.covariance.rows() != dims ||
+        s.covariance.cols() != dims ||
         !s.mean.allFinite() || !s.covariance.allFinite() || s.ldlt.info() != Eigen::Success ||
         !(s.ldlt.vectorD().array() > 0).all() || (k > 0 && s.sender <= slots_[k - 1].sender)) {
       return r.Error("placement slot is malformed");

@@ -10,10 +10,14 @@
 // a share of the false-alarm budget on clean calibration flights. The sum falls only while the
 // messages sit back inside the slot's spread: persisting, or being self-consistent, earns nothing.
 //
-// The slot: per sender, the mean and covariance of its position relative to the receiver, in the
-// frame its context uses (formation_frame.h), over the baseline, trimmed twice of its farthest
-// 5% (the flights' starts, where drones converge from wherever they began, would otherwise make
-// it wide). Distances at a sender's first steps are divided by an age scale (their 99th
+// The slot: per sender, the mean and covariance of its position and velocity relative to the
+// receiver, in the frame its context uses (formation_frame.h), over the baseline, trimmed twice
+// of its farthest 5% (the flights' starts, where drones converge from wherever they began, would
+// otherwise make it wide). The velocity is in it because a genuine drone's controller answers
+// its offset from the slot (displaced one way, it moves back): the joint spread says which
+// velocities go with which offsets, and a lie walking steadily away from the slot shows a
+// velocity that does not correct its offset well before the offset alone is large. (Models
+// stored before the velocity was added keep position-only slots and decide as they did.) Distances at a sender's first steps are divided by an age scale (their 99th
 // percentile at that age over the settled one, non-increasing), as the one-step test's start
 // scale does. The sum: g <- min(max(0, g + min(c, kCap k) - k), alarm + kCeiling k), with k the
 // settled 99th percentile of the distance: a sender inside the baseline's spread drains the sum,
@@ -60,8 +64,8 @@ class PlacementEvidence {
                                double alarm_share);
 
   bool enabled() const { return alarm_ < std::numeric_limits<double>::infinity(); }
-  // The age-scaled squared Mahalanobis distance of the message's relative position from the
-  // sender's slot; -1 when there is none (no slot, own state or heading).
+  // The age-scaled squared Mahalanobis distance of the message's relative position and velocity
+  // from the sender's slot; -1 when there is none (no slot, own state or heading).
   double Distance(const MessageSchema& schema, int sender, int64_t age,
                   const Eigen::VectorXd& message, const Eigen::VectorXd& own) const;
   // The sum after a message at `distance` (< 0: unchanged).

@@ -358,6 +358,44 @@ TEST(DynamicsFilterTest, AFirstMessageFarFromAHoveringReceiverIsWithheldNotPasse
   EXPECT_EQ(v->messages[1].output.size(), 0);
 }
 
+// Sender 2 keeps a place of its own in each flight, anywhere in a 4 m square around 2 m beside
+// sender 1: a loose formation, whose spread a 1 m error at one message does not leave.
+std::vector<Episode> LooseEpisodes(uint64_t seed, int count) {
+  std::vector<Episode> out;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> place(-2, 2);
+  for (int i = 0; i < count; ++i) {
+    LinkSequence a = Flight(seed + i, 200);
+    LinkSequence b = a;
+    const double dx = place(rng), dy = 2 + place(rng);
+    for (auto& m : b.messages) m(0) += dx, m(1) += dy;
+    out.push_back(AsEpisode(a, b));
+  }
+  return out;
+}
+
+TEST(DynamicsFilterTest, ATrackStartedOnACompromisedFirstMessageStartsAnewFromTheGenuineOnes) {
+  auto model = FilterModel::Fit(LooseEpisodes(1, 30), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  int flagged_late = 0, late = 0;
+  for (uint64_t flight = 0; flight < 5; ++flight) {
+    Episode e = LooseEpisodes(700 + flight, 1)[0];
+    e[0].messages[1](0) += 1;  // 1 m off at the link's first step, within the formation's spread
+    AgentFilter filter(*model);
+    for (const Frame& f : e) {
+      auto v = filter.Filter(f);
+      ASSERT_TRUE(v.ok()) << v.status();
+      if (f.step >= 10) {
+        ++late;
+        flagged_late += v->messages[1].trusted ? 0 : 1;
+      }
+    }
+  }
+  // Without the restart the track stays on the first message's error (the formation cannot
+  // tell it apart) and every genuine message after it is flagged.
+  EXPECT_LE(flagged_late, late / 50) << flagged_late << " of " << late;
+}
+
 TEST(DynamicsFilterTest, HugeFiniteValuesGiveTrustZeroAndLeaveTheHonestSenderAlone) {
   auto model = FilterModel::Fit(PairedEpisodes(1, 20), DynamicsSpec());
   ASSERT_TRUE(model.ok()) << model.status();

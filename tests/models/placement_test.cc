@@ -214,6 +214,27 @@ TEST(PlacementTest, SlotsWideningTogetherRaiseThePlacementScaleAMinorityDoesNot)
   EXPECT_EQ(scale({1, 9, 1, 1}), 1.0);  // one loud sender widens no slot
 }
 
+TEST(PlacementTest, AVelocityThatDoesNotAnswerTheSlotMovesTheSenderFromIt) {
+  const auto model = FitFormation();
+  ASSERT_NE(model, nullptr);
+  const PlacementEvidence& placement = model->dynamics()->placement();
+  // Each message of a clean flight as it was, and with 0.6 m/s added to its velocity while its
+  // position stays where it is: the first moment of a spoof, still on the slot.
+  const Episode e = AsEpisode(FlyFormation(31), 31);
+  double genuine = 0, moving = 0;
+  int counted = 0;
+  for (int t = PlacementEvidence::kAges; t < kSteps; ++t) {
+    Eigen::VectorXd m = e[t].messages[1];
+    const double d = placement.Distance(SwarmMessageSchema(), 2, t, m, e[t].own);
+    m(2) += 0.6;
+    const double dv = placement.Distance(SwarmMessageSchema(), 2, t, m, e[t].own);
+    ASSERT_GE(d, 0);
+    genuine += d, moving += dv, ++counted;
+  }
+  // The senders' relative velocities spread about 0.2 m/s: 0.6 m/s is about 9 in d2.
+  EXPECT_GT((moving - genuine) / counted, 4) << genuine / counted << " -> " << moving / counted;
+}
+
 TEST(PlacementTest, TooFewCalibrationFlightsToPlaceTheAlarmLeaveItOff) {
   // 20 episodes hold out 4 for calibration: about 3,200 messages with a slot, short of the
   // 8,000 that put 20 clean ones beyond an alarm at a quarter of a 1% budget.
