@@ -25,6 +25,24 @@ namespace {
 // 4: the placement share and evidence at the end (earlier: none).
 constexpr uint32_t kDynamicsVersion = 5;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
+constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
+
+// `steps` steps of the one-step model from (mean, cov).
+void PropagateSteps(const DynamicsModel& model, int64_t steps, Eigen::VectorXd& mean,
+                    Eigen::MatrixXd& cov) {
+  const Eigen::MatrixXd& f = model.transition();
+  // Scratch per thread: a fit runs millions of predictions, and products that allocate their
+  // result each time spent more in malloc and free than in arithmetic.
+  thread_local Eigen::VectorXd next_mean;
+  thread_local Eigen::MatrixXd half;
+  for (int64_t s = 0; s < steps; ++s) {
+    next_mean.noalias() = f * mean;
+    mean.swap(next_mean);
+    half.noalias() = f * cov;
+    cov.noalias() = half * f.transpose();
+    cov += model.process_noise();
+  }
+}
 
 // How much of a big baseline the fit's track runs use. Each run is a sample of a distribution
 // (a 99th percentile, a false-alarm count), and these bounds keep its sampling error small while
@@ -86,18 +104,7 @@ void SenderTrack::Predict(const DynamicsModel& model, int64_t step, Eigen::Vecto
     mean = mean_;
     cov = cov_;
   }
-  const Eigen::MatrixXd& f = model.transition();
-  // Scratch per thread: a fit runs millions of predictions, and products that allocate their
-  // result each time spent more in malloc and free than in arithmetic.
-  thread_local Eigen::VectorXd next_mean;
-  thread_local Eigen::MatrixXd half;
-  for (; s < steps; ++s) {
-    next_mean.noalias() = f * mean;
-    mean.swap(next_mean);
-    half.noalias() = f * cov;
-    cov.noalias() = half * f.transpose();
-    cov += model.process_noise();
-  }
+  PropagateSteps(model, steps - s, mean, cov);
   if (continued != nullptr) {
     continued->steps = steps;
     continued->mean = mean;
@@ -313,12 +320,28 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
     a.updated_covariance = 0.5 * (a.updated_covariance + a.updated_covariance.transpose());
   }
   a.estimate = message;
-  if (may_reject) AssessRejection(model, sender, message, own, mean, cov, r, replay,
+  if (may_reject) AssessRejection(model, sender, step, message, own, mean, cov, r, replay,
                                   condition_scale, a);
   return a;
 }
 
-void SenderTrack::AssessRejection(const DynamicsModel& model, int sender,
+bool SenderTrack::Connects(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
+                           double condition_scale) const {
+  const int64_t since_trusted = step - trusted_step_;
+  if (trusted_step_ < 0 || since_trusted > kHorizon || unaided_mean_.size() != message.size()) {
+    return false;
+  }
+  thread_local Eigen::VectorXd mean;
+  thread_local Eigen::MatrixXd cov;
+  mean = unaided_mean_;
+  cov = unaided_cov_;
+  PropagateSteps(model, std::max<int64_t>(step - step_, 1), mean, cov);
+  const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), message - mean) /
+                   model.HorizonScale(since_trusted) / model.StartScale(step - first_step_);
+  return d <= model.threshold() * condition_scale;
+}
+
+void SenderTrack::AssessRejection(const DynamicsModel& model, int sender, int64_t step,
                                   const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                                   const Eigen::VectorXd& mean, const Eigen::MatrixXd& cov,
                                   const Eigen::VectorXd& r, bool replay, double condition_scale,
@@ -341,6 +364,7 @@ void SenderTrack::AssessRejection(const DynamicsModel& model, int sender,
   if (model.options().context_prior) model.FuseContext(sender, own, a.prediction, a.covariance);
   if (a.trusted) return;
   a.estimate = a.prediction;
+  a.connects = Connects(model, step, message, condition_scale);
   if (trusted_step_ == first_step_) {
     double unused;
     a.starts_anew = PassesAsFirstMessage(model, message, own, unused);
@@ -379,6 +403,14 @@ SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const Tr
   // believed there already, under the same bound.
   out.anew = !trusted && !a.displaced && a.starts_anew && context_after > 0 &&
              consistent_untrusted_ >= context_after;
+  // A chain every message of which follows from the last trusted state by the one-step model
+  // alone (no velocity aid, no context: nothing an untrusted message said), within the horizon
+  // the scales were calibrated on, is the sender's own continuation: the aided track is what
+  // went off (a replay's old velocities, a corrupted one that passed the velocity gate). A lie
+  // gains nothing here it did not have at its onset, where it was judged against that same
+  // state one step ahead; after kHorizon steps nothing connects.
+  out.reacquire = out.reacquire || (!trusted && !a.displaced && initialized_ && connected_ &&
+                                    context_after > 0 && consistent_untrusted_ >= context_after);
   return out;
 }
 
@@ -387,6 +419,8 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   const int d = static_cast<int>(message.size());
   // Consecutive untrusted messages that follow from each other: the track may be what is wrong.
   consistent_untrusted_ = !trusted && a.chained ? consistent_untrusted_ + 1 : 0;
+  // Whether every message of the current untrusted chain follows from the last trusted state.
+  connected_ = !trusted && a.connects && (consistent_untrusted_ == 0 || connected_);
   placement_ = a.placement;
 
   last_received_ = message;
@@ -415,10 +449,16 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
                                            : Eigen::MatrixXd::Zero(d, d);
     }
     step_ = step;
-    if (reacquire || anew) consistent_untrusted_ = 0;
+    unaided_mean_ = mean_;
+    unaided_cov_ = cov_;
+    if (reacquire || anew) consistent_untrusted_ = 0, connected_ = false;
     return;
   }
   if (!initialized_) return;
+  if (unaided_mean_.size() == d) {
+    PropagateSteps(model, std::clamp<int64_t>(step - step_, 1, kMaxPredictedSteps), unaided_mean_,
+                   unaided_cov_);
+  }
   // The step right after the state was a message may break the chain (a compromise's onset).
   const bool onset = locked_;
   anchored_ = anchored_ && (a.aided || onset);
@@ -661,7 +701,6 @@ double DynamicsModel::StartScale(int64_t age) const { return ScaleAt(start_scale
 
 namespace {
 
-constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
 constexpr size_t kStride = 3;  // steps between the horizon runs' starting points
 
 // Distances by steps ahead ([k - 1] for k) and the one-step distances past kHorizon steps.

@@ -157,6 +157,9 @@ struct TrackAssessment {
   // An untrusted message to a track trusted only at its first message that would itself pass
   // as a first message (the context bound): Commit may start the track anew from it.
   bool starts_anew = false;
+  // An untrusted message that follows from the track's last trusted state by the one-step model
+  // alone (SenderTrack::Connects).
+  bool connects = false;
   bool recoverable = true;  // an estimate of the sender's state exists
   Eigen::VectorXd estimate; // the state after this message (the recovered message when untrusted)
   // The state the track moves to if the message is not trusted (empty for a first message).
@@ -216,10 +219,15 @@ class SenderTrack {
                        double condition_scale, double placement_scale, TrackAssessment& a) const;
   // Assess for a message that may be rejected: the state the track moves to then (prediction,
   // velocity aid, context), the recovered estimate and whether the track may start anew.
-  void AssessRejection(const DynamicsModel& model, int sender, const Eigen::VectorXd& message,
+  void AssessRejection(const DynamicsModel& model, int sender, int64_t step,
+                       const Eigen::VectorXd& message,
                        const Eigen::VectorXd& own, const Eigen::VectorXd& mean,
                        const Eigen::MatrixXd& cov, const Eigen::VectorXd& r, bool replay,
                        double condition_scale, TrackAssessment& a) const;
+  // Whether `message` follows from the last trusted state predicted by the one-step model
+  // alone (what no untrusted message moved), within kHorizon steps of it.
+  bool Connects(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
+                double condition_scale) const;
   // Whether Commit restarts the track from an untrusted message: re-acquisition (by context,
   // or by self-consistency where there is none) or a young track starting anew.
   struct Restart {
@@ -244,6 +252,10 @@ class SenderTrack {
   Eigen::VectorXd last_received_;
   int64_t last_received_step_ = -1;
   int consistent_untrusted_ = 0;
+  bool connected_ = false;  // every message of the current untrusted chain Connects
+  // The last trusted state predicted by the one-step model alone, at step_.
+  Eigen::VectorXd unaided_mean_;
+  Eigen::MatrixXd unaided_cov_;
   double placement_ = 0;  // the placement evidence's sum
 
   bool locked_ = false;    // the state is a received message (not a prediction)

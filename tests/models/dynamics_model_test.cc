@@ -358,12 +358,13 @@ TEST(DynamicsFilterTest, AFirstMessageFarFromAHoveringReceiverIsWithheldNotPasse
   EXPECT_EQ(v->messages[1].output.size(), 0);
 }
 
-// Sender 2 keeps a place of its own in each flight, anywhere in a 4 m square around 2 m beside
-// sender 1: a loose formation, whose spread a 1 m error at one message does not leave.
-std::vector<Episode> LooseEpisodes(uint64_t seed, int count) {
+// Sender 2 keeps a place of its own in each flight, anywhere in a square of side 2 x `half_side`
+// around 2 m beside sender 1: at the default, a loose formation whose spread a 1 m error at one
+// message does not leave.
+std::vector<Episode> LooseEpisodes(uint64_t seed, int count, double half_side = 2) {
   std::vector<Episode> out;
   std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> place(-2, 2);
+  std::uniform_real_distribution<double> place(-half_side, half_side);
   for (int i = 0; i < count; ++i) {
     LinkSequence a = Flight(seed + i, 200);
     LinkSequence b = a;
@@ -394,6 +395,38 @@ TEST(DynamicsFilterTest, ATrackStartedOnACompromisedFirstMessageStartsAnewFromTh
   // Without the restart the track stays on the first message's error (the formation cannot
   // tell it apart) and every genuine message after it is flagged.
   EXPECT_LE(flagged_late, late / 50) << flagged_late << " of " << late;
+}
+
+TEST(DynamicsFilterTest, GenuineMessagesAfterAReplayedBurstAreTrustedAgainSoon) {
+  // Places within 0.5 m: the genuine messages after the burst and the track are both where the
+  // formation expects the sender, so the formation cannot say which is wrong; the replayed
+  // messages, 20 steps behind, are not.
+  auto model = FilterModel::Fit(LooseEpisodes(1, 30, 0.5), DynamicsSpec());
+  ASSERT_TRUE(model.ok()) << model.status();
+  int flagged_after = 0, after = 0, replays_flagged = 0, replays = 0;
+  for (uint64_t flight = 0; flight < 6; ++flight) {
+    Episode e = LooseEpisodes(800 + flight, 1, 0.5)[0];
+    const Episode genuine = e;
+    // Sender 2 replays its own messages of 20 steps before for 7 steps: each follows from the
+    // one before, and their velocities are near enough the current ones to aid the track.
+    for (int t = 60; t < 67; ++t) e[t].messages[1] = genuine[t - 20].messages[1];
+    AgentFilter filter(*model);
+    for (const Frame& f : e) {
+      auto v = filter.Filter(f);
+      ASSERT_TRUE(v.ok()) << v.status();
+      if (f.step >= 60 && f.step < 67) {
+        ++replays;
+        replays_flagged += v->messages[1].trusted ? 0 : 1;
+      } else if (f.step >= 67 && f.step < 120) {
+        ++after;
+        flagged_after += v->messages[1].trusted ? 0 : 1;
+      }
+    }
+  }
+  EXPECT_GE(replays_flagged, replays - 6) << replays_flagged << " of " << replays;
+  // The genuine messages after it follow from the last trusted state, which no replayed
+  // message moved: a few steps of the chain, and the track is back on them.
+  EXPECT_LE(flagged_after, 6 * 5) << flagged_after << " of " << after;
 }
 
 TEST(DynamicsFilterTest, HugeFiniteValuesGiveTrustZeroAndLeaveTheHonestSenderAlone) {
