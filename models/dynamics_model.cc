@@ -222,6 +222,7 @@ TrackAssessment AssessFirstMessage(const DynamicsModel& model, int sender,
   a.recoverable = false;
   a.estimate = message;
   a.trusted = PassesAsFirstMessage(model, message, own, a.distance);
+  a.first_context = model.ContextDistance(sender, message, own);
   if (!a.trusted) a.recoverable = model.ContextEstimate(sender, own, a.estimate);
   if (!a.recoverable) a.estimate = message;
   return a;
@@ -397,12 +398,15 @@ SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const Tr
                    (initialized_ && context_says_track));
   // A track trusted only at its first message rests on that one message, which only the
   // context bound judged: when the messages after it follow from each other for context_after
-  // steps and not from it, it was the first message that was off (a compromise at the link's
-  // first step), and the track starts anew as if this were the first message. This gives a lie
-  // nothing it did not have at the first step: one present from the link's first message is
-  // believed there already, under the same bound.
+  // steps and not from it, and sit nearer where the formation puts the sender than the first
+  // message did, it was the first message that was off (a compromise at the link's first step),
+  // and the track starts anew as if this were the first message. Without the formation's word
+  // the chain could as well be a lie that began at the second step (a chained offset), and the
+  // track stays; a lie that earns the restart is one nearer the sender's place than its first
+  // message was.
   out.anew = !trusted && !a.displaced && a.starts_anew && context_after > 0 &&
-             consistent_untrusted_ >= context_after;
+             consistent_untrusted_ >= context_after && a.context_message >= 0 &&
+             first_context_ >= 0 && a.context_message < first_context_;
   // A chain every message of which follows from the last trusted state by the one-step model
   // alone (no velocity aid, no context: nothing an untrusted message said), within the horizon
   // the scales were calibrated on, is the sender's own continuation: the aided track is what
@@ -435,7 +439,8 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
     // prediction does not, since it may be a corrupted message that got through. A sender's
     // first message (judged by context) anchors it too: context re-acquisition undoes a bad one.
     anchored_ = (trusted && (a.chained || !initialized_)) || anew;
-    if (!initialized_ || anew) first_step_ = step;
+    if (!initialized_) first_step_ = step, first_context_ = a.first_context;
+    if (anew) first_step_ = step, first_context_ = a.context_message;
     initialized_ = true;
     locked_ = true;
     trusted_step_ = step;

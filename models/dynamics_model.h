@@ -146,6 +146,8 @@ struct TrackAssessment {
   // estimate; -1 when there is no context (no own state, hovering receiver, unknown sender).
   double context_message = -1;
   double context_track = -1;
+  // A first message's context distance (-1: none, or not a first message).
+  double first_context = -1;
   // The placement evidence's sum after this message, and whether it says the sender is
   // displaced (then the message is not trusted, whatever its one-step distance).
   double placement = 0;
@@ -247,6 +249,7 @@ class SenderTrack {
   bool initialized_ = false;
   int64_t step_ = 0;
   int64_t first_step_ = 0;  // of the sender's first message
+  double first_context_ = -1;  // its context distance (-1: none)
   Eigen::VectorXd mean_;
   Eigen::MatrixXd cov_;
   Eigen::VectorXd last_received_;

@@ -381,7 +381,11 @@ TEST(DynamicsFilterTest, ATrackStartedOnACompromisedFirstMessageStartsAnewFromTh
   int flagged_late = 0, late = 0;
   for (uint64_t flight = 0; flight < 5; ++flight) {
     Episode e = LooseEpisodes(700 + flight, 1)[0];
-    e[0].messages[1](0) += 1;  // 1 m off at the link's first step, within the formation's spread
+    // 1 m off at the link's first step, farther from where the formation expects the sender
+    // (2 m beside sender 1 on average) but within its spread.
+    Eigen::Vector2d away = e[0].messages[1].head(2) - e[0].own.head(2) - Eigen::Vector2d(-2, 2);
+    if (away.norm() < 1e-3) away = Eigen::Vector2d(1, 0);
+    e[0].messages[1].head(2) += away.normalized();
     AgentFilter filter(*model);
     for (const Frame& f : e) {
       auto v = filter.Filter(f);
