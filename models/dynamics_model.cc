@@ -222,7 +222,6 @@ TrackAssessment AssessFirstMessage(const DynamicsModel& model, int sender,
   a.recoverable = false;
   a.estimate = message;
   a.trusted = PassesAsFirstMessage(model, message, own, a.distance);
-  a.first_context = model.ContextDistance(sender, message, own);
   if (!a.trusted) a.recoverable = model.ContextEstimate(sender, own, a.estimate);
   if (!a.recoverable) a.estimate = message;
   return a;
@@ -366,10 +365,6 @@ void SenderTrack::AssessRejection(const DynamicsModel& model, int sender, int64_
   if (a.trusted) return;
   a.estimate = a.prediction;
   a.connects = Connects(model, step, message, condition_scale);
-  if (trusted_step_ == first_step_) {
-    double unused;
-    a.starts_anew = PassesAsFirstMessage(model, message, own, unused);
-  }
 }
 
 Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step) const {
@@ -396,17 +391,6 @@ SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const Tr
   out.reacquire = !a.displaced &&
                   ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
                    (initialized_ && context_says_track));
-  // A track trusted only at its first message rests on that one message, which only the
-  // context bound judged: when the messages after it follow from each other for context_after
-  // steps and not from it, and sit nearer where the formation puts the sender than the first
-  // message did, it was the first message that was off (a compromise at the link's first step),
-  // and the track starts anew as if this were the first message. Without the formation's word
-  // the chain could as well be a lie that began at the second step (a chained offset), and the
-  // track stays; a lie that earns the restart is one nearer the sender's place than its first
-  // message was.
-  out.anew = !trusted && !a.displaced && a.starts_anew && context_after > 0 &&
-             consistent_untrusted_ >= context_after && a.context_message >= 0 &&
-             first_context_ >= 0 && a.context_message < first_context_;
   // A chain every message of which follows from the last trusted state by the one-step model
   // alone (no velocity aid, no context: nothing an untrusted message said), within the horizon
   // the scales were calibrated on, is the sender's own continuation: the aided track is what
@@ -430,17 +414,16 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   last_received_ = message;
   last_received_step_ = step;
   const Restart restart = RestartOf(model, a, trusted);
-  const bool reacquire = restart.reacquire, anew = restart.anew;
+  const bool reacquire = restart.reacquire;
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
-  if (trusted || reacquire || anew) {
+  if (trusted || reacquire) {
     // A trusted message that follows from the one before anchors the track (its velocity may
     // then aid it through a compromise); one accepted only against the wide spread of a long
     // prediction does not, since it may be a corrupted message that got through. A sender's
     // first message (judged by context) anchors it too: context re-acquisition undoes a bad one.
-    anchored_ = (trusted && (a.chained || !initialized_)) || anew;
-    if (!initialized_) first_step_ = step, first_context_ = a.first_context;
-    if (anew) first_step_ = step, first_context_ = a.context_message;
+    anchored_ = trusted && (a.chained || !initialized_);
+    if (!initialized_) first_step_ = step;
     initialized_ = true;
     locked_ = true;
     trusted_step_ = step;
@@ -456,7 +439,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
     step_ = step;
     unaided_mean_ = mean_;
     unaided_cov_ = cov_;
-    if (reacquire || anew) consistent_untrusted_ = 0, connected_ = false;
+    if (reacquire) consistent_untrusted_ = 0, connected_ = false;
     return;
   }
   if (!initialized_) return;

@@ -146,8 +146,6 @@ struct TrackAssessment {
   // estimate; -1 when there is no context (no own state, hovering receiver, unknown sender).
   double context_message = -1;
   double context_track = -1;
-  // A first message's context distance (-1: none, or not a first message).
-  double first_context = -1;
   // The placement evidence's sum after this message, and whether it says the sender is
   // displaced (then the message is not trusted, whatever its one-step distance).
   double placement = 0;
@@ -156,9 +154,6 @@ struct TrackAssessment {
   // -1 when it was not measured (no slot, or the one-step test did not trust the message).
   double placement_distance = -1;
   bool trusted = true;
-  // An untrusted message to a track trusted only at its first message that would itself pass
-  // as a first message (the context bound): Commit may start the track anew from it.
-  bool starts_anew = false;
   // An untrusted message that follows from the track's last trusted state by the one-step model
   // alone (SenderTrack::Connects).
   bool connects = false;
@@ -220,7 +215,8 @@ class SenderTrack {
                        const Eigen::VectorXd& message, const Eigen::VectorXd& own,
                        double condition_scale, double placement_scale, TrackAssessment& a) const;
   // Assess for a message that may be rejected: the state the track moves to then (prediction,
-  // velocity aid, context), the recovered estimate and whether the track may start anew.
+  // velocity aid, context), the recovered estimate and whether it follows from the last trusted
+  // state (Connects).
   void AssessRejection(const DynamicsModel& model, int sender, int64_t step,
                        const Eigen::VectorXd& message,
                        const Eigen::VectorXd& own, const Eigen::VectorXd& mean,
@@ -230,11 +226,10 @@ class SenderTrack {
   // alone (what no untrusted message moved), within kHorizon steps of it.
   bool Connects(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
                 double condition_scale) const;
-  // Whether Commit restarts the track from an untrusted message: re-acquisition (by context,
-  // or by self-consistency where there is none) or a young track starting anew.
+  // Whether Commit restarts the track from an untrusted message: re-acquisition by context, by
+  // self-consistency where there is none, or by a chain that follows from the last trusted state.
   struct Restart {
     bool reacquire = false;
-    bool anew = false;
   };
   Restart RestartOf(const DynamicsModel& model, const TrackAssessment& a, bool trusted) const;
   // The innovation's distance divided by the scales of the track's state (horizon or aided,
@@ -249,7 +244,6 @@ class SenderTrack {
   bool initialized_ = false;
   int64_t step_ = 0;
   int64_t first_step_ = 0;  // of the sender's first message
-  double first_context_ = -1;  // its context distance (-1: none)
   Eigen::VectorXd mean_;
   Eigen::MatrixXd cov_;
   Eigen::VectorXd last_received_;

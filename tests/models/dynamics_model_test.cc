@@ -359,9 +359,8 @@ TEST(DynamicsFilterTest, AFirstMessageFarFromAHoveringReceiverIsWithheldNotPasse
 }
 
 // Sender 2 keeps a place of its own in each flight, anywhere in a square of side 2 x `half_side`
-// around 2 m beside sender 1: at the default, a loose formation whose spread a 1 m error at one
-// message does not leave.
-std::vector<Episode> LooseEpisodes(uint64_t seed, int count, double half_side = 2) {
+// around 2 m beside sender 1.
+std::vector<Episode> LooseEpisodes(uint64_t seed, int count, double half_side) {
   std::vector<Episode> out;
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> place(-half_side, half_side);
@@ -373,32 +372,6 @@ std::vector<Episode> LooseEpisodes(uint64_t seed, int count, double half_side = 
     out.push_back(AsEpisode(a, b));
   }
   return out;
-}
-
-TEST(DynamicsFilterTest, ATrackStartedOnACompromisedFirstMessageStartsAnewFromTheGenuineOnes) {
-  auto model = FilterModel::Fit(LooseEpisodes(1, 30), DynamicsSpec());
-  ASSERT_TRUE(model.ok()) << model.status();
-  int flagged_late = 0, late = 0;
-  for (uint64_t flight = 0; flight < 5; ++flight) {
-    Episode e = LooseEpisodes(700 + flight, 1)[0];
-    // 1 m off at the link's first step, farther from where the formation expects the sender
-    // (2 m beside sender 1 on average) but within its spread.
-    Eigen::Vector2d away = e[0].messages[1].head(2) - e[0].own.head(2) - Eigen::Vector2d(-2, 2);
-    if (away.norm() < 1e-3) away = Eigen::Vector2d(1, 0);
-    e[0].messages[1].head(2) += away.normalized();
-    AgentFilter filter(*model);
-    for (const Frame& f : e) {
-      auto v = filter.Filter(f);
-      ASSERT_TRUE(v.ok()) << v.status();
-      if (f.step >= 10) {
-        ++late;
-        flagged_late += v->messages[1].trusted ? 0 : 1;
-      }
-    }
-  }
-  // Without the restart the track stays on the first message's error (the formation cannot
-  // tell it apart) and every genuine message after it is flagged.
-  EXPECT_LE(flagged_late, late / 50) << flagged_late << " of " << late;
 }
 
 TEST(DynamicsFilterTest, GenuineMessagesAfterAReplayedBurstAreTrustedAgainSoon) {
