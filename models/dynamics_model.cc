@@ -328,13 +328,16 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
 bool SenderTrack::Connects(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
                            double condition_scale) const {
   const int64_t since_trusted = step - trusted_step_;
-  if (trusted_step_ < 0 || since_trusted > kHorizon || unaided_mean_.size() != message.size()) {
+  // Right after a trusted message the state is that message (locked_); later, the unaided
+  // prediction Commit keeps from it.
+  const Eigen::VectorXd& from_mean = locked_ ? mean_ : unaided_mean_;
+  if (trusted_step_ < 0 || since_trusted > kHorizon || from_mean.size() != message.size()) {
     return false;
   }
   thread_local Eigen::VectorXd mean;
   thread_local Eigen::MatrixXd cov;
-  mean = unaided_mean_;
-  cov = unaided_cov_;
+  mean = from_mean;
+  cov = locked_ ? cov_ : unaided_cov_;
   PropagateSteps(model, std::max<int64_t>(step - step_, 1), mean, cov);
   const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), message - mean) /
                    model.HorizonScale(since_trusted) / model.StartScale(step - first_step_);
@@ -374,8 +377,8 @@ Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step)
   return mean;
 }
 
-SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const TrackAssessment& a,
-                                            bool trusted) const {
+bool SenderTrack::Reacquires(const DynamicsModel& model, const TrackAssessment& a,
+                             bool trusted) const {
   const int resync = model.options().resync_after;
   const int context_after = model.options().context_after;
   const bool context_says_track = context_after > 0 && consistent_untrusted_ >= context_after &&
@@ -386,20 +389,18 @@ SenderTrack::Restart SenderTrack::RestartOf(const DynamicsModel& model, const Tr
   // its own chain (an offset, a replay, a spoof) would otherwise earn trust back by persisting.
   // Where the formation can be asked, only the formation decides (context_says_track).
   const bool without_context = a.context_message < 0 || context_after == 0;
-  Restart out;
   // Never onto a sender the placement evidence calls displaced: that is the lie's own chain.
-  out.reacquire = !a.displaced &&
-                  ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
-                   (initialized_ && context_says_track));
+  const bool by_context = !a.displaced &&
+                          ((resync > 0 && consistent_untrusted_ >= resync && without_context) ||
+                           (initialized_ && context_says_track));
   // A chain every message of which follows from the last trusted state by the one-step model
   // alone (no velocity aid, no context: nothing an untrusted message said), within the horizon
   // the scales were calibrated on, is the sender's own continuation: the aided track is what
   // went off (a replay's old velocities, a corrupted one that passed the velocity gate). A lie
   // gains nothing here it did not have at its onset, where it was judged against that same
   // state one step ahead; after kHorizon steps nothing connects.
-  out.reacquire = out.reacquire || (!trusted && !a.displaced && initialized_ && connected_ &&
-                                    context_after > 0 && consistent_untrusted_ >= context_after);
-  return out;
+  return by_context || (!trusted && !a.displaced && initialized_ && connected_ &&
+                        context_after > 0 && consistent_untrusted_ >= context_after);
 }
 
 void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::VectorXd& message,
@@ -413,8 +414,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
 
   last_received_ = message;
   last_received_step_ = step;
-  const Restart restart = RestartOf(model, a, trusted);
-  const bool reacquire = restart.reacquire;
+  const bool reacquire = Reacquires(model, a, trusted);
   // A trusted message becomes the state: judged against one step of its own motion, the next
   // message shows at once whether it was right.
   if (trusted || reacquire) {
@@ -437,13 +437,17 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
                                            : Eigen::MatrixXd::Zero(d, d);
     }
     step_ = step;
-    unaided_mean_ = mean_;
-    unaided_cov_ = cov_;
     if (reacquire) consistent_untrusted_ = 0, connected_ = false;
     return;
   }
   if (!initialized_) return;
-  if (unaided_mean_.size() == d) {
+  // The unaided prediction starts from the trusted state the first untrusted message finds
+  // (locked_: the state is still that message), and is kept only while Connects may use it.
+  if (locked_) {
+    unaided_mean_ = mean_;
+    unaided_cov_ = cov_;
+  }
+  if (step - trusted_step_ <= kHorizon) {
     PropagateSteps(model, std::clamp<int64_t>(step - step_, 1, kMaxPredictedSteps), unaided_mean_,
                    unaided_cov_);
   }

@@ -228,10 +228,7 @@ class SenderTrack {
                 double condition_scale) const;
   // Whether Commit restarts the track from an untrusted message: re-acquisition by context, by
   // self-consistency where there is none, or by a chain that follows from the last trusted state.
-  struct Restart {
-    bool reacquire = false;
-  };
-  Restart RestartOf(const DynamicsModel& model, const TrackAssessment& a, bool trusted) const;
+  bool Reacquires(const DynamicsModel& model, const TrackAssessment& a, bool trusted) const;
   // The innovation's distance divided by the scales of the track's state (horizon or aided,
   // and start).
   double ScaledDistance(const DynamicsModel& model, int64_t step,
@@ -250,7 +247,8 @@ class SenderTrack {
   int64_t last_received_step_ = -1;
   int consistent_untrusted_ = 0;
   bool connected_ = false;  // every message of the current untrusted chain Connects
-  // The last trusted state predicted by the one-step model alone, at step_.
+  // The last trusted state predicted by the one-step model alone, at step_ (while untrusted
+  // and within kHorizon steps of it).
   Eigen::VectorXd unaided_mean_;
   Eigen::MatrixXd unaided_cov_;
   double placement_ = 0;  // the placement evidence's sum
@@ -321,8 +319,8 @@ class DynamicsModel {
   // Where the formation puts `sender` (its baseline place and relative velocity, rotated into
   // the world by the receiver's heading), as a message: the estimate of a sender with no track
   // yet. The fields the formation does not place (a clock, a heading, a battery level) are the
-  // receiver's own. False without a context for that sender, an own state or a receiver moving
-  // faster than 0.3 m/s.
+  // receiver's own. False without a context for that sender, an own state, or for a receiver
+  // slower than 0.3 m/s.
   bool ContextEstimate(int sender, const Eigen::VectorXd& own, Eigen::VectorXd& out) const;
   // Fuses (mean, cov), a predicted state, with the sender's baseline position relative to the
   // receiver (its place in the formation, rotated into the world by the receiver's heading) as
