@@ -15,6 +15,7 @@ add_library(tif_models
   message_schema.cc
   mlp.cc
   order_statistics.cc
+  periodic_fields.cc
   placement.cc
   recovery.cc
   residual_window.cc

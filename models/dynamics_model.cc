@@ -22,8 +22,9 @@ namespace {
 // 3: the condition scale's bound, reference and trigger at the end (earlier versions: no
 // adaptation). 2: aided and start scales after the horizon scales. 1 is still read (no aided
 // scales: 1 throughout).
-// 4: the placement share and evidence at the end (earlier: none).
-constexpr uint32_t kDynamicsVersion = 5;
+// 4: the placement share and evidence at the end (earlier: none). 5: the young windows'
+// condition levels. 6: the periodic fields (earlier: none, every field a plain number).
+constexpr uint32_t kDynamicsVersion = 6;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
 
@@ -196,7 +197,9 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
   thread_local Eigen::VectorXd mean;  // scratch per thread (see Predict)
   thread_local Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, continued);
-  return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), message - mean);
+  mean = message - mean;
+  model.periodic().WrapDifference(mean);
+  return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), mean);
 }
 
 namespace {
@@ -286,22 +289,24 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
                                     TrackPrediction* continued, CommitPlan plan,
                                     double condition_scale, double placement_scale) const {
   TrackAssessment a;
-  // Does the message follow from the previous one received, under the one-step model?
-  bool replay = false;
-  if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
-    replay = !model.repeats_are_normal() && message == last_received_;
-    a.chained = !replay && Mahalanobis(model.noise_ldlt(),
-                                       message - model.transition() * last_received_) <=
-                               model.threshold() * condition_scale;
-  }
-  if (!initialized_) return AssessFirstMessage(model, sender, message, own, std::move(a));
   // Scratch per thread (see Predict): reused, not reallocated, message after message.
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;
   thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
+  // Does the message follow from the previous one received, under the one-step model?
+  bool replay = false;
+  if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
+    replay = !model.repeats_are_normal() && message == last_received_;
+    r.noalias() = model.transition() * last_received_;
+    r = message - r;
+    model.periodic().WrapDifference(r);
+    a.chained = !replay && Mahalanobis(model.noise_ldlt(), r) <= model.threshold() * condition_scale;
+  }
+  if (!initialized_) return AssessFirstMessage(model, sender, message, own, std::move(a));
   const double threshold = model.threshold() * condition_scale;
   Predict(model, step, mean, cov, continued);
   r = message - mean;
+  model.periodic().WrapDifference(r);
   innovation_cov.compute(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
@@ -339,7 +344,9 @@ bool SenderTrack::Connects(const DynamicsModel& model, int64_t step, const Eigen
   mean = from_mean;
   cov = locked_ ? cov_ : unaided_cov_;
   PropagateSteps(model, std::max<int64_t>(step - step_, 1), mean, cov);
-  const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), message - mean) /
+  mean = message - mean;
+  model.periodic().WrapDifference(mean);
+  const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), mean) /
                    model.HorizonScale(since_trusted) / model.StartScale(step - first_step_);
   return d <= model.threshold() * condition_scale;
 }
@@ -367,6 +374,7 @@ void SenderTrack::AssessRejection(const DynamicsModel& model, int sender, int64_
   if (model.options().context_prior) model.FuseContext(sender, own, a.prediction, a.covariance);
   if (a.trusted) return;
   a.estimate = a.prediction;
+  model.periodic().WrapValues(a.estimate);
   a.connects = Connects(model, step, message, condition_scale);
 }
 
@@ -374,6 +382,7 @@ Eigen::VectorXd SenderTrack::Predicted(const DynamicsModel& model, int64_t step)
   Eigen::VectorXd mean;
   Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, nullptr);
+  model.periodic().WrapValues(mean);
   return mean;
 }
 
@@ -524,10 +533,12 @@ absl::StatusOr<BaselinePairs> CollectPairs(const std::vector<LinkSequence>& fit,
   return out;
 }
 
-// The one-step model learned from the pairs: F, the residuals next - F previous (a column each,
-// in the pairs' order), their covariance Q, and whether a message ever repeated bit for bit.
+// The one-step model learned from the pairs: F, the fields that wrap around, the residuals
+// next - F previous (a column each, in the pairs' order, periodic fields the short way round),
+// their covariance Q, and whether a message ever repeated bit for bit.
 struct OneStepFit {
   Eigen::MatrixXd transition;
+  PeriodicFields periodic;
   Eigen::MatrixXd residuals;
   Eigen::MatrixXd noise;
   bool repeats = false;
@@ -553,18 +564,24 @@ OneStepFit FitOneStep(const BaselinePairs& baseline, const MessageSchema& schema
   // and a repeat is then a replay.
   int64_t repeats = 0;
   for (Eigen::Index i = 0; i < n; ++i) repeats += previous.col(i) == residuals.col(i) ? 1 : 0;
+  PeriodicFields periodic = PeriodicFields::Find(previous, residuals, schema);
+  // The changes (next - previous, periodic fields the short way round), then, once, the one-step
+  // residuals next - F previous = change - G S previous: Q and the velocity gate come from them.
+  residuals -= previous;
+  periodic.WrapDifferences(residuals);
   if (has_v) {
     const auto u = previous.middleRows(v, p);
     Eigen::MatrixXd uu = u * u.transpose();
     uu.diagonal().array() += 1e-12 * (uu.trace() / p + 1e-12);
-    f.middleCols(v, p) += ((residuals - previous) * u.transpose()) * uu.inverse();
+    const Eigen::MatrixXd g = (residuals * u.transpose()) * uu.inverse();
+    f.middleCols(v, p) += g;
+    residuals.noalias() -= g * u;
   }
-  // The one-step residuals, once: Q and the velocity gate come from them.
-  residuals.noalias() -= f * previous;
   Eigen::MatrixXd q = residuals * residuals.transpose();
   q /= static_cast<double>(n);
   q.diagonal().array() += std::max(1e-12 * q.trace() / d, 1e-24);
-  return OneStepFit{std::move(f), std::move(residuals), std::move(q), repeats > 0};
+  return OneStepFit{std::move(f), std::move(periodic), std::move(residuals), std::move(q),
+                    repeats > 0};
 }
 
 // The velocity gate: the `quantile` of the velocity block's one-step distances.
@@ -643,6 +660,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsFitter::Fit(
   m.context_bound_ = 1.25 * baseline->max_context;
   OneStepFit one_step = FitOneStep(*baseline, schema);
   m.transition_ = one_step.transition;
+  m.periodic_ = std::move(one_step.periodic);
   m.SetNoise(one_step.noise);
   IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
   m.repeats_are_normal_ = one_step.repeats;
@@ -1249,13 +1267,15 @@ size_t DynamicsModel::MemoryBytes() const {
   }
   const size_t scales = horizon_scale_.size() + aided_scale_.size() + start_scale_.size();
   return sizeof(*this) + placement_.MemoryBytes() + contexts_.size() * sizeof(SenderContext) +
+         periodic_.fields().size() * sizeof(PeriodicField) +
          sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
 
 template <typename Fields, typename Self>
 void DynamicsModel::StoredFields(Fields& f, Self& self) {
   // Version 2 added the aided and start scales, 3 the condition levels, the context prior and
-  // the velocity contexts, 4 the placement evidence, 5 the young windows' condition levels.
+  // the velocity contexts, 4 the placement evidence, 5 the young windows' condition levels, 6
+  // the periodic fields.
   f.Version("dynamics model", kDynamicsVersion, 1);
   f.Part("dynamics schema", self.schema_);
   f.Field("false-alarm budget", self.options_.false_alarm_budget);
@@ -1293,6 +1313,7 @@ void DynamicsModel::StoredFields(Fields& f, Self& self) {
     f.Field("young condition trigger", self.young_levels_.levels.trigger);
     f.Field("young condition margin", self.young_levels_.levels.margin);
   }
+  if (f.version() >= 6) PeriodicFields::StoredFields(f, self.periodic_);
 }
 
 template <typename Fields, typename Self>
@@ -1431,6 +1452,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsModel::Deserialize(
   if (auto s = model->CheckStoredConditions(r); !s.ok()) return s;
   if (auto s = model->CheckStoredContexts(r); !s.ok()) return s;
   if (auto s = model->CheckStoredMatrices(r); !s.ok()) return s;
+  if (auto s = model->periodic_.Validate(model->schema_); !s.ok()) return r.Error(s.message());
   return std::shared_ptr<const DynamicsModel>(std::move(model));
 }
 

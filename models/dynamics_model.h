@@ -109,6 +109,7 @@
 #include "models/detector_defaults.h"
 #include "models/link_sequence.h"
 #include "models/message_schema.h"
+#include "models/periodic_fields.h"
 #include "models/placement.h"
 #include "models/residual_window.h"
 
@@ -274,6 +275,9 @@ class DynamicsModel {
   const MessageSchema& schema() const { return schema_; }
   const DynamicsOptions& options() const { return options_; }
   const Eigen::MatrixXd& transition() const { return transition_; }  // F
+  // The fields outside the kinematic blocks that wrap around (a heading): every difference the
+  // model takes of them is the short way round, and estimates hold them in their range.
+  const PeriodicFields& periodic() const { return periodic_; }
   const Eigen::MatrixXd& noise() const { return noise_; }            // Q (floored)
   const Eigen::LDLT<Eigen::MatrixXd>& noise_ldlt() const { return noise_ldlt_; }
   // Of Q's velocity block (the velocity aid's gate); empty without a velocity block.
@@ -378,6 +382,7 @@ class DynamicsModel {
   MessageSchema schema_;
   DynamicsOptions options_;
   Eigen::MatrixXd transition_;
+  PeriodicFields periodic_;
   Eigen::MatrixXd noise_;
   Eigen::LDLT<Eigen::MatrixXd> noise_ldlt_;
   Eigen::LDLT<Eigen::MatrixXd> velocity_noise_ldlt_;

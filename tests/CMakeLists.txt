@@ -12,6 +12,7 @@ endfunction()
 
 tif_test(models_test
   SOURCES models/mlp_test.cc models/lof_test.cc models/detectors_test.cc models/features_test.cc models/recovery_test.cc models/agent_filter_test.cc models/dynamics_model_test.cc models/placement_test.cc
+    models/periodic_fields_test.cc
     models/stored_format_test.cc models/residual_window_test.cc
   LIBS tif_models tif_common)
 

@@ -4,10 +4,11 @@
 //
 // The fixtures were written by the code of their day; the older versions (dynamics v1 to v3,
 // filter v1) by cutting the current bytes down to the layouts those readers document, and then
-// loaded by those readers to record the trace. Dynamics v4 is what the v4 writer wrote (the
-// current fixtures of its day, renamed when v5 came; the generator leaves them alone). A change
-// to a reader or writer must keep every trace identical; a change of format adds a fixture, it
-// never rewrites one.
+// loaded by those readers to record the trace. Dynamics v4 and v5 are what those writers wrote
+// (the current fixtures of their day, renamed when the next version came; the generator leaves
+// them alone). A change to a reader or writer must keep every trace identical; a change of
+// format adds a fixture, it never rewrites one (the generator rewrites the files it knows:
+// restore the committed ones with git checkout before committing the new).
 //
 // The fixture bytes are never rewritten: they are what older builds wrote. Two ways to write:
 //   * A new format version adds fixtures (and the generator below learns to write them):
@@ -244,6 +245,8 @@ constexpr FilterFixture kFilterFixtures[] = {
     {"filter_dynamics.v2.tifflt", 2, true},
     {"filter_dynamics_3d.v2.tifflt", 3, true},
     {"filter_lof.v1.tifflt", 2, false},
+    {"filter_dynamics.v2_dynamics_v5.tifflt", 2, false},
+    {"filter_dynamics_3d.v2_dynamics_v5.tifflt", 3, false},
     {"filter_dynamics.v2_dynamics_v4.tifflt", 2, false},
     {"filter_dynamics_3d.v2_dynamics_v4.tifflt", 3, false},
     {"filter_dynamics.v2_dynamics_v3.tifflt", 2, false},
