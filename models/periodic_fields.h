@@ -23,7 +23,6 @@
 
 #include "Eigen/Core"
 #include "absl/status/status.h"
-#include "models/byte_io.h"
 #include "models/message_schema.h"
 
 namespace tif {
