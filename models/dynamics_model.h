@@ -21,7 +21,10 @@
 // lag-one autocovariance gives the noise R (E[e_t e_{t-1}'] = -F R for white noise) and
 // W = Q - R - F R F' the state's own change. Without sensor noise (the noiseless simulator) R = 0
 // and W = Q. Replays: when the baseline never repeats a message bit for bit, an exact repeat of
-// the previous message is a replay (flagged, and never used as evidence of anything).
+// the previous message is a replay (flagged, and never used as evidence of anything). Fields
+// that wrap around (periodic_fields.h: a heading, a counter) are found in the baseline too;
+// every difference the model takes of them (residuals, innovations, chains) goes the short way
+// round, and its estimates hold them in the field's range.
 //
 // The track (SenderTrack) keeps, per sender, an estimate of its state (mean, covariance):
 //   - predict: mean <- F mean, P <- F P F' + W, once per elapsed step;
