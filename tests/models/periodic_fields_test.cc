@@ -147,6 +147,35 @@ std::vector<LinkSequence> HeadingFlights(uint64_t first, int count, bool with_he
   return out;
 }
 
+TEST(PeriodicFieldsTest, ARecoveredHeadingStaysInItsRange) {
+  // A trusted message just past pi moves the track's heading past pi (the innovation taken the
+  // short way round); a position lie at the next step is recovered from that state, and what
+  // the policy is shown must hold the heading as the sender's messages do, in [-pi, pi).
+  auto model = DynamicsModel::Fit(HeadingFlights(1, 40, true), HeadingFlights(500, 60, true),
+                                  MessageSchema{5, 2, 0, 2, kDt}, {});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const LinkSequence s = HeadingFlight(900, 200, true);  // turning left: crosses pi upwards
+  const Eigen::VectorXd no_own;
+  int crossings = 0;
+  for (size_t c = 1; c + 1 < s.messages.size(); ++c) {
+    if (!(s.messages[c - 1][4] > 2.5 && s.messages[c][4] < -2.5)) continue;
+    SenderTrack track;
+    for (size_t i = 0; i <= c; ++i) {
+      const TrackAssessment a = track.Assess(**model, 1, s.steps[i], s.messages[i], no_own);
+      track.Commit(**model, s.steps[i], s.messages[i], a, true);
+    }
+    Eigen::VectorXd lie = s.messages[c + 1];
+    lie[0] += 5;
+    const TrackAssessment a = track.Assess(**model, 1, s.steps[c + 1], lie, no_own);
+    ASSERT_FALSE(a.trusted) << "step " << c + 1;
+    EXPECT_GE(a.estimate[4], -kPi - 1e-3) << "step " << c + 1;
+    EXPECT_LT(a.estimate[4], kPi + 1e-3) << "step " << c + 1;
+    EXPECT_LT(std::abs(WrapPi(a.estimate[4] - s.messages[c + 1][4])), 0.3) << "step " << c + 1;
+    ++crossings;
+  }
+  EXPECT_GE(crossings, 2);
+}
+
 TEST(PeriodicFieldsTest, AHeadingThatWrapsCostsTheDynamicsGateNothing) {
   // Without the wrap taken the short way round, each crossing of pi (about 2% of the messages
   // here, twice the budget) is the largest change the baseline shows and the calibrated gate
