@@ -197,8 +197,7 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
   thread_local Eigen::VectorXd mean;  // scratch per thread (see Predict)
   thread_local Eigen::MatrixXd cov;
   Predict(model, step, mean, cov, continued);
-  mean = message - mean;
-  model.periodic().WrapDifference(mean);
+  model.Difference(message, mean, mean);
   return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), mean);
 }
 
@@ -298,15 +297,13 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
     replay = !model.repeats_are_normal() && message == last_received_;
     r.noalias() = model.transition() * last_received_;
-    r = message - r;
-    model.periodic().WrapDifference(r);
+    model.Difference(message, r, r);
     a.chained = !replay && Mahalanobis(model.noise_ldlt(), r) <= model.threshold() * condition_scale;
   }
   if (!initialized_) return AssessFirstMessage(model, sender, message, own, std::move(a));
   const double threshold = model.threshold() * condition_scale;
   Predict(model, step, mean, cov, continued);
-  r = message - mean;
-  model.periodic().WrapDifference(r);
+  model.Difference(message, mean, r);
   innovation_cov.compute(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
                       : ScaledDistance(model, step, innovation_cov, r);
@@ -344,8 +341,7 @@ bool SenderTrack::Connects(const DynamicsModel& model, int64_t step, const Eigen
   mean = from_mean;
   cov = locked_ ? cov_ : unaided_cov_;
   PropagateSteps(model, std::max<int64_t>(step - step_, 1), mean, cov);
-  mean = message - mean;
-  model.periodic().WrapDifference(mean);
+  model.Difference(message, mean, mean);
   const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), mean) /
                    model.HorizonScale(since_trusted) / model.StartScale(step - first_step_);
   return d <= model.threshold() * condition_scale;

@@ -281,6 +281,12 @@ class DynamicsModel {
   // The fields outside the kinematic blocks that wrap around (a heading): every difference the
   // model takes of them is the short way round, and estimates hold them in their range.
   const PeriodicFields& periodic() const { return periodic_; }
+  // a - b into `out` (which may be b), periodic fields the short way round: every difference the
+  // model takes of two messages or of a message and a prediction.
+  void Difference(const Eigen::VectorXd& a, const Eigen::VectorXd& b, Eigen::VectorXd& out) const {
+    out = a - b;
+    periodic_.WrapDifference(out);
+  }
   const Eigen::MatrixXd& noise() const { return noise_; }            // Q (floored)
   const Eigen::LDLT<Eigen::MatrixXd>& noise_ldlt() const { return noise_ldlt_; }
   // Of Q's velocity block (the velocity aid's gate); empty without a velocity block.
