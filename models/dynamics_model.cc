@@ -28,22 +28,44 @@ constexpr uint32_t kDynamicsVersion = 6;
 constexpr int64_t kMaxPredictedSteps = 1000;  // longer gaps are predicted as this many steps
 constexpr int kHorizon = 30;   // steps ahead the horizon, aided and start scales reach
 
-// `steps` steps of the one-step model from (mean, cov).
+// `steps` steps of the one-step model from `mean` (PropagateMean) and from (mean, cov).
+// Scratch per thread: a fit runs millions of predictions, and products that allocate their
+// result each time spent more in malloc and free than in arithmetic.
+void PropagateMean(const DynamicsModel& model, int64_t steps, Eigen::VectorXd& mean) {
+  thread_local Eigen::VectorXd next_mean;
+  for (int64_t s = 0; s < steps; ++s) {
+    next_mean.noalias() = model.transition() * mean;
+    mean.swap(next_mean);
+  }
+}
+
 void PropagateSteps(const DynamicsModel& model, int64_t steps, Eigen::VectorXd& mean,
                     Eigen::MatrixXd& cov) {
   const Eigen::MatrixXd& f = model.transition();
-  // Scratch per thread: a fit runs millions of predictions, and products that allocate their
-  // result each time spent more in malloc and free than in arithmetic.
-  thread_local Eigen::VectorXd next_mean;
   thread_local Eigen::MatrixXd half;
+  PropagateMean(model, steps, mean);
   for (int64_t s = 0; s < steps; ++s) {
-    next_mean.noalias() = f * mean;
-    mean.swap(next_mean);
     half.noalias() = f * cov;
     cov.noalias() = half * f.transpose();
     cov += model.process_noise();
   }
 }
+
+// The covariance side of a trusted message's Kalman update, from the predicted covariance `cov`
+// and the factorisation of cov + R: the gain and the covariance after the update.
+void KalmanCovariance(const Eigen::MatrixXd& cov, const Eigen::LDLT<Eigen::MatrixXd>& innovation,
+                      Eigen::MatrixXd& gain, Eigen::MatrixXd& updated) {
+  // K = P S^-1, as (S^-1 P)' (P and S are symmetric): a solve, not an inverse.
+  gain = innovation.solve(cov).transpose();
+  updated = cov - gain * cov;
+  updated = 0.5 * (updated + updated.transpose());
+}
+
+// Entries of the settled sequence (DynamicsModel::SettledStep) at most: a baseline flight's
+// length, as the fit's runs go. With sensor noise the covariance keeps shrinking (the exact
+// relations of the state, such as p_t = p_{t-1} + v_t dt, are averaged over ever more
+// messages), so it rarely settles bit for bit; a track past the last entry computes its own.
+constexpr int kMaxSettledSteps = 200;
 
 // How much of a big baseline the fit's track runs use. Each run is a sample of a distribution
 // (a 99th percentile, a false-alarm count), and these bounds keep its sampling error small while
@@ -130,29 +152,36 @@ bool DynamicsModel::FuseContext(int sender, const Eigen::VectorXd& own, Eigen::V
                                Eigen::MatrixXd& cov) const {
   const SenderContext* it = FindContext(sender);
   if (it == nullptr) return false;
-  Eigen::MatrixXd to_world;
+  // Scratch per thread (see PropagateSteps): every untrusted message is fused.
+  thread_local Eigen::MatrixXd to_world, spread, s_mat, solved, gain, change;
+  thread_local Eigen::VectorXd where, innovation, correction;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> s_ldlt;
   if (!FrameToWorld(schema_, own, it->world_frame, to_world)) return false;
   const int p = schema_.spatial_dims;
-  const auto v = schema_.Velocity(own);
   // Two measurements, one after the other: the position (where the formation puts the sender)
   // and, when known, the velocity (formation flight moves together; a stale velocity would
-  // otherwise carry a long recovery off along an old heading).
-  auto fuse = [&](int offset, const Eigen::VectorXd& where, const Eigen::MatrixXd& spread) {
-    const Eigen::MatrixXd s_mat = cov.block(offset, offset, p, p) + spread;
-    const Eigen::MatrixXd gain = s_mat.ldlt().solve(cov.middleRows(offset, p)).transpose();
+  // otherwise carry a long recovery off along an old heading). `where` and `spread` are set.
+  auto fuse = [&](int offset) {
+    s_mat = cov.block(offset, offset, p, p) + spread;
+    s_ldlt.compute(s_mat);
+    solved = s_ldlt.solve(cov.middleRows(offset, p));
+    gain = solved.transpose();
     if (!gain.allFinite()) return false;
-    mean += gain * (where - mean.segment(offset, p));
-    cov -= gain * cov.middleRows(offset, p);
+    innovation = where - mean.segment(offset, p);
+    correction.noalias() = gain * innovation;
+    mean += correction;
+    change.noalias() = gain * cov.middleRows(offset, p);
+    cov -= change;
     cov = 0.5 * (cov + cov.transpose());
     return true;
   };
-  if (!fuse(schema_.position_offset, schema_.Position(own) + to_world * it->mean,
-            to_world * it->covariance * to_world.transpose())) {
-    return false;
-  }
+  where = schema_.Position(own) + to_world * it->mean;
+  spread = to_world * it->covariance * to_world.transpose();
+  if (!fuse(schema_.position_offset)) return false;
   if (it->velocity_mean.size() == p) {
-    fuse(schema_.velocity_offset, v + to_world * it->velocity_mean,
-         to_world * it->velocity_covariance * to_world.transpose());
+    where = schema_.Velocity(own) + to_world * it->velocity_mean;
+    spread = to_world * it->velocity_covariance * to_world.transpose();
+    fuse(schema_.velocity_offset);
   }
   return true;
 }
@@ -176,9 +205,10 @@ double DynamicsModel::ContextDistance(int sender, const Eigen::VectorXd& message
                                       const Eigen::VectorXd& own) const {
   const SenderContext* it = FindContext(sender);
   if (it == nullptr) return -1;
-  Eigen::VectorXd r;
+  thread_local Eigen::VectorXd r;  // scratch per thread (see PropagateSteps)
   if (!RelativePosition(schema_, message, own, it->world_frame, r)) return -1;
-  return Mahalanobis(it->ldlt, r - it->mean);
+  r -= it->mean;
+  return Mahalanobis(it->ldlt, r);
 }
 
 double SenderTrack::ScaledDistance(const DynamicsModel& model, int64_t step,
@@ -196,9 +226,11 @@ double SenderTrack::PredictedDistance(const DynamicsModel& model, int64_t step,
                                       TrackPrediction* continued) const {
   thread_local Eigen::VectorXd mean;  // scratch per thread (see Predict)
   thread_local Eigen::MatrixXd cov;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
   Predict(model, step, mean, cov, continued);
   model.Difference(message, mean, mean);
-  return ScaledDistance(model, step, (cov + model.measurement_noise()).ldlt(), mean);
+  innovation_cov.compute(cov + model.measurement_noise());
+  return ScaledDistance(model, step, innovation_cov, mean);
 }
 
 namespace {
@@ -243,20 +275,26 @@ void AidWithVelocity(const DynamicsModel& model, double condition_scale,
   const MessageSchema& schema = model.schema();
   const int v = schema.velocity_offset;
   const int p = schema.spatial_dims;
-  const Eigen::MatrixXd cov_vv = cov.block(v, v, p, p);
-  const Eigen::VectorXd r_v = r.segment(v, p);
+  // Scratch per thread (see PropagateSteps): the fit's horizon runs aid a track at every step.
+  thread_local Eigen::VectorXd r_v, correction;
+  thread_local Eigen::MatrixXd s, solved, gain, change;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> s_ldlt;
+  r_v = r.segment(v, p);
   // Gated on one step's change, however long the sender has been untrusted: the prediction's
   // own (growing) spread would let any velocity in after a long compromise.
-  const Eigen::MatrixXd q_vv = model.noise().block(v, v, p, p);
   const double d2_v = Mahalanobis(model.velocity_noise_ldlt(), r_v);
   if (d2_v <= model.velocity_threshold() * condition_scale) {
     // A robust measurement: the farther the velocity is from the prediction, the noisier it is
     // taken to be, so a corrupted velocity that slips through barely moves the state.
-    const Eigen::MatrixXd s =
-        cov_vv + q_vv * condition_scale * std::max(1.0, d2_v / (p * condition_scale));
-    const Eigen::MatrixXd gain = s.ldlt().solve(cov.middleRows(v, p)).transpose();
-    a.prediction = mean + gain * r_v;
-    a.covariance = cov - gain * cov.middleRows(v, p);
+    s = cov.block(v, v, p, p) + model.noise().block(v, v, p, p) * condition_scale *
+                                    std::max(1.0, d2_v / (p * condition_scale));
+    s_ldlt.compute(s);
+    solved = s_ldlt.solve(cov.middleRows(v, p));
+    gain = solved.transpose();
+    correction.noalias() = gain * r_v;
+    a.prediction = mean + correction;
+    change.noalias() = gain * cov.middleRows(v, p);
+    a.covariance = cov - change;
     a.aided = true;
   }
 }
@@ -291,7 +329,7 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   // Scratch per thread (see Predict): reused, not reallocated, message after message.
   thread_local Eigen::VectorXd mean, r;
   thread_local Eigen::MatrixXd cov;
-  thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> own_innovation;
   // Does the message follow from the previous one received, under the one-step model?
   bool replay = false;
   if (last_received_step_ >= 0 && last_received_step_ == step - 1) {
@@ -302,11 +340,25 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   }
   if (!initialized_) return AssessFirstMessage(model, sender, message, own, std::move(a));
   const double threshold = model.threshold() * condition_scale;
-  Predict(model, step, mean, cov, continued);
+  // One step on the settled sequence: its covariance side is the model's (SettledStep).
+  const DynamicsModel::SettledStep* settled =
+      continued == nullptr && std::clamp<int64_t>(step - step_, 1, kMaxPredictedSteps) == 1
+          ? model.settled_step(settled_)
+          : nullptr;
+  const Eigen::LDLT<Eigen::MatrixXd>* innovation_cov = &own_innovation;
+  if (settled != nullptr) {
+    mean = mean_;
+    PropagateMean(model, 1, mean);
+    cov = settled->predicted;
+    innovation_cov = &settled->innovation;
+    a.settled = settled_;
+  } else {
+    Predict(model, step, mean, cov, continued);
+    own_innovation.compute(cov + model.measurement_noise());
+  }
   model.Difference(message, mean, r);
-  innovation_cov.compute(cov + model.measurement_noise());
   a.distance = replay ? std::numeric_limits<double>::max()
-                      : ScaledDistance(model, step, innovation_cov, r);
+                      : ScaledDistance(model, step, *innovation_cov, r);
   a.trusted = a.distance <= threshold;
   AssessPlacement(model, sender, step, message, own, condition_scale, placement_scale, a);
   // What the commit will need: with kAsAssessed, only the state of the decision taken.
@@ -315,11 +367,9 @@ TrackAssessment SenderTrack::Assess(const DynamicsModel& model, int sender, int6
   if (model.has_measurement_noise() && may_trust) {
     // The state a trusted message moves the track to: a Kalman update (without sensor noise the
     // message itself, see Commit).
-    // K = P S^-1, as (S^-1 P)' (P and S are symmetric): a solve, not an inverse.
-    const Eigen::MatrixXd gain = innovation_cov.solve(cov).transpose();
-    a.updated_mean = mean + gain * r;
-    a.updated_covariance = cov - gain * cov;
-    a.updated_covariance = 0.5 * (a.updated_covariance + a.updated_covariance.transpose());
+    thread_local Eigen::MatrixXd own_gain;
+    if (settled == nullptr) KalmanCovariance(cov, own_innovation, own_gain, a.updated_covariance);
+    a.updated_mean = mean + (settled != nullptr ? settled->gain : own_gain) * r;
   }
   a.estimate = message;
   if (may_reject) AssessRejection(model, sender, step, message, own, mean, cov, r, replay,
@@ -338,11 +388,13 @@ bool SenderTrack::Connects(const DynamicsModel& model, int64_t step, const Eigen
   }
   thread_local Eigen::VectorXd mean;
   thread_local Eigen::MatrixXd cov;
+  thread_local Eigen::LDLT<Eigen::MatrixXd> innovation_cov;
   mean = from_mean;
   cov = locked_ ? cov_ : unaided_cov_;
   PropagateSteps(model, std::max<int64_t>(step - step_, 1), mean, cov);
   model.Difference(message, mean, mean);
-  const double d = Mahalanobis((cov + model.measurement_noise()).ldlt(), mean) /
+  innovation_cov.compute(cov + model.measurement_noise());
+  const double d = Mahalanobis(innovation_cov, mean) /
                    model.HorizonScale(since_trusted) / model.StartScale(step - first_step_);
   return d <= model.threshold() * condition_scale;
 }
@@ -435,11 +487,14 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
     aided_since_trusted_ = false;
     if (trusted && !reacquire && a.updated_mean.size() == d) {
       mean_ = a.updated_mean;
-      cov_ = a.updated_covariance;
+      const DynamicsModel::SettledStep* settled = model.settled_step(a.settled);
+      cov_ = settled != nullptr ? settled->updated : a.updated_covariance;
+      settled_ = settled != nullptr ? settled->next : -1;
     } else {
       mean_ = message;
       cov_ = model.has_measurement_noise() ? model.measurement_noise()
                                            : Eigen::MatrixXd::Zero(d, d);
+      settled_ = 0;  // the sequence's start (SettledStep)
     }
     step_ = step;
     if (reacquire) consistent_untrusted_ = 0, connected_ = false;
@@ -461,6 +516,7 @@ void SenderTrack::Commit(const DynamicsModel& model, int64_t step, const Eigen::
   anchored_ = anchored_ && (a.aided || onset);
   locked_ = false;
   aided_since_trusted_ = aided_since_trusted_ || a.aided;
+  settled_ = -1;
   mean_ = a.prediction;
   cov_ = a.covariance;
   step_ = step;
@@ -659,6 +715,7 @@ absl::StatusOr<std::shared_ptr<const DynamicsModel>> DynamicsFitter::Fit(
   m.periodic_ = std::move(one_step.periodic);
   m.SetNoise(one_step.noise);
   IdentifyMeasurementNoise(baseline->pairs, one_step.residuals);
+  m.DeriveSettledSteps();
   m.repeats_are_normal_ = one_step.repeats;
   if (schema.has_velocity()) {
     m.velocity_threshold_ = FitVelocityThreshold(
@@ -689,6 +746,35 @@ void DynamicsModel::SetNoise(Eigen::MatrixXd q) {
   if (schema_.has_velocity()) {
     const int v = schema_.velocity_offset, p = schema_.spatial_dims;
     velocity_noise_ldlt_ = Eigen::MatrixXd(noise_.block(v, v, p, p)).ldlt();
+  }
+}
+
+void DynamicsModel::DeriveSettledSteps() {
+  settled_.clear();
+  const int d = schema_.message_size;
+  const Eigen::MatrixXd reset =
+      has_measurement_noise() ? measurement_ : Eigen::MatrixXd::Zero(d, d);
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(d);
+  // The covariance before entry i: the reset one, then each entry's update.
+  auto before = [&](size_t i) -> const Eigen::MatrixXd& {
+    return i == 0 ? reset : settled_[i - 1].updated;
+  };
+  while (static_cast<int>(settled_.size()) < kMaxSettledSteps) {
+    const size_t i = settled_.size();
+    SettledStep& s = settled_.emplace_back();
+    s.predicted = before(i);
+    PropagateSteps(*this, 1, mean, s.predicted);
+    s.innovation.compute(s.predicted + measurement_);
+    // Without sensor noise a trusted message resets the track (Commit): one entry.
+    if (!has_measurement_noise()) return;
+    KalmanCovariance(s.predicted, s.innovation, s.gain, s.updated);
+    for (size_t j = 0; j <= i; ++j) {
+      if (before(j) == s.updated) {
+        s.next = static_cast<int>(j);
+        return;
+      }
+    }
+    if (i + 1 < static_cast<size_t>(kMaxSettledSteps)) s.next = static_cast<int>(i + 1);
   }
 }
 
@@ -1261,8 +1347,12 @@ size_t DynamicsModel::MemoryBytes() const {
     doubles += c.mean.size() + c.covariance.size() + ldlt(c.ldlt) + c.velocity_mean.size() +
                c.velocity_covariance.size();
   }
+  for (const SettledStep& s : settled_) {
+    doubles += s.predicted.size() + ldlt(s.innovation) + s.gain.size() + s.updated.size();
+  }
   const size_t scales = horizon_scale_.size() + aided_scale_.size() + start_scale_.size();
   return sizeof(*this) + placement_.MemoryBytes() + contexts_.size() * sizeof(SenderContext) +
+         settled_.size() * sizeof(SettledStep) +
          periodic_.fields().size() * sizeof(PeriodicField) +
          sizeof(double) * (static_cast<size_t>(doubles) + scales);
 }
@@ -1429,6 +1519,7 @@ absl::Status DynamicsModel::CheckStoredMatrices(ByteReader& r) {
   if (process_.llt().info() != Eigen::Success) {
     return r.Error("dynamics process noise is not positive definite");
   }
+  DeriveSettledSteps();
   return absl::OkStatus();
 }
 

@@ -166,9 +166,12 @@ struct TrackAssessment {
   // The state the track moves to if the message is not trusted (empty for a first message).
   Eigen::VectorXd prediction;
   Eigen::MatrixXd covariance;
-  // With sensor noise: the state if the message is trusted (a Kalman update).
+  // With sensor noise: the state if the message is trusted (a Kalman update). When the track
+  // was on its settled sequence (DynamicsModel::SettledStep), `settled` is the entry used and
+  // the updated covariance is that entry's (updated_covariance stays empty); else -1.
   Eigen::VectorXd updated_mean;
   Eigen::MatrixXd updated_covariance;
+  int settled = -1;
 };
 
 // A track's prediction k steps ahead, kept by a caller that assesses one track at later and
@@ -261,6 +264,8 @@ class SenderTrack {
   int64_t trusted_step_ = -1;   // step of the last update from a trusted message
   bool aided_since_trusted_ = false;  // a message's velocity aided the track since then
   bool anchored_ = false;  // see Assess: velocity aid is allowed
+  // The DynamicsModel::SettledStep whose covariance cov_ is, bit for bit; -1 when it is none.
+  int settled_ = -1;
 };
 
 // Immutable after Fit; shared as std::shared_ptr<const DynamicsModel>; safe to use concurrently.
@@ -368,6 +373,27 @@ class DynamicsModel {
   double score_spread() const { return score_spread_; }
   size_t MemoryBytes() const;
 
+  // A track whose state was last reset to a message (its covariance R, or 0 without sensor
+  // noise) and that has trusted every message since, one step apart, has a covariance that
+  // depends on nothing but the number of those steps: every such track goes through the same
+  // sequence of covariances, predictions, factorisations and gains, which the model computes
+  // once. That is most of what a clean sender's message costs (the fit's calibration and
+  // condition runs, the service's steady state). Entry 0 starts from the reset covariance;
+  // `next` is the entry the update leads to (it may loop onto itself once the sequence
+  // settles bit for bit), -1 past the stored sequence. The same operations as Assess on the
+  // same inputs: a track on the sequence decides bit for bit as one that computes its own.
+  struct SettledStep {
+    Eigen::MatrixXd predicted;  // F P F' + W from the covariance before the step (P)
+    Eigen::LDLT<Eigen::MatrixXd> innovation;  // of predicted + R
+    Eigen::MatrixXd gain;                     // with sensor noise (else empty)
+    Eigen::MatrixXd updated;                  // after a trusted message, with sensor noise
+    int next = -1;
+  };
+  // Entry `index` of the settled sequence, or null past it.
+  const SettledStep* settled_step(int index) const {
+    return index >= 0 && index < static_cast<int>(settled_.size()) ? &settled_[index] : nullptr;
+  }
+
   void Serialize(ByteWriter& w) const;
   static absl::StatusOr<std::shared_ptr<const DynamicsModel>> Deserialize(ByteReader& r);
 
@@ -386,6 +412,8 @@ class DynamicsModel {
   absl::Status CheckStoredMatrices(ByteReader& r);
   // Sets Q and its factorisations (schema_ must be set).
   void SetNoise(Eigen::MatrixXd q);
+  // Sets settled_ from F, W and R (SettledStep).
+  void DeriveSettledSteps();
   friend class DynamicsFitter;  // Fit: builds the model it returns (models/dynamics_model.cc)
 
   MessageSchema schema_;
@@ -430,6 +458,7 @@ class DynamicsModel {
   YoungConditionLevels young_levels_;  // of windows not yet ready
   int64_t fit_pairs_ = 0;
   int64_t calibration_messages_ = 0;
+  std::vector<SettledStep> settled_;  // derived (not stored)
 };
 
 }  // namespace tif

@@ -22,26 +22,32 @@ bool FrameToWorld(const MessageSchema& schema, const Eigen::VectorXd& own, bool 
 
 namespace {
 
+// `difference` (a scratch the caller filled) into the receiver's frame. Scratch per thread: the
+// detector takes these for every message, and allocating them cost more than the arithmetic.
 bool Relative(const MessageSchema& schema, const Eigen::VectorXd& own, bool world,
               const Eigen::VectorXd& difference, Eigen::VectorXd& out) {
-  Eigen::MatrixXd to_world;
+  thread_local Eigen::MatrixXd to_world;
   if (!FrameToWorld(schema, own, world, to_world)) return false;
   out.noalias() = to_world.transpose() * difference;
   return out.allFinite();
 }
+
+thread_local Eigen::VectorXd difference;
 
 }  // namespace
 
 bool RelativePosition(const MessageSchema& schema, const Eigen::VectorXd& message,
                       const Eigen::VectorXd& own, bool world, Eigen::VectorXd& out) {
   if (!schema.has_kinematics() || own.size() != schema.message_size) return false;
-  return Relative(schema, own, world, schema.Position(message) - schema.Position(own), out);
+  difference = schema.Position(message) - schema.Position(own);
+  return Relative(schema, own, world, difference, out);
 }
 
 bool RelativeVelocity(const MessageSchema& schema, const Eigen::VectorXd& message,
                       const Eigen::VectorXd& own, bool world, Eigen::VectorXd& out) {
   if (!schema.has_kinematics() || own.size() != schema.message_size) return false;
-  return Relative(schema, own, world, schema.Velocity(message) - schema.Velocity(own), out);
+  difference = schema.Velocity(message) - schema.Velocity(own);
+  return Relative(schema, own, world, difference, out);
 }
 
 }  // namespace tif

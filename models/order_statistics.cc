@@ -11,7 +11,11 @@ double Saturated(double d2) {
 }
 
 double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r) {
-  return Saturated(r.dot(cov.solve(r)));
+  // Scratch per thread: the detectors take several distances per message, and a solve that
+  // allocates its result each time cost more than the solve.
+  thread_local Eigen::VectorXd solved;
+  solved = cov.solve(r);
+  return Saturated(r.dot(solved));
 }
 
 double ConformalQuantile(std::vector<double> values, double alpha) {

@@ -58,13 +58,13 @@ Moments TrimmedMoments(const std::vector<Eigen::VectorXd>& xs, int p) {
 bool SlotVector(const MessageSchema& schema, const Eigen::VectorXd& message,
                 const Eigen::VectorXd& own, bool world, int dims, Eigen::VectorXd& out) {
   const int p = schema.spatial_dims;
-  Eigen::VectorXd r;
+  // Scratch per thread: the detector takes this for every trusted message.
+  thread_local Eigen::VectorXd r, v;
   if (!RelativePosition(schema, message, own, world, r)) return false;
   if (dims == p) {
-    out = std::move(r);
+    out = r;
     return true;
   }
-  Eigen::VectorXd v;
   if (!RelativeVelocity(schema, message, own, world, v)) return false;
   out.resize(2 * p);
   out << r, v;
@@ -196,12 +196,13 @@ double PlacementEvidence::Distance(const MessageSchema& schema, int sender, int6
                                    const Eigen::VectorXd& own) const {
   const Slot* slot = FindSlot(sender);
   if (slot == nullptr) return -1;
-  Eigen::VectorXd r;
+  thread_local Eigen::VectorXd r;  // scratch per thread (SlotVector)
   if (!SlotVector(schema, message, own, slot->world_frame, static_cast<int>(slot->mean.size()),
                   r)) {
     return -1;
   }
-  return Mahalanobis(slot->ldlt, r - slot->mean) / AgeScale(age);
+  r -= slot->mean;
+  return Mahalanobis(slot->ldlt, r) / AgeScale(age);
 }
 
 double PlacementEvidence::Next(double sum, double distance) const {

@@ -117,6 +117,46 @@ TEST(DynamicsModelTest, TheBudgetHoldsOnFreshFlights) {
   ExpectTheBudgetOnFreshFlights(**model, noise);
 }
 
+// The settled sequence (DynamicsModel::SettledStep) is the covariance side of a trusted track's
+// steps computed once: a track on it decides bit for bit as one that computes its own at every
+// step (a fresh TrackPrediction makes a track do that), through a burst that takes it off the
+// sequence and past the sequence's last entry, with sensor noise and without.
+TEST(DynamicsModelTest, ATrackOnTheSettledSequenceDecidesBitForBitAsOneThatComputesItsOwn) {
+  for (const double noise : {0.0, 0.02}) {
+    auto model = DynamicsModel::Fit(Flights(1, 40, 200, 0.1, noise, noise), {},
+                                    SwarmMessageSchema(), {});
+    ASSERT_TRUE(model.ok()) << model.status();
+    if (noise > 0) ASSERT_TRUE((*model)->has_measurement_noise());
+    const Eigen::VectorXd no_own;
+    int on_sequence = 0;
+    for (LinkSequence s : Flights(70000, 5, 320, 0.1, noise, noise)) {
+      for (int t = 100; t < 108; ++t) s.messages[t](0) += 1.0;
+      SenderTrack cached, computed;
+      for (size_t i = 0; i < s.messages.size(); ++i) {
+        TrackPrediction fresh;
+        const TrackAssessment a =
+            cached.Assess(**model, s.sender, s.steps[i], s.messages[i], no_own);
+        const TrackAssessment b =
+            computed.Assess(**model, s.sender, s.steps[i], s.messages[i], no_own, &fresh);
+        ASSERT_EQ(a.distance, b.distance) << "noise " << noise << ", message " << i;
+        ASSERT_EQ(a.trusted, b.trusted) << i;
+        ASSERT_TRUE(a.updated_mean == b.updated_mean) << i;
+        ASSERT_TRUE(a.estimate == b.estimate) << i;
+        if (const auto* settled = (*model)->settled_step(a.settled)) {
+          ++on_sequence;
+          if ((*model)->has_measurement_noise()) {
+            ASSERT_TRUE(settled->updated == b.updated_covariance) << i;
+          }
+        }
+        cached.Commit(**model, s.steps[i], s.messages[i], a, a.trusted);
+        computed.Commit(**model, s.steps[i], s.messages[i], b, b.trusted);
+      }
+    }
+    // Before the burst, every flight is on it (the burst takes a track off for good).
+    EXPECT_GT(on_sequence, 300) << "noise " << noise;
+  }
+}
+
 TEST(DynamicsModelTest, ABigBaselineIsSampledAndTheBudgetStillHolds) {
   // 300 calibration flights (59,700 judged messages) are more than a calibration run takes
   // (25,000, whole sequences drawn at random), and 200 fit flights more horizon starting points
