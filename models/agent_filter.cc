@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <set>
+#include <string>
 
+#include "absl/functional/function_ref.h"
 #include "absl/strings/str_cat.h"
 #include "models/filter_engines.h"
 #include "models/stored_format.h"
@@ -15,34 +16,41 @@ constexpr char kMagic[] = "TIFFLT";
 
 int NumOthers(int num_senders, bool has_own) { return num_senders - 1 + (has_own ? 1 : 0); }
 
-// Structural checks that need no fitted model.
+// Structural checks that need no fitted model. `where` (a prefix naming the frame in errors)
+// is only built for an error: a big baseline has millions of frames, and composing a string
+// for each took longer than the checks.
 absl::Status ValidateFrameShape(const Frame& frame, const MessageSchema& schema,
-                                const std::string& where) {
+                                absl::FunctionRef<std::string()> where) {
   if (frame.senders.size() != frame.messages.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(where, "frame has ", frame.senders.size(),
+    return absl::InvalidArgumentError(absl::StrCat(where(), "frame has ", frame.senders.size(),
                                                    " sender ids but ", frame.messages.size(),
                                                    " messages"));
   }
   if (frame.step < 0) {
-    return absl::InvalidArgumentError(absl::StrCat(where, "frame step is ", frame.step,
+    return absl::InvalidArgumentError(absl::StrCat(where(), "frame step is ", frame.step,
                                                    ", expected >= 0"));
   }
-  std::set<int> seen;
-  for (size_t k = 0; k < frame.senders.size(); ++k) {
-    if (!seen.insert(frame.senders[k]).second) {
+  // The checks ValidateMessage makes, without composing its error unless one fails.
+  auto valid = [&](const Eigen::VectorXd& m) {
+    return m.size() == schema.message_size && m.allFinite();
+  };
+  thread_local std::vector<int> sorted;
+  sorted.assign(frame.senders.begin(), frame.senders.end());
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t k = 1; k < sorted.size(); ++k) {
+    if (sorted[k] == sorted[k - 1]) {
       return absl::InvalidArgumentError(
-          absl::StrCat(where, "sender ", frame.senders[k], " appears twice in the frame"));
-    }
-    if (auto s = ValidateMessage(schema, frame.messages[k],
-                                 absl::StrCat(where, "message from sender ", frame.senders[k]));
-        !s.ok()) {
-      return s;
+          absl::StrCat(where(), "sender ", sorted[k], " appears twice in the frame"));
     }
   }
-  if (frame.own.size() > 0) {
-    if (auto s = ValidateMessage(schema, frame.own, absl::StrCat(where, "own state")); !s.ok()) {
-      return s;
+  for (size_t k = 0; k < frame.senders.size(); ++k) {
+    if (!valid(frame.messages[k])) {
+      return ValidateMessage(schema, frame.messages[k],
+                             absl::StrCat(where(), "message from sender ", frame.senders[k]));
     }
+  }
+  if (frame.own.size() > 0 && !valid(frame.own)) {
+    return ValidateMessage(schema, frame.own, absl::StrCat(where(), "own state"));
   }
   return absl::OkStatus();
 }
@@ -170,7 +178,7 @@ absl::Status ValidateEpisodes(const std::vector<Episode>& episodes, const char* 
   for (size_t e = 0; e < episodes.size(); ++e) {
     for (size_t t = 0; t < episodes[e].size(); ++t) {
       const Frame& frame = episodes[e][t];
-      const std::string where = absl::StrCat(what, " episode ", e, " frame ", t, ": ");
+      auto where = [&] { return absl::StrCat(what, " episode ", e, " frame ", t, ": "); };
       if (dynamics && frame.senders.empty()) continue;
       if (auto s = ValidateFrameShape(frame, spec.schema, where); !s.ok()) return s;
       // The dynamics detector learns from whatever arrived (a lossy baseline has gaps); the
@@ -179,13 +187,13 @@ absl::Status ValidateEpisodes(const std::vector<Episode>& episodes, const char* 
       const bool count_ok = dynamics ? senders <= shape.num_senders : senders == shape.num_senders;
       if (!count_ok || (frame.own.size() > 0) != shape.has_own) {
         return absl::InvalidArgumentError(absl::StrCat(
-            where, "has ", frame.senders.size(), " senders",
+            where(), "has ", frame.senders.size(), " senders",
             frame.own.size() > 0 ? " and" : " and no", " own state; the first frame had ",
             shape.num_senders, shape.has_own ? " and" : " and no", " own state"));
       }
       if (t > 0 && frame.step <= episodes[e][t - 1].step) {
         return absl::InvalidArgumentError(absl::StrCat(
-            where, "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
+            where(), "step ", frame.step, " does not follow step ", episodes[e][t - 1].step));
       }
     }
   }
@@ -373,7 +381,9 @@ int64_t FilterModel::calibration_vectors() const { return family_->calibration_v
 size_t FilterModel::MemoryBytes() const { return sizeof(*this) + family_->MemoryBytes(); }
 
 absl::Status FilterModel::ValidateFrame(const Frame& frame) const {
-  if (auto s = ValidateFrameShape(frame, spec_.schema, ""); !s.ok()) return s;
+  if (auto s = ValidateFrameShape(frame, spec_.schema, [] { return std::string(); }); !s.ok()) {
+    return s;
+  }
   if (auto s = family_->CheckSenderCount(static_cast<int>(frame.senders.size()), num_senders_);
       !s.ok()) {
     return s;

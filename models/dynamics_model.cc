@@ -989,12 +989,36 @@ void DynamicsFitter::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pa
   m.process_.diagonal().array() += std::max(1e-12 * m.noise_.trace() / d, 1e-24);
 }
 
+namespace {
+
+// Mean and covariance of the samples (SampleColumns of `p` rows), floored so that a sender that
+// never moved relative to the receiver still has an invertible spread.
+void ContextMoments(const std::vector<double>& flat, int p, Eigen::VectorXd& mean,
+                    Eigen::MatrixXd& cov) {
+  const auto xs = SampleColumns(flat, p);
+  mean = Eigen::VectorXd::Zero(p);
+  for (Eigen::Index k = 0; k < xs.cols(); ++k) mean += xs.col(k);
+  mean /= static_cast<double>(xs.cols());
+  cov = Eigen::MatrixXd::Zero(p, p);
+  Eigen::VectorXd u;
+  for (Eigen::Index k = 0; k < xs.cols(); ++k) {
+    u = xs.col(k) - mean;
+    cov.noalias() += u * u.transpose();
+  }
+  cov /= static_cast<double>(xs.cols());
+  cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
+}
+
+}  // namespace
+
 void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
   DynamicsModel& m = *draft_;
   // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
   // receiver's heading frame, one that keeps its axes (a grid over a field) in the world's.
   // Each sender keeps the frame in which its baseline positions spread least.
-  std::map<int, std::vector<Eigen::VectorXd>> samples[2], velocities[2];  // [world]
+  // Per frame ([world]) and sender, the samples one after the other (SampleColumns).
+  const int p = m.schema_.spatial_dims;
+  std::map<int, std::vector<double>> samples[2], velocities[2];
   Eigen::VectorXd r, rv;
   for (const LinkSequence& s : fit) {
     if (s.sender < 0) continue;
@@ -1002,45 +1026,37 @@ void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
       if (s.own[i] == nullptr) continue;
       for (int world = 0; world < 2; ++world) {
         if (!RelativePosition(m.schema_, s.messages[i], *s.own[i], world == 1, r)) continue;
-        samples[world][s.sender].push_back(r);
+        AppendSample(r, samples[world][s.sender]);
         if (RelativeVelocity(m.schema_, s.messages[i], *s.own[i], world == 1, rv)) {
-          velocities[world][s.sender].push_back(rv);
+          AppendSample(rv, velocities[world][s.sender]);
         }
       }
     }
   }
-  auto moments = [p = m.schema_.spatial_dims](const std::vector<Eigen::VectorXd>& xs,
-                                              Eigen::VectorXd& mean, Eigen::MatrixXd& cov) {
-    mean = Eigen::VectorXd::Zero(p);
-    for (const auto& x : xs) mean += x;
-    mean /= static_cast<double>(xs.size());
-    cov = Eigen::MatrixXd::Zero(p, p);
-    for (const auto& x : xs) cov += (x - mean) * (x - mean).transpose();
-    cov /= static_cast<double>(xs.size());
-    cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
-  };
   std::vector<double> distances;
-  const int p = m.schema_.spatial_dims;
   for (const auto& [sender, heading_samples] : samples[0]) {
-    if (static_cast<int>(heading_samples.size()) < 10 * p) continue;
+    if (static_cast<int>(heading_samples.size()) < 10 * p * p) continue;
     DynamicsModel::SenderContext context;
     context.sender = sender;
-    moments(heading_samples, context.mean, context.covariance);
+    ContextMoments(heading_samples, p, context.mean, context.covariance);
     Eigen::VectorXd world_mean;
     Eigen::MatrixXd world_cov;
-    moments(samples[1][sender], world_mean, world_cov);
+    ContextMoments(samples[1][sender], p, world_mean, world_cov);
     context.world_frame = world_cov.determinant() < context.covariance.determinant();
     if (context.world_frame) {
       context.mean = world_mean;
       context.covariance = world_cov;
     }
-    const auto& rs = samples[context.world_frame ? 1 : 0][sender];
+    const auto rs = SampleColumns(samples[context.world_frame ? 1 : 0][sender], p);
     context.ldlt = context.covariance.ldlt();
     if (const auto& vs = velocities[context.world_frame ? 1 : 0][sender];
-        static_cast<int>(vs.size()) >= 10 * p) {
-      moments(vs, context.velocity_mean, context.velocity_covariance);
+        static_cast<int>(vs.size()) >= 10 * p * p) {
+      ContextMoments(vs, p, context.velocity_mean, context.velocity_covariance);
     }
-    for (const auto& x : rs) distances.push_back(Mahalanobis(context.ldlt, x - context.mean));
+    for (Eigen::Index k = 0; k < rs.cols(); ++k) {
+      r = rs.col(k) - context.mean;
+      distances.push_back(Mahalanobis(context.ldlt, r));
+    }
     m.contexts_.push_back(std::move(context));
   }
   m.context_threshold_ =

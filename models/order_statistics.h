@@ -14,6 +14,15 @@ namespace tif {
 double Saturated(double d2);
 // r' cov^-1 r, saturated.
 double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorXd& r);
+// Samples of one size kept one after the other in `flat` (a big baseline has millions, and one
+// allocation each cost more than their statistics), read back as the columns of a matrix.
+inline void AppendSample(const Eigen::VectorXd& x, std::vector<double>& flat) {
+  flat.insert(flat.end(), x.data(), x.data() + x.size());
+}
+inline Eigen::Map<const Eigen::MatrixXd> SampleColumns(const std::vector<double>& flat,
+                                                       Eigen::Index rows) {
+  return {flat.data(), rows, static_cast<Eigen::Index>(flat.size()) / rows};
+}
 // The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
 double ConformalQuantile(std::vector<double> values, double alpha);
 // The upper median (0 for none).

@@ -16,34 +16,50 @@ struct Moments {
   Eigen::MatrixXd covariance;
 };
 
-// Mean and covariance of the samples `keep` selects, floored so that a sender that never moved
-// relative to the receiver still has an invertible spread.
-Moments MomentsOf(const std::vector<Eigen::VectorXd>& xs, const std::vector<bool>& keep, int p) {
+using Columns = Eigen::Map<const Eigen::MatrixXd>;  // samples (SampleColumns)
+
+// Mean and covariance of the samples (columns) `keep` selects, floored so that a sender that
+// never moved relative to the receiver still has an invertible spread.
+Moments MomentsOf(const Columns& xs, const std::vector<bool>& keep) {
+  const Eigen::Index p = xs.rows();
   Moments m{Eigen::VectorXd::Zero(p), Eigen::MatrixXd::Zero(p, p)};
   double count = 0;
-  for (size_t i = 0; i < xs.size(); ++i) {
-    if (keep[i]) m.mean += xs[i], ++count;
+  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
+    if (keep[i]) m.mean += xs.col(i), ++count;
   }
   m.mean /= std::max(count, 1.0);
-  for (size_t i = 0; i < xs.size(); ++i) {
-    if (keep[i]) m.covariance += (xs[i] - m.mean) * (xs[i] - m.mean).transpose();
+  Eigen::VectorXd u;
+  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
+    if (!keep[i]) continue;
+    u = xs.col(i) - m.mean;
+    m.covariance.noalias() += u * u.transpose();
   }
   m.covariance /= std::max(count, 1.0);
   m.covariance.diagonal().array() += 1e-6 + 1e-9 * m.covariance.trace();
   return m;
 }
 
+// Squared Mahalanobis distances of the samples (columns) from `mean` under `covariance`.
+std::vector<double> DistancesOf(const Columns& xs, const Eigen::VectorXd& mean,
+                                const Eigen::LDLT<Eigen::MatrixXd>& covariance) {
+  std::vector<double> d2(static_cast<size_t>(xs.cols()));
+  Eigen::VectorXd u;
+  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
+    u = xs.col(i) - mean;
+    d2[i] = Mahalanobis(covariance, u);
+  }
+  return d2;
+}
+
 // The moments of the samples, twice dropping the farthest 5% under the previous estimate.
-Moments TrimmedMoments(const std::vector<Eigen::VectorXd>& xs, int p) {
-  std::vector<bool> keep(xs.size(), true);
-  Moments m = MomentsOf(xs, keep, p);
-  std::vector<double> d2(xs.size());
+Moments TrimmedMoments(const Columns& xs) {
+  std::vector<bool> keep(static_cast<size_t>(xs.cols()), true);
+  Moments m = MomentsOf(xs, keep);
   for (int pass = 0; pass < 2; ++pass) {
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt = m.covariance.ldlt();
-    for (size_t i = 0; i < xs.size(); ++i) d2[i] = Mahalanobis(ldlt, xs[i] - m.mean);
+    const std::vector<double> d2 = DistancesOf(xs, m.mean, m.covariance.ldlt());
     const double cut = ConformalQuantile(d2, 0.05);
-    for (size_t i = 0; i < xs.size(); ++i) keep[i] = d2[i] <= cut;
-    m = MomentsOf(xs, keep, p);
+    for (size_t i = 0; i < d2.size(); ++i) keep[i] = d2[i] <= cut;
+    m = MomentsOf(xs, keep);
   }
   return m;
 }
@@ -89,7 +105,7 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
   if (!(alarm_share > 0) || !schema.has_kinematics()) return out;
   const int dims = 2 * schema.spatial_dims;
   std::map<int, bool> world_of(frames.begin(), frames.end());
-  std::map<int, std::vector<Eigen::VectorXd>> relative;
+  std::map<int, std::vector<double>> relative;  // per sender, the samples one after the other
   std::map<int, std::vector<int64_t>> ages;
   Eigen::VectorXd r;
   for (const LinkSequence& s : fit) {
@@ -100,19 +116,19 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
           !SlotVector(schema, s.messages[i], *s.own[i], frame->second, dims, r)) {
         continue;
       }
-      relative[s.sender].push_back(r);
+      AppendSample(r, relative[s.sender]);
       ages[s.sender].push_back(s.steps[i] - s.steps[0]);
     }
   }
   std::vector<std::pair<int64_t, double>> samples;
-  for (const auto& [sender, xs] : relative) {
-    if (static_cast<int>(xs.size()) < 20 * dims) continue;
-    Moments m = TrimmedMoments(xs, dims);
+  for (const auto& [sender, flat] : relative) {
+    const Columns xs = SampleColumns(flat, dims);
+    if (xs.cols() < 20 * dims) continue;
+    Moments m = TrimmedMoments(xs);
     Slot slot{sender, world_of[sender], std::move(m.mean), std::move(m.covariance), {}};
     slot.ldlt = slot.covariance.ldlt();
-    for (size_t i = 0; i < xs.size(); ++i) {
-      samples.emplace_back(ages[sender][i], Mahalanobis(slot.ldlt, xs[i] - slot.mean));
-    }
+    const std::vector<double> d2 = DistancesOf(xs, slot.mean, slot.ldlt);
+    for (size_t i = 0; i < d2.size(); ++i) samples.emplace_back(ages[sender][i], d2[i]);
     out.slots_.push_back(std::move(slot));
   }
   if (samples.size() < 1000) return PlacementEvidence();
