@@ -14,7 +14,11 @@ namespace tif {
 std::optional<Eigen::VectorXd> FilterContext::Recover(int sender, int64_t step) const {
   const auto it = histories.find(sender);
   if (it == histories.end()) return std::nullopt;
-  return it->second.Recover(recovery, step, model.spec().schema);
+  // The dynamics detector knows which fields wrap around; the feature detectors take every
+  // field as a plain number.
+  const DynamicsModel* dynamics = model.dynamics();
+  return it->second.Recover(recovery, step, model.spec().schema,
+                            dynamics != nullptr ? &dynamics->periodic() : nullptr);
 }
 
 void FilterContext::RecoverFromHistory(int64_t step, MessageVerdict& v) const {

@@ -36,22 +36,45 @@ void SenderHistory::AddTrusted(int64_t step, const Eigen::VectorXd& message) {
   while (static_cast<int>(trusted_.size()) > window_) trusted_.pop_front();
 }
 
+namespace {
+
+// `message` with each periodic field moved by whole periods to within half a period of
+// `last`'s, so that an average or a trend of the history does not go the long way round.
+Eigen::VectorXd NearLast(const Eigen::VectorXd& message, const Eigen::VectorXd& last,
+                         const PeriodicFields* periodic) {
+  if (periodic == nullptr || periodic->empty()) return message;
+  Eigen::VectorXd difference = message - last;
+  periodic->WrapDifference(difference);
+  return last + difference;
+}
+
+// An estimate with each periodic field back in its range.
+Eigen::VectorXd InRange(Eigen::VectorXd estimate, const PeriodicFields* periodic) {
+  if (periodic != nullptr) periodic->WrapValues(estimate);
+  return estimate;
+}
+
+}  // namespace
+
 std::optional<Eigen::VectorXd> SenderHistory::Recover(RecoveryMethod method, int64_t step,
-                                                      const MessageSchema& schema) const {
+                                                      const MessageSchema& schema,
+                                                      const PeriodicFields* periodic) const {
   if (trusted_.empty()) return std::nullopt;
   const Entry& last = trusted_.back();
   switch (method) {
     case RecoveryMethod::kHistoricalAverage: {
       Eigen::VectorXd sum = Eigen::VectorXd::Zero(last.message.size());
-      for (const Entry& e : trusted_) sum += e.message;
-      return Eigen::VectorXd(sum / static_cast<double>(trusted_.size()));
+      for (const Entry& e : trusted_) sum += NearLast(e.message, last.message, periodic);
+      return InRange(sum / static_cast<double>(trusted_.size()), periodic);
     }
     case RecoveryMethod::kTrendExtrapolation: {
       if (trusted_.size() < 2) return last.message;
       const Entry& previous = trusted_[trusted_.size() - 2];
       const double gap = static_cast<double>(std::max<int64_t>(1, last.step - previous.step));
       const double ahead = static_cast<double>(std::max<int64_t>(1, step - last.step));
-      return Eigen::VectorXd(last.message + (last.message - previous.message) * (ahead / gap));
+      const Eigen::VectorXd trend =
+          last.message - NearLast(previous.message, last.message, periodic);
+      return InRange(last.message + trend * (ahead / gap), periodic);
     }
     case RecoveryMethod::kHoldLast:
       return last.message;

@@ -12,6 +12,9 @@
 // Before enough history exists: with no trusted message there is nothing to recover from and the
 // received message is passed on (Recover returns nullopt); trend extrapolation with one trusted
 // message holds it.
+// Fields that wrap around (periodic_fields.h: a heading) are averaged and extrapolated the short
+// way round and recovered within their range: the mean of headings just either side of pi is pi,
+// not 0.
 #ifndef TIF_MODELS_RECOVERY_H_
 #define TIF_MODELS_RECOVERY_H_
 
@@ -23,6 +26,7 @@
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
 #include "models/message_schema.h"
+#include "models/periodic_fields.h"
 
 namespace tif {
 
@@ -47,10 +51,12 @@ class SenderHistory {
   bool empty() const { return trusted_.empty(); }
   size_t size() const { return trusted_.size(); }
 
-  // The recovered message for `step`, or nullopt without trusted history.
+  // The recovered message for `step`, or nullopt without trusted history. `periodic` (may be
+  // null): the fields that wrap around.
   // REQUIRES: schema has position and velocity when method is kMotionModel.
   std::optional<Eigen::VectorXd> Recover(RecoveryMethod method, int64_t step,
-                                         const MessageSchema& schema) const;
+                                         const MessageSchema& schema,
+                                         const PeriodicFields* periodic = nullptr) const;
 
  private:
   struct Entry {

@@ -6,6 +6,7 @@
 
 #include "gtest/gtest.h"
 #include "models/dynamics_model.h"
+#include "models/recovery.h"
 
 namespace tif {
 namespace {
@@ -102,6 +103,34 @@ TEST(PeriodicFieldsTest, DifferencesGoTheShortWayRoundAndValuesStayInTheRange) {
   estimate[4] = kPi + 0.5;  // a prediction carried past the end
   found.WrapValues(estimate);
   EXPECT_NEAR(estimate[4], -kPi + 0.5, 1e-3);
+}
+
+// The paper's recoveries (recovery.h) of a heading crossing pi: the average of the last
+// headings and the trend of the last two, the short way round and within the range. Taken as
+// plain numbers the average of 3.10, 3.12, 3.14, -3.14 and -3.12 is 0.62, the opposite way.
+TEST(PeriodicFieldsTest, AHistoricalAverageOrTrendOfAHeadingAcrossPiGoesTheShortWayRound) {
+  std::vector<double> heading;
+  for (int t = 0; t < 5000; ++t) heading.push_back(WrapPi(0.3 * t));
+  const Pairs p = PairsOf(heading, std::vector<double>(5000, 1.0));
+  const PeriodicFields found = PeriodicFields::Find(p.previous, p.next, SixFieldSchema());
+  ASSERT_EQ(found.fields().size(), 1u);
+  SenderHistory history(5);
+  int64_t step = 0;
+  for (const double h : {3.10, 3.12, 3.14, WrapPi(3.16), WrapPi(3.18)}) {
+    Eigen::VectorXd m = Eigen::VectorXd::Zero(6);
+    m[4] = h;
+    history.AddTrusted(step++, m);
+  }
+  const auto average =
+      history.Recover(RecoveryMethod::kHistoricalAverage, step, SixFieldSchema(), &found);
+  ASSERT_TRUE(average.has_value());
+  EXPECT_NEAR(WrapPi((*average)[4] - 3.14), 0, 1e-9);
+  EXPECT_GE((*average)[4], -kPi);
+  EXPECT_LT((*average)[4], kPi);
+  const auto trend =
+      history.Recover(RecoveryMethod::kTrendExtrapolation, step, SixFieldSchema(), &found);
+  ASSERT_TRUE(trend.has_value());
+  EXPECT_NEAR((*trend)[4], WrapPi(3.20), 1e-9);
 }
 
 TEST(PeriodicFieldsTest, StoredFieldsOutsideAMessageOrInsideTheKinematicsAreRefused) {
