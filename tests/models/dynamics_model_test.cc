@@ -126,7 +126,9 @@ TEST(DynamicsModelTest, ATrackOnTheSettledSequenceDecidesBitForBitAsOneThatCompu
     auto model = DynamicsModel::Fit(Flights(1, 40, 200, 0.1, noise, noise), {},
                                     SwarmMessageSchema(), {});
     ASSERT_TRUE(model.ok()) << model.status();
-    if (noise > 0) ASSERT_TRUE((*model)->has_measurement_noise());
+    if (noise > 0) {
+      ASSERT_TRUE((*model)->has_measurement_noise());
+    }
     const Eigen::VectorXd no_own;
     int on_sequence = 0;
     for (LinkSequence s : Flights(70000, 5, 320, 0.1, noise, noise)) {
