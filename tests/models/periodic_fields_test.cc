@@ -36,6 +36,14 @@ Pairs PairsOf(const std::vector<double>& a, const std::vector<double>& b) {
   return out;
 }
 
+// The periodic fields of a heading in field 4 that turns 0.3 rad a step (field 5 constant).
+PeriodicFields TurningHeadingFields() {
+  std::vector<double> heading;
+  for (int t = 0; t < 5000; ++t) heading.push_back(WrapPi(0.3 * t));
+  const Pairs p = PairsOf(heading, std::vector<double>(5000, 1.0));
+  return PeriodicFields::Find(p.previous, p.next, SixFieldSchema());
+}
+
 TEST(PeriodicFieldsTest, AHeadingInRadiansWrapsAtTwoPiAndACounterAtItsModulus) {
   std::mt19937_64 rng(3);
   std::normal_distribution<double> normal(0, 1);
@@ -88,10 +96,7 @@ TEST(PeriodicFieldsTest, TheKinematicBlocksAreNeverPeriodic) {
 }
 
 TEST(PeriodicFieldsTest, DifferencesGoTheShortWayRoundAndValuesStayInTheRange) {
-  std::vector<double> heading;
-  for (int t = 0; t < 5000; ++t) heading.push_back(WrapPi(0.3 * t));
-  const Pairs p = PairsOf(heading, std::vector<double>(5000, 1.0));
-  const PeriodicFields found = PeriodicFields::Find(p.previous, p.next, SixFieldSchema());
+  const PeriodicFields found = TurningHeadingFields();
   ASSERT_EQ(found.fields().size(), 1u);
   Eigen::VectorXd difference = Eigen::VectorXd::Zero(6);
   difference[4] = (-kPi + 0.1) - (kPi - 0.1);  // across the end: 0.2 rad, not -2 pi + 0.2
@@ -109,10 +114,7 @@ TEST(PeriodicFieldsTest, DifferencesGoTheShortWayRoundAndValuesStayInTheRange) {
 // headings and the trend of the last two, the short way round and within the range. Taken as
 // plain numbers the average of 3.10, 3.12, 3.14, -3.14 and -3.12 is 0.62, the opposite way.
 TEST(PeriodicFieldsTest, AHistoricalAverageOrTrendOfAHeadingAcrossPiGoesTheShortWayRound) {
-  std::vector<double> heading;
-  for (int t = 0; t < 5000; ++t) heading.push_back(WrapPi(0.3 * t));
-  const Pairs p = PairsOf(heading, std::vector<double>(5000, 1.0));
-  const PeriodicFields found = PeriodicFields::Find(p.previous, p.next, SixFieldSchema());
+  const PeriodicFields found = TurningHeadingFields();
   ASSERT_EQ(found.fields().size(), 1u);
   SenderHistory history(5);
   int64_t step = 0;
