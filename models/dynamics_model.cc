@@ -768,11 +768,9 @@ void DynamicsModel::DeriveSettledSteps() {
     // Without sensor noise a trusted message resets the track (Commit): one entry.
     if (!has_measurement_noise()) return;
     KalmanCovariance(s.predicted, s.innovation, s.gain, s.updated);
-    for (size_t j = 0; j <= i; ++j) {
-      if (before(j) == s.updated) {
-        s.next = static_cast<int>(j);
-        return;
-      }
+    if (s.updated == before(i)) {  // settled bit for bit: the entry leads to itself
+      s.next = static_cast<int>(i);
+      return;
     }
     if (i + 1 < static_cast<size_t>(kMaxSettledSteps)) s.next = static_cast<int>(i + 1);
   }
@@ -989,28 +987,6 @@ void DynamicsFitter::IdentifyMeasurementNoise(const std::vector<OneStepPair>& pa
   m.process_.diagonal().array() += std::max(1e-12 * m.noise_.trace() / d, 1e-24);
 }
 
-namespace {
-
-// Mean and covariance of the samples (SampleColumns of `p` rows), floored so that a sender that
-// never moved relative to the receiver still has an invertible spread.
-void ContextMoments(const std::vector<double>& flat, int p, Eigen::VectorXd& mean,
-                    Eigen::MatrixXd& cov) {
-  const auto xs = SampleColumns(flat, p);
-  mean = Eigen::VectorXd::Zero(p);
-  for (Eigen::Index k = 0; k < xs.cols(); ++k) mean += xs.col(k);
-  mean /= static_cast<double>(xs.cols());
-  cov = Eigen::MatrixXd::Zero(p, p);
-  Eigen::VectorXd u;
-  for (Eigen::Index k = 0; k < xs.cols(); ++k) {
-    u = xs.col(k) - mean;
-    cov.noalias() += u * u.transpose();
-  }
-  cov /= static_cast<double>(xs.cols());
-  cov.diagonal().array() += 1e-6 + 1e-9 * cov.trace();
-}
-
-}  // namespace
-
 void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
   DynamicsModel& m = *draft_;
   // Both frames: a formation that turns with its heading (a V behind a leader) is tight in the
@@ -1038,20 +1014,22 @@ void DynamicsFitter::FitContexts(const std::vector<LinkSequence>& fit) {
     if (static_cast<int>(heading_samples.size()) < 10 * p * p) continue;
     DynamicsModel::SenderContext context;
     context.sender = sender;
-    ContextMoments(heading_samples, p, context.mean, context.covariance);
-    Eigen::VectorXd world_mean;
-    Eigen::MatrixXd world_cov;
-    ContextMoments(samples[1][sender], p, world_mean, world_cov);
-    context.world_frame = world_cov.determinant() < context.covariance.determinant();
+    SampleMoments heading = FlooredMoments(SampleColumns(heading_samples, p));
+    context.mean = std::move(heading.mean);
+    context.covariance = std::move(heading.covariance);
+    SampleMoments world = FlooredMoments(SampleColumns(samples[1][sender], p));
+    context.world_frame = world.covariance.determinant() < context.covariance.determinant();
     if (context.world_frame) {
-      context.mean = world_mean;
-      context.covariance = world_cov;
+      context.mean = std::move(world.mean);
+      context.covariance = std::move(world.covariance);
     }
     const auto rs = SampleColumns(samples[context.world_frame ? 1 : 0][sender], p);
     context.ldlt = context.covariance.ldlt();
     if (const auto& vs = velocities[context.world_frame ? 1 : 0][sender];
         static_cast<int>(vs.size()) >= 10 * p * p) {
-      ContextMoments(vs, p, context.velocity_mean, context.velocity_covariance);
+      SampleMoments velocity = FlooredMoments(SampleColumns(vs, p));
+      context.velocity_mean = std::move(velocity.mean);
+      context.velocity_covariance = std::move(velocity.covariance);
     }
     for (Eigen::Index k = 0; k < rs.cols(); ++k) {
       r = rs.col(k) - context.mean;

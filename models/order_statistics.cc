@@ -18,6 +18,27 @@ double Mahalanobis(const Eigen::LDLT<Eigen::MatrixXd>& cov, const Eigen::VectorX
   return Saturated(r.dot(solved));
 }
 
+SampleMoments FlooredMoments(const Eigen::Map<const Eigen::MatrixXd>& xs,
+                             const std::vector<bool>* keep) {
+  const Eigen::Index p = xs.rows();
+  SampleMoments m{Eigen::VectorXd::Zero(p), Eigen::MatrixXd::Zero(p, p)};
+  const auto kept = [&](Eigen::Index i) { return keep == nullptr || (*keep)[i]; };
+  double count = 0;
+  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
+    if (kept(i)) m.mean += xs.col(i), ++count;
+  }
+  m.mean /= std::max(count, 1.0);
+  Eigen::VectorXd u;
+  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
+    if (!kept(i)) continue;
+    u = xs.col(i) - m.mean;
+    m.covariance.noalias() += u * u.transpose();
+  }
+  m.covariance /= std::max(count, 1.0);
+  m.covariance.diagonal().array() += 1e-6 + 1e-9 * m.covariance.trace();
+  return m;
+}
+
 double ConformalQuantile(std::vector<double> values, double alpha) {
   const size_t n = values.size();
   const double rank = std::ceil((static_cast<double>(n) + 1) * (1 - alpha));

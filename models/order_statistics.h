@@ -23,6 +23,15 @@ inline Eigen::Map<const Eigen::MatrixXd> SampleColumns(const std::vector<double>
                                                        Eigen::Index rows) {
   return {flat.data(), rows, static_cast<Eigen::Index>(flat.size()) / rows};
 }
+// Mean and covariance of the samples (columns) `keep` selects (null: all), the covariance
+// floored (1e-6 + 1e-9 of its trace on the diagonal) so that a sender that never moved
+// relative to the receiver still has an invertible spread.
+struct SampleMoments {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd covariance;
+};
+SampleMoments FlooredMoments(const Eigen::Map<const Eigen::MatrixXd>& xs,
+                             const std::vector<bool>* keep = nullptr);
 // The ceil((n + 1)(1 - alpha))-th smallest value; +inf when that rank exceeds n.
 double ConformalQuantile(std::vector<double> values, double alpha);
 // The upper median (0 for none).

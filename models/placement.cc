@@ -11,33 +11,7 @@
 namespace tif {
 namespace {
 
-struct Moments {
-  Eigen::VectorXd mean;
-  Eigen::MatrixXd covariance;
-};
-
 using Columns = Eigen::Map<const Eigen::MatrixXd>;  // samples (SampleColumns)
-
-// Mean and covariance of the samples (columns) `keep` selects, floored so that a sender that
-// never moved relative to the receiver still has an invertible spread.
-Moments MomentsOf(const Columns& xs, const std::vector<bool>& keep) {
-  const Eigen::Index p = xs.rows();
-  Moments m{Eigen::VectorXd::Zero(p), Eigen::MatrixXd::Zero(p, p)};
-  double count = 0;
-  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
-    if (keep[i]) m.mean += xs.col(i), ++count;
-  }
-  m.mean /= std::max(count, 1.0);
-  Eigen::VectorXd u;
-  for (Eigen::Index i = 0; i < xs.cols(); ++i) {
-    if (!keep[i]) continue;
-    u = xs.col(i) - m.mean;
-    m.covariance.noalias() += u * u.transpose();
-  }
-  m.covariance /= std::max(count, 1.0);
-  m.covariance.diagonal().array() += 1e-6 + 1e-9 * m.covariance.trace();
-  return m;
-}
 
 // Squared Mahalanobis distances of the samples (columns) from `mean` under `covariance`.
 std::vector<double> DistancesOf(const Columns& xs, const Eigen::VectorXd& mean,
@@ -52,14 +26,14 @@ std::vector<double> DistancesOf(const Columns& xs, const Eigen::VectorXd& mean,
 }
 
 // The moments of the samples, twice dropping the farthest 5% under the previous estimate.
-Moments TrimmedMoments(const Columns& xs) {
+SampleMoments TrimmedMoments(const Columns& xs) {
   std::vector<bool> keep(static_cast<size_t>(xs.cols()), true);
-  Moments m = MomentsOf(xs, keep);
+  SampleMoments m = FlooredMoments(xs, &keep);
   for (int pass = 0; pass < 2; ++pass) {
     const std::vector<double> d2 = DistancesOf(xs, m.mean, m.covariance.ldlt());
     const double cut = ConformalQuantile(d2, 0.05);
     for (size_t i = 0; i < d2.size(); ++i) keep[i] = d2[i] <= cut;
-    m = MomentsOf(xs, keep);
+    m = FlooredMoments(xs, &keep);
   }
   return m;
 }
@@ -124,7 +98,7 @@ PlacementEvidence PlacementEvidence::Fit(const MessageSchema& schema,
   for (const auto& [sender, flat] : relative) {
     const Columns xs = SampleColumns(flat, dims);
     if (xs.cols() < 20 * dims) continue;
-    Moments m = TrimmedMoments(xs);
+    SampleMoments m = TrimmedMoments(xs);
     Slot slot{sender, world_of[sender], std::move(m.mean), std::move(m.covariance), {}};
     slot.ldlt = slot.covariance.ldlt();
     const std::vector<double> d2 = DistancesOf(xs, slot.mean, slot.ldlt);
